@@ -1,0 +1,5 @@
+import sys
+
+from microrobot.cli import main
+
+sys.exit(main())

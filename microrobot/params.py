@@ -1,0 +1,134 @@
+"""Typed, documented parameters and their validation.
+
+Every scenario value is a field of a plain dataclass declared with `param()`,
+which records its unit, meaning and allowed range. `from_mapping()` turns a
+nested TOML mapping into those dataclasses, rejecting unknown keys, wrong
+types, non-finite numbers and out-of-range values with one message naming
+the source (file or --set), the dotted key and what was expected. The same
+metadata generates the key reference in README (`microrobot keys`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from collections.abc import Mapping
+from typing import Any
+
+
+class ScenarioError(ValueError):
+    """Bad scenario input: the message names the source, the key and what was expected."""
+
+    def __init__(self, source: str, key: str, expected: str, got: Any = dataclasses.MISSING):
+        self.source, self.key, self.expected = source, key, expected
+        tail = "" if got is dataclasses.MISSING else f", got {got!r}"
+        super().__init__(f"{source}: {key}: expected {expected}{tail}")
+
+
+# Range checks a field may carry: name -> (predicate, words for the message).
+CHECKS: dict[str, tuple[typing.Callable[[float], bool], str]] = {
+    "positive": (lambda v: v > 0, "> 0"),
+    "nonnegative": (lambda v: v >= 0, ">= 0"),
+    "fraction": (lambda v: 0 <= v <= 1, "in [0, 1]"),
+    "any": (lambda v: True, ""),
+}
+
+
+def param(default: Any, unit: str, doc: str, check: str = "any"):
+    """A dataclass field with its unit ('-' if none), meaning and range check."""
+    if check not in CHECKS:
+        raise KeyError(check)
+    meta = {"unit": unit, "doc": doc, "check": check}
+    if isinstance(default, (list, dict)):
+        return dataclasses.field(default_factory=lambda: type(default)(default), metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def section(cls: type, doc: str = ""):
+    """A nested dataclass field (a TOML table)."""
+    return dataclasses.field(default_factory=cls, metadata={"doc": doc})
+
+
+def _describe(tp: Any, check: str) -> str:
+    words = {float: "a finite number", int: "an integer", bool: "true or false", str: "a string"}
+    base = words.get(tp, str(tp))
+    extra = CHECKS[check][1]
+    return f"{base} {extra}".strip()
+
+
+def _convert(tp: Any, check: str, value: Any, source: str, key: str) -> Any:
+    expected = _describe(tp, check)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(source, key, expected, value)
+        value = float(value)
+        if not math.isfinite(value):
+            raise ScenarioError(source, key, expected, value)
+    elif tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(source, key, expected, value)
+    elif tp is bool or tp is str:
+        if not isinstance(value, tp):
+            raise ScenarioError(source, key, expected, value)
+    else:  # pragma: no cover - a programming error in a schema, not user input
+        raise TypeError(f"unsupported parameter type {tp!r} for {key}")
+    if tp in (float, int) and not CHECKS[check][0](value):
+        raise ScenarioError(source, key, expected, value)
+    return value
+
+
+def from_mapping(cls: type, data: Mapping[str, Any], origin: typing.Callable[[str], str], prefix: str = ""):
+    """Build dataclass `cls` from a nested mapping, validating every value.
+
+    origin(dotted_key) names where a value came from (a file path or "--set"),
+    so that an error points at the right place.
+    """
+    if not isinstance(data, Mapping):
+        raise ScenarioError(origin(prefix.rstrip(".")), prefix.rstrip(".") or "<top level>", "a table", data)
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    for name in data:
+        if name not in fields:
+            key = prefix + name
+            known = ", ".join(sorted(fields))
+            raise ScenarioError(origin(key), key, f"one of the known keys ({known})")
+    kwargs = {}
+    for name, value in data.items():
+        key = prefix + name
+        tp = hints[name]
+        if dataclasses.is_dataclass(tp):
+            kwargs[name] = from_mapping(tp, value, origin, key + ".")
+        elif typing.get_origin(tp) is dict:
+            kwargs[name] = _dict_of(tp, value, origin, key)
+        else:
+            kwargs[name] = _convert(tp, fields[name].metadata.get("check", "any"), value, origin(key), key)
+    return cls(**kwargs)
+
+
+def _dict_of(tp: Any, value: Any, origin, key: str) -> dict:
+    """A TOML table of named sub-tables, e.g. [axes.x] -> {"x": AxisParams}."""
+    _, item_type = typing.get_args(tp)
+    if not isinstance(value, Mapping):
+        raise ScenarioError(origin(key), key, "a table", value)
+    return {name: from_mapping(item_type, sub, origin, f"{key}.{name}.") for name, sub in value.items()}
+
+
+def iter_keys(cls: type, prefix: str = ""):
+    """(dotted key, type name, unit, default, doc) for every leaf of a parameter tree.
+
+    Dict-valued fields (named sub-tables such as axes) are documented with the
+    placeholder name `A` standing for the axis name.
+    """
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        tp = hints[f.name]
+        key = prefix + f.name
+        if dataclasses.is_dataclass(tp):
+            yield from iter_keys(tp, key + ".")
+        elif typing.get_origin(tp) is dict:
+            yield from iter_keys(typing.get_args(tp)[1], key + ".A.")
+        else:
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            yield key, tp.__name__, f.metadata.get("unit", "-"), default, f.metadata.get("doc", "")

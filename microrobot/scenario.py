@@ -1,0 +1,161 @@
+"""Scenario files: TOML schema, validation and `--set` overrides.
+
+A scenario is a TOML file whose keys map one to one onto the dataclasses
+below (units in each field's metadata, listed by `microrobot keys` and in
+README). Missing keys take their defaults; unknown keys, wrong types,
+non-finite numbers and out-of-range values are errors that name the file
+(or `--set`), the dotted key and what was expected.
+"""
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from microrobot.control.open_loop import SineDriveParams
+from microrobot.params import ScenarioError, from_mapping, param, section
+from microrobot.physics.contact import ContactParams
+from microrobot.physics.lugre import LuGreParams
+from microrobot.physics.ripple import RippleParams
+from microrobot.resources import shipped_scenarios
+
+DEFAULT_SCENARIO = "openloop_stickslip"
+
+# The axes each model has, in DOF order.
+MODEL_AXES = {"single_stage": ("x",)}
+
+
+@dataclasses.dataclass(frozen=True)
+class MotorParams:
+    """Linear motor and amplifier of one axis."""
+
+    K_f: float = param(10.4, "N/A", "motor force constant (MuJoCo actuator gear)", "positive")
+    current_limit_a: float = param(5.0, "A", "amplifier current limit (actuator ctrlrange)", "positive")
+
+
+@dataclasses.dataclass(frozen=True)
+class AxisParams:
+    """One linear motor stage: moving mass, travel, friction, ripple, motor."""
+
+    mass_kg: float = param(2.0, "kg", "moving mass carried by this motor", "positive")
+    travel_m: float = param(0.1, "m", "joint travel, centred on the start position (end stops)", "positive")
+    friction: LuGreParams = section(LuGreParams, "LuGre friction of the guide")
+    ripple: RippleParams = section(RippleParams, "force ripple (cogging) of the motor")
+    motor: MotorParams = section(MotorParams, "motor and amplifier")
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordParams:
+    """What is kept of a run."""
+
+    every_n_steps: int = param(10, "-", "write one time-series row every N physics steps", "positive")
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A complete, validated run description (SI units throughout)."""
+
+    name: str = param("", "-", "scenario name (default: the file name without .toml)")
+    description: str = param("", "-", "one line shown by `microrobot list`")
+    model: str = param("single_stage", "-", "which model to build (single_stage)")
+    duration_s: float = param(5.0, "s", "simulated time", "positive")
+    dt_s: float = param(1e-5, "s", "physics time step", "positive")
+    drive: SineDriveParams = section(SineDriveParams, "open-loop sinusoidal drive")
+    axes: dict[str, AxisParams] = param({}, "-", "per-axis parameters, [axes.A] for axis A")
+    contact: ContactParams = section(ContactParams, "gripper-wafer contact")
+    record: RecordParams = section(RecordParams, "recording")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of physics steps: duration_s/dt_s rounded to the nearest integer."""
+        return int(round(self.duration_s / self.dt_s))
+
+
+def parse_set(items: list[str]) -> dict[str, Any]:
+    """`key=value` strings -> {dotted key: value}; values are TOML literals, else plain strings."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ScenarioError("--set", item, "KEY=VALUE with a dotted key, e.g. axes.x.friction.F_s=1.5")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        out[key] = value
+    return out
+
+
+def _apply_override(raw: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = raw
+    for depth, part in enumerate(parts[:-1]):
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ScenarioError("--set", ".".join(parts[: depth + 1]), "a table, to set keys inside it")
+    node[parts[-1]] = value
+
+
+def resolve_path(name_or_path: str | None) -> Path:
+    """A scenario file path, or the name of a shipped scenario (None: the default)."""
+    if name_or_path is None:
+        name_or_path = DEFAULT_SCENARIO
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ScenarioError(str(path), "<file>", "an existing scenario file")
+        return path
+    shipped = shipped_scenarios()
+    if name_or_path in shipped:
+        return shipped[name_or_path]
+    raise ScenarioError(str(path), "<file>",
+                        f"a scenario file or one of the shipped scenarios ({', '.join(shipped)})")
+
+
+def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Read, override and validate a scenario. Raises ScenarioError on any bad input."""
+    path = resolve_path(name_or_path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(path), "<syntax>", f"valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), "<file>", f"a readable text file ({exc})") from None
+    overrides = overrides or {}
+    for key, value in overrides.items():
+        _apply_override(raw, key, value)
+    raw.setdefault("name", path.stem)
+    return from_raw(raw, str(path), set(overrides))
+
+
+def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str] = frozenset()) -> Scenario:
+    """Validate a raw mapping (as read from TOML) into a Scenario."""
+
+    def origin(key: str) -> str:
+        parts = key.split(".")
+        overridden = any(".".join(parts[:i]) in set_keys for i in range(1, len(parts) + 1))
+        return "--set" if overridden else source
+
+    scenario = from_mapping(Scenario, raw, origin)
+    return _check_consistency(scenario, origin)
+
+
+def _check_consistency(s: Scenario, origin) -> Scenario:
+    """Checks that involve more than one value; fills in the model's default axes."""
+    if s.model not in MODEL_AXES:
+        raise ScenarioError(origin("model"), "model", f"one of {', '.join(MODEL_AXES)}", s.model)
+    names = MODEL_AXES[s.model]
+    for axis in s.axes:
+        if axis not in names:
+            key = f"axes.{axis}"
+            raise ScenarioError(origin(key), key, f"an axis of model {s.model} ({', '.join(names)})")
+    axes = {name: s.axes.get(name, AxisParams()) for name in names}
+    for name, axis in axes.items():
+        if axis.friction.F_s < axis.friction.F_c:
+            key = f"axes.{name}.friction.F_s"
+            raise ScenarioError(origin(key), key, f"F_s >= F_c = {axis.friction.F_c}", axis.friction.F_s)
+    if s.dt_s > s.duration_s:
+        raise ScenarioError(origin("dt_s"), "dt_s", f"a time step <= duration_s = {s.duration_s}", s.dt_s)
+    return dataclasses.replace(s, axes=axes)
