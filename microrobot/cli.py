@@ -59,12 +59,20 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _toml_literal(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    return repr(value)
+
+
 def _cmd_keys(args) -> int:
     """The scenario key reference as a Markdown table (pasted into README)."""
     print("| key | type | unit | default | meaning |")
     print("|---|---|---|---|---|")
     for key, tp, unit, default, doc in iter_keys(scenario_mod.Scenario):
-        print(f"| `{key}` | {tp} | {unit} | `{default!r}` | {doc} |")
+        print(f"| `{key}` | {tp} | {unit} | `{_toml_literal(default)}` | {doc} |")
     return 0
 
 

@@ -103,14 +103,14 @@ def resolve_path(name_or_path: str | None) -> Path:
     if name_or_path is None:
         name_or_path = DEFAULT_SCENARIO
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise ScenarioError(str(path), "<file>", "an existing scenario file")
+    if path.is_file():
         return path
     shipped = shipped_scenarios()
-    if name_or_path in shipped:
+    if path.suffix != ".toml" and path.name == name_or_path and name_or_path in shipped:
         return shipped[name_or_path]
-    raise ScenarioError(str(path), "<file>",
+    if path.suffix == ".toml" or path.name != name_or_path:
+        raise ScenarioError(str(path), "<file>", "an existing scenario file")
+    raise ScenarioError(name_or_path, "<scenario>",
                         f"a scenario file or one of the shipped scenarios ({', '.join(shipped)})")
 
 
@@ -135,7 +135,8 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
 
     def origin(key: str) -> str:
         parts = key.split(".")
-        overridden = any(".".join(parts[:i]) in set_keys for i in range(1, len(parts) + 1))
+        overridden = (any(".".join(parts[:i]) in set_keys for i in range(1, len(parts) + 1))
+                      or any(k.startswith(key + ".") for k in set_keys))
         return "--set" if overridden else source
 
     scenario = from_mapping(Scenario, raw, origin)

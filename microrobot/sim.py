@@ -38,8 +38,9 @@ WHAT = ("position", "velocity", "friction force", "contact force")
 
 # MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets
 # the data on a bad acceleration and carries on, so they must be checked).
-_FATAL_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
-                   mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADCTRL)
+_FATAL_WARNINGS = np.array([int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                                               mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADCTRL)],
+                           dtype=np.int64)
 
 
 class SimulationError(RuntimeError):
@@ -60,14 +61,19 @@ class ChunkResult:
 def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata,
              qadr, dadr, aadr, f_adr, f_axis,
              lugre, ripple, K_f, i_limit, amplitude_n, frequency_hz, lo, hi, z,
-             step0, n_steps, dt, every_n, rows, fail):
+             step0, n_steps, dt, every_n, rows, fail, warnings, fatal_warnings):
     """Advance n_steps physics steps from global step index step0.
 
     Writes rows (t, per-axis AXIS_COLUMNS..., f_contact) for every step whose
     index is a multiple of every_n. Returns (status, steps done, rows written);
-    on failure fail[:] = (axis, what, value).
+    on failure fail[:] = (axis, what, value); for a MuJoCo warning, what is
+    the mjtWarning index and value its count. `warnings` is MjData.warning.number.
     """
     n_axes = z.shape[0]
+    n_fatal = fatal_warnings.shape[0]
+    warnings_before = np.empty(n_fatal, dtype=np.int64)
+    for w in range(n_fatal):
+        warnings_before[w] = warnings[fatal_warnings[w]]
     row = 0
     two_pi = 2.0 * math.pi
     for i in range(n_steps):
@@ -111,6 +117,13 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata,
                 rows[row, c + 6] = K_f[j] * u
             z[j] = z_next
         mj_step(m_addr, d_addr)
+        for w in range(n_fatal):
+            if warnings[fatal_warnings[w]] != warnings_before[w]:
+                # MuJoCo has reset the state: stop before anything of it is recorded.
+                fail[0] = -1
+                fail[1] = fatal_warnings[w]
+                fail[2] = warnings[fatal_warnings[w]]
+                return MUJOCO_WARNING, i, row
         if record:
             fc = (sensordata[f_adr] * f_axis[0] + sensordata[f_adr + 1] * f_axis[1]
                   + sensordata[f_adr + 2] * f_axis[2])
@@ -174,30 +187,28 @@ class Simulation:
         state goes non-finite, an axis reaches its end stop or MuJoCo flags bad state.
         """
         d, a = self.data, self.built.axes
-        warnings_before = [d.warning[w].number for w in _FATAL_WARNINGS]
         status, steps, nrows = _advance(
             self.model._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata,
             a.qpos_adr, a.dof_adr, a.actuator_id, a.contact_force_adr, a.contact_axis,
             self._lugre, self._ripple, self._K_f, self._i_limit, self._amplitude, self._frequency,
             a.range_lo, a.range_hi, self.z,
-            self.step_index, n_steps, self.scenario.dt_s, self.scenario.record.every_n_steps, rows, self._fail)
+            self.step_index, n_steps, self.scenario.dt_s, self.scenario.record.every_n_steps, rows, self._fail,
+            d.warning.number, _FATAL_WARNINGS)
         t_fail = (self.step_index + steps) * self.scenario.dt_s
         self.step_index += steps
         result = ChunkResult(steps=steps, rows=nrows)
         self.last_result = result
         if status != OK:
             raise SimulationError(self._describe(status, t_fail), t_fail)
-        for w, before in zip(_FATAL_WARNINGS, warnings_before):
-            if d.warning[w].number > before:
-                t0 = t_fail - steps * self.scenario.dt_s
-                raise SimulationError(
-                    f"MuJoCo warning {w.name} between t = {t0:.6g} s and t = {t_fail:.6g} s "
-                    f"(MuJoCo resets the state when this happens)", t_fail)
         return result
 
     def _describe(self, status: int, t: float) -> str:
         axis_i, what_i, value = int(self._fail[0]), int(self._fail[1]), self._fail[2]
         where = f"axis {self.axis_names[axis_i]}" if axis_i >= 0 else "contact"
+        if status == MUJOCO_WARNING:
+            name = mujoco.mjtWarning(what_i).name
+            return (f"MuJoCo warning {name} at t = {t:.6g} s (unstable: MuJoCo reset the state; "
+                    f"nothing after this step was recorded)")
         if status == JOINT_LIMIT:
             lo, hi = self.built.axes.range_lo[axis_i], self.built.axes.range_hi[axis_i]
             return (f"joint limit at t = {t:.6g} s: {where} position {value:.6g} m "

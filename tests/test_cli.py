@@ -1,0 +1,126 @@
+"""The command line as a user meets it: bad input, failing runs, determinism, list, bench."""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import REPO, cli
+from microrobot.output import read_csv
+
+BAD_INPUT = [
+    # (arguments, words the one-line message must contain)
+    (["run", "no_such_dir/missing.toml"], ["missing.toml", "existing scenario file"]),
+    (["run", "no_such_scenario"], ["no_such_scenario", "shipped scenarios"]),
+    (["run", "openloop_stickslip", "--set", "axes.x.friction.bogus=1"], ["--set", "axes.x.friction.bogus",
+                                                                        "known keys"]),
+    (["run", "openloop_stickslip", "--set", "duration_s=\"long\""], ["--set", "duration_s", "finite number"]),
+    (["run", "openloop_stickslip", "--set", "dt_s=nan"], ["--set", "dt_s", "finite number"]),
+    (["run", "openloop_stickslip", "--set", "contact.k_e=inf"], ["--set", "contact.k_e", "finite number"]),
+    (["run", "openloop_stickslip", "--set", "axes.x.mass_kg=0"], ["--set", "axes.x.mass_kg", "> 0"]),
+    (["run", "openloop_stickslip", "--set", "contact.k_s=-1e7"], ["--set", "contact.k_s", "> 0"]),
+    (["run", "openloop_stickslip", "--set", "dt_s=-1e-5"], ["--set", "dt_s", "> 0"]),
+    (["run", "openloop_stickslip", "--set", "axes.y.mass_kg=1"], ["--set", "axes.y", "axis"]),
+    (["run", "openloop_stickslip", "--set", "novalue"], ["--set", "KEY=VALUE"]),
+]
+
+
+@pytest.mark.parametrize("args, words", BAD_INPUT)
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, args, words):
+    out = tmp_path / "out"
+    r = cli(*args, "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    for w in words:
+        assert w in lines[0]
+    assert not out.exists()
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("content, words", [
+    ("duration_s = 1.0\n[axes.x]\nmass_kg = -2.0\n", ["bad.toml", "axes.x.mass_kg", "> 0"]),
+    ("duration_s = 1.0\nbogus_key = 3\n", ["bad.toml", "bogus_key", "known keys"]),
+    ("duration_s = [1, 2]\n", ["bad.toml", "duration_s", "finite number"]),
+    ("[contact]\nk_e = nan\n", ["bad.toml", "contact.k_e", "finite number"]),
+    ("dt_s = 0.0\n", ["bad.toml", "dt_s", "> 0"]),
+    ("[record]\nevery_n_steps = 2.5\n", ["bad.toml", "record.every_n_steps", "integer"]),
+    ("duration_s = \n", ["bad.toml", "valid TOML"]),
+])
+def test_bad_scenario_file(tmp_path, content, words):
+    path = tmp_path / "bad.toml"
+    path.write_text(content)
+    out = tmp_path / "out"
+    r = cli("run", str(path), "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 2
+    line = r.stderr.strip()
+    assert "\n" not in line
+    for w in words:
+        assert w in line
+    assert not out.exists()
+
+
+def test_joint_limit_stops_with_time_axis_value_and_keeps_outputs(tmp_path):
+    out = tmp_path / "out"
+    r = cli("run", "openloop_stickslip", "--set", "axes.x.travel_m=0.004", "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 1
+    assert "joint limit" in r.stderr and "axis x" in r.stderr and "t = 0.3" in r.stderr
+    cols, rows = read_csv(out / "timeseries.csv")
+    assert 1000 < len(rows) < 5000  # everything up to the hit, nothing after it
+    assert abs(rows[-1, cols.index("x.pos")]) > 0.0019
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "failed" and "joint limit" in metrics["message"]
+    assert (out / "recording.rrd").stat().st_size > 0
+
+
+def test_divergence_stops_with_time_and_keeps_outputs(tmp_path):
+    # An absurdly stiff contact (1e25 N/m at a 1e-5 s step) blows up on first touch.
+    out = tmp_path / "out"
+    r = cli("run", "openloop_stickslip", "--no-record", "--set", "contact.k_e=1e25", "--set", "contact.k_s=1e25",
+            "--set", "contact.initial_gap_m=1e-6", "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 1
+    assert "at t = 0.01" in r.stderr
+    cols, rows = read_csv(out / "timeseries.csv")
+    assert len(rows) > 100 and np.all(np.isfinite(rows))
+    assert json.loads((out / "metrics.json").read_text())["status"] == "failed"
+
+
+def test_runs_are_byte_identical(tmp_path):
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"run{i}"
+        r = cli("run", "openloop_ripple", "--no-record", "--set", "duration_s=1.0", "--out", str(out), cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        outs.append((out / "timeseries.csv").read_bytes())
+    assert outs[0] == outs[1]
+    assert len(outs[0]) > 100_000
+
+
+def test_default_run_from_any_directory(tmp_path):
+    r = cli("run", "--set", "duration_s=0.5", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    run_dir = tmp_path / "runs" / "openloop_stickslip"
+    for name in ("timeseries.csv", "metrics.json", "recording.rrd", "scenario.json"):
+        assert (run_dir / name).is_file(), name
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["status"] == "ok" and metrics["t_end_s"] == pytest.approx(0.5)
+
+
+def test_scenario_by_path_and_list(tmp_path):
+    r = cli("list", cwd=tmp_path)
+    assert r.returncode == 0
+    names = [line.split()[0] for line in r.stdout.splitlines()]
+    assert {"openloop_presliding", "openloop_ripple", "openloop_stickslip"} <= set(names)
+    r = cli("run", str(REPO / "scenarios" / "openloop_presliding.toml"), "--no-record", "--set", "duration_s=0.2",
+            "--out", str(tmp_path / "p"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+
+
+def test_bench_prints_one_json_object_per_model(tmp_path):
+    r = cli("bench", "--steps", "20000", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [row["model"] for row in rows] == ["single_stage"]
+    row = rows[0]
+    assert set(row) == {"model", "dt_s", "steps", "us_per_step", "bare_mj_step_us", "ratio"}
+    assert row["us_per_step"] > 0 and row["bare_mj_step_us"] > 0
+    assert row["ratio"] == pytest.approx(row["us_per_step"] / row["bare_mj_step_us"], rel=1e-2)
