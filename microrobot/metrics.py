@@ -64,3 +64,63 @@ def open_loop(scenario: Scenario, columns: list[str], rows: np.ndarray) -> dict[
     out["peak_contact_force_n"] = float(np.max(fc)) if len(fc) else None
     out["drive_cycles"] = float(full_cycles)
     return out
+
+
+SETTLE_BAND = 0.05  # settle_time_s: within +-5 % of the desired force from then on
+STEADY_WINDOW_S = 0.2  # steady_force_*: statistics over the last 0.2 s
+
+
+def force_control(scenario: Scenario, columns: list[str], rows: np.ndarray, stats: dict[str, float]) -> dict:
+    """Metrics of a force-control run (true contact force from MuJoCo, SI units).
+
+    first_contact_s, peak_force_n (largest force within 50 ms of first contact),
+    contact_losses and max_current_a come from the loop's full-rate statistics;
+    settle_time_s (first time after which the force stays within +-5 % of the
+    desired force; None if it never does), steady_force_mean_n and
+    steady_force_std_n (last 0.2 s) from the recorded rows.
+    """
+    col = {name: i for i, name in enumerate(columns)}
+    t = rows[:, col["t"]]
+    fc = rows[:, col["f_contact"]]
+    f_d = scenario.force.desired_n
+    out: dict[str, float | None] = {
+        "first_contact_s": stats["first_contact_s"],
+        "peak_force_n": stats["peak_force_n"],
+        "contact_losses": stats["contact_losses"],
+        "max_current_a": stats["max_current_a"],
+    }
+    outside = np.abs(fc - f_d) > SETTLE_BAND * f_d
+    if len(fc) and not outside[-1]:
+        last_out = np.nonzero(outside)[0]
+        out["settle_time_s"] = float(t[last_out[-1] + 1]) if len(last_out) else float(t[0])
+    else:
+        out["settle_time_s"] = None
+    steady = t >= t[-1] - STEADY_WINDOW_S if len(t) else np.zeros(0, bool)
+    out["steady_force_mean_n"] = float(np.mean(fc[steady])) if np.any(steady) else None
+    out["steady_force_std_n"] = float(np.std(fc[steady])) if np.any(steady) else None
+    return out
+
+
+def motion_control(scenario: Scenario, columns: list[str], rows: np.ndarray, stats: dict[str, float]) -> dict:
+    """Metrics of a motion-control run: tracking error e1 = pos - pos_des per axis."""
+    col = {name: i for i, name in enumerate(columns)}
+    t = rows[:, col["t"]]
+    out: dict[str, float | None] = {"max_current_a": stats["max_current_a"]}
+    for name in scenario.axes:
+        e1 = rows[:, col[f"{name}.pos"]] - rows[:, col[f"{name}.pos_des"]]
+        late = t >= t[-1] / 2
+        out[f"{name}.max_abs_tracking_error_m"] = float(np.max(np.abs(e1))) if len(e1) else None
+        out[f"{name}.max_abs_tracking_error_late_m"] = float(np.max(np.abs(e1[late]))) if np.any(late) else None
+        out[f"{name}.rms_tracking_error_m"] = float(np.sqrt(np.mean(e1**2))) if len(e1) else None
+    return out
+
+
+def summarize(scenario: Scenario, columns: list[str], rows: np.ndarray, stats: dict[str, float]) -> dict:
+    """The metrics that fit the scenario's control mode."""
+    if not len(rows):
+        return {}
+    if scenario.control.mode == "force":
+        return force_control(scenario, columns, rows, stats)
+    if scenario.control.mode == "motion":
+        return motion_control(scenario, columns, rows, stats)
+    return open_loop(scenario, columns, rows)

@@ -34,11 +34,16 @@ CHECKS: dict[str, tuple[typing.Callable[[float], bool], str]] = {
 }
 
 
-def param(default: Any, unit: str, doc: str, check: str = "any"):
-    """A dataclass field with its unit ('-' if none), meaning and range check."""
+def param(default: Any, unit: str, doc: str, check: str = "any", key: str | None = None,
+          choices: tuple[str, ...] | None = None):
+    """A dataclass field with its unit ('-' if none), meaning and range check.
+
+    key: the TOML key when it differs from the field name (e.g. "lambda", a Python keyword).
+    choices: the allowed values of a string field.
+    """
     if check not in CHECKS:
         raise KeyError(check)
-    meta = {"unit": unit, "doc": doc, "check": check}
+    meta = {"unit": unit, "doc": doc, "check": check, "key": key, "choices": choices}
     if isinstance(default, (list, dict)):
         return dataclasses.field(default_factory=lambda: type(default)(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -86,7 +91,7 @@ def from_mapping(cls: type, data: Mapping[str, Any], origin: typing.Callable[[st
     if not isinstance(data, Mapping):
         raise ScenarioError(origin(prefix.rstrip(".")), prefix.rstrip(".") or "<top level>", "a table", data)
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {toml_key(f): f for f in dataclasses.fields(cls) if f.init}
     for name in data:
         if name not in fields:
             key = prefix + name
@@ -95,14 +100,23 @@ def from_mapping(cls: type, data: Mapping[str, Any], origin: typing.Callable[[st
     kwargs = {}
     for name, value in data.items():
         key = prefix + name
-        tp = hints[name]
+        f = fields[name]
+        tp = hints[f.name]
         if dataclasses.is_dataclass(tp):
-            kwargs[name] = from_mapping(tp, value, origin, key + ".")
+            kwargs[f.name] = from_mapping(tp, value, origin, key + ".")
         elif typing.get_origin(tp) is dict:
-            kwargs[name] = _dict_of(tp, value, origin, key)
+            kwargs[f.name] = _dict_of(tp, value, origin, key)
         else:
-            kwargs[name] = _convert(tp, fields[name].metadata.get("check", "any"), value, origin(key), key)
+            kwargs[f.name] = _convert(tp, f.metadata.get("check", "any"), value, origin(key), key)
+            choices = f.metadata.get("choices")
+            if choices and kwargs[f.name] not in choices:
+                raise ScenarioError(origin(key), key, f"one of {', '.join(map(repr, choices))}", value)
     return cls(**kwargs)
+
+
+def toml_key(f: dataclasses.Field) -> str:
+    """The key a field has in scenario files."""
+    return f.metadata.get("key") or f.name
 
 
 def _dict_of(tp: Any, value: Any, origin, key: str) -> dict:
@@ -124,11 +138,14 @@ def iter_keys(cls: type, prefix: str = ""):
         if not f.init:
             continue
         tp = hints[f.name]
-        key = prefix + f.name
+        key = prefix + toml_key(f)
         if dataclasses.is_dataclass(tp):
             yield from iter_keys(tp, key + ".")
         elif typing.get_origin(tp) is dict:
             yield from iter_keys(typing.get_args(tp)[1], key + ".A.")
         else:
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-            yield key, tp.__name__, f.metadata.get("unit", "-"), default, f.metadata.get("doc", "")
+            doc = f.metadata.get("doc", "")
+            if f.metadata.get("choices"):
+                doc += " (" + " / ".join(f.metadata["choices"]) + ")"
+            yield key, tp.__name__, f.metadata.get("unit", "-"), default, doc

@@ -1,59 +1,645 @@
-"""Rerun recording of a run: the only module that imports rerun.
+"""Rerun recording of a run: the only module in the project that imports rerun.
 
-It reads the simulation's time-series rows as they are produced (one batch
-per chunk, through `send_columns`) and never drives the simulation. Every
-column of timeseries.csv becomes a scalar series on the `sim_time` timeline,
-in SI units: `axes/<axis>/<quantity>` and `contact/f_contact`.
+The recorder *reads* the simulation's results; it never drives the simulation.
+The runner hands it each chunk of time-series rows (the same float64 rows that
+go to timeseries.csv, columns `Simulation.columns`, SI units) and it turns them
+into a Rerun recording on the `sim_time` timeline (a duration timeline, in
+nanoseconds: Rerun's resolution):
+
+3D (only with `built=`, the compiled model)
+  scene                              view coordinates (MuJoCo is right-handed, Z up)
+  scene/<body>                       the body's world pose: static for bodies no axis
+                                     moves, else one Transform3D per display bin,
+                                     from MuJoCo forward kinematics of the `<axis>.pos`
+                                     columns (own MjData, mj_kinematics)
+  scene/<body>/geoms/<geom>          static: the geom's pose in its body + its shape
+  scene/<body>/sites/<site>          static: the site's pose in its body (no shape)
+  <tip entity>/closeup               the close-up view's frame: the tip, in millimetres
+
+Signals (one scalar series per column, SeriesLines name carries the unit)
+  axes/<axis>/<quantity>             per-axis columns (`x.pos` -> axes/x/pos), SI
+  force/<name>                       plain columns in newtons (f_contact, f_measured,
+                                     f_desired), shown in uN: the one display scaling;
+                                     timeseries.csv stays SI
+  signals/<name>                     any other plain column, SI
+
+Events
+  events                             TextLog: first contact, contact lost/regained
+                                     (found in f_contact as rows arrive) and whatever
+                                     the runner logs (errors, limit hits)
+
+Decimation ("display rate"): time is cut into bins of 1/display_rate_hz
+(default 1 kHz, i.e. 1 ms bins = 10 rows at the usual 10 kHz row rate). For
+every series and bin the recorder keeps the first sample attaining the bin's
+minimum and the first attaining its maximum, in time order (one sample when
+they coincide, e.g. a constant signal), with their own timestamps and exact
+values. So at most 2 samples per bin and series (<= 2 kHz), nothing invented,
+and every peak survives: a 1 ms contact spike shows its true maximum.
+Body poses take the first row of each bin (<= 1 kHz). A bin is emitted once a
+row of a later bin has arrived, so the last, possibly partial, bin of every
+batch is carried over to the next one and flushed on close().
+
+Everything is logged with `send_columns`, one call per series per batch, never
+per physics step or per row; the .rrd file is written by Rerun's background
+thread, so with a viewer attached (--spawn/--connect) data streams as the run
+goes (one batch per runner chunk, a few per second of wall time).
 """
 from __future__ import annotations
 
+import logging
+import math
+import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+import mujoco
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
+
+if TYPE_CHECKING:
+    from microrobot.model import BuiltModel
+
+_log = logging.getLogger(__name__)
 
 APP_ID = "microrobot"
+TIMELINE = "sim_time"
+
+DISPLAY_RATE_HZ = 1000.0  # bins per simulated second (see module docstring)
+# Rows within this fraction of a bin before a bin boundary count to the next bin,
+# so that t = k*dt rounding (0.0009999999999 for 1 ms) never splits bins unevenly.
+_BIN_EPS = 1e-6
+
+UN_PER_N = 1e6  # display scaling of the force panel: N -> uN
+MM_PER_M = 1e3
+
+# Root entity paths.
+SCENE = "scene"
+AXES = "axes"
+FORCE = "force"
+SIGNALS = "signals"
+EVENTS = "events"
+
+# Rerun's 3D eye clips everything nearer than 0.01 scene units (hard-coded in
+# re_view_spatial/src/eye.rs). In metres that is 1 cm, far too coarse for a
+# 100 um tip, so the close-up view is rooted in a frame scaled to millimetres.
+CLOSEUP_FRAME = "closeup"
+CLOSEUP_EYE_OFFSET_M = np.array([-1.2e-3, -3.0e-3, 1.5e-3])  # camera offset from the tip, world axes
+
+SPAWN_URL = "rerun+http://127.0.0.1:9876/proxy"  # where a viewer started by spawn() listens
+
+MAX_CONTACT_EVENTS = 200  # chattering contact would otherwise flood the event log
+
+# Per-axis quantities grouped into one time-series view each, in panel order:
+# (view title, quantities). Quantities not listed go to one view per unit.
+AXIS_GROUPS = (
+    ("position", ("pos", "pos_des")),
+    ("velocity", ("vel", "vel_des")),
+    ("acceleration", ("acc_des",)),
+    ("drive and friction force", ("f_motor", "f_friction", "f_friction_est")),
+    ("ripple", ("f_ripple",)),
+    ("current", ("current",)),
+    ("sliding surface", ("s",)),
+    ("bristle deflection", ("z",)),
+)
+FORCE_ORDER = ("f_contact", "f_measured", "f_desired")
+FORCE_LABEL = {"f_contact": "f_contact (true)"}
+
+# Desired values green, estimates orange, true/measured values keep Rerun's colours.
+_DESIRED_RGB = (46, 160, 67)
+_ESTIMATE_RGB = (255, 140, 0)
+
+# MuJoCo viewers show geom groups 0-2 by default; 3-5 are for collision-only or hidden geoms.
+VISIBLE_GEOM_GROUPS = (0, 1, 2)
+_MJ_DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)
 
 
-def entity_path(column: str) -> str:
-    """timeseries.csv column -> Rerun entity path ("x.pos" -> "axes/x/pos")."""
+def _part(name: str) -> str:
+    """One entity-path part: MuJoCo names may contain '/' (MjSpec attach prefixes)."""
+    return rr.escape_entity_path_part(name)
+
+
+def entity_path(column: str, unit: str = "") -> str:
+    """timeseries.csv column -> Rerun entity path.
+
+    "x.pos" -> "axes/x/pos"; a plain column in newtons -> "force/<name>" (logged in uN);
+    any other plain column -> "signals/<name>".
+    """
     if "." in column:
         axis, quantity = column.split(".", 1)
-        return f"axes/{axis}/{quantity}"
-    return f"contact/{column}"
+        return f"{AXES}/{_part(axis)}/{_part(quantity)}"
+    if unit == "N":
+        return f"{FORCE}/{_part(column)}"
+    return f"{SIGNALS}/{_part(column)}"
+
+
+def _time_column(t_s: np.ndarray) -> rr.TimeColumn:
+    """sim_time column, rounded to the nearest ns (Rerun's float path truncates, which
+    would put 0.0007 s at 699999 ns)."""
+    ns = np.round(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64)
+    return rr.TimeColumn(TIMELINE, duration=ns.view("timedelta64[ns]"))
+
+
+def bin_index(t_s: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Display bin of each time (bin k covers [k, k+1) / rate_hz)."""
+    return np.floor(np.asarray(t_s) * rate_hz + _BIN_EPS).astype(np.int64)
+
+
+def bin_extrema(bins: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per bin and column, the row index of the first minimum and of the first maximum.
+
+    bins: (n,) non-decreasing bin ids; values: (n, k). Returns (starts, imin, imax):
+    starts (nb,) the first row of each bin, imin/imax (nb, k) row indices into values.
+    A NaN in a bin is both its min and max (numpy's argmin/argmax), so it is kept.
+    Vectorised over bins and columns: uniform bins are a reshape, uneven ones are
+    padded with +-inf, which can never win.
+    """
+    n = len(bins)
+    starts = np.flatnonzero(np.r_[True, bins[1:] != bins[:-1]])
+    counts = np.diff(np.r_[starts, n])
+    nb, width = len(starts), int(counts.max())
+    if np.all(counts == width):
+        v = values.reshape(nb, width, values.shape[1])
+        imin, imax = v.argmin(axis=1), v.argmax(axis=1)
+    else:
+        seg = np.repeat(np.arange(nb), counts)
+        pos = np.arange(n) - starts[seg]
+        pad = np.full((nb, width, values.shape[1]), np.inf)
+        pad[seg, pos] = values
+        imin = pad.argmin(axis=1)
+        pad.fill(-np.inf)
+        pad[seg, pos] = values
+        imax = pad.argmax(axis=1)
+    return starts, imin + starts[:, None], imax + starts[:, None]
+
+
+def minmax_indices(imin: np.ndarray, imax: np.ndarray) -> np.ndarray:
+    """Row indices to keep for one series: per bin min and max in time order, once each."""
+    lo, hi = np.minimum(imin, imax), np.maximum(imin, imax)
+    idx = np.stack([lo, hi], axis=1).ravel()
+    keep = np.ones(idx.shape, dtype=bool)
+    keep[1::2] = hi != lo
+    return idx[keep]
+
+
+@dataclass
+class _Series:
+    column: int  # index into the rows
+    path: str
+    scale: float  # display scaling (1 for SI, 1e6 for the force panel)
+
+
+class _Scene:
+    """The compiled model as Rerun geometry, and body poses from recorded axis positions.
+
+    Keeps its own MjData: the simulation's is never touched.
+    """
+
+    def __init__(self, built: BuiltModel, columns: list[str]):
+        m = built.model
+        self.model = m
+        self.data = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, self.data)  # poses at qpos0, for the static bodies
+        self.body_paths = [f"{SCENE}/{_part(self._name(mujoco.mjtObj.mjOBJ_BODY, b))}" for b in range(m.nbody)]
+
+        # Axis positions -> qpos addresses (axes without a pos column keep qpos0).
+        col = {c: i for i, c in enumerate(columns)}
+        pairs = [(col[f"{name}.pos"], int(adr)) for name, adr in zip(built.axes.names, built.axes.qpos_adr)
+                 if f"{name}.pos" in col]
+        self.pos_cols = np.array([p[0] for p in pairs], dtype=np.int64)
+        self.qpos_adr = np.array([p[1] for p in pairs], dtype=np.int64)
+
+        # Bodies that an axis moves: an axis joint on the body or on any ancestor.
+        axis_joints = {j for j in range(m.njnt) if int(m.jnt_qposadr[j]) in set(self.qpos_adr.tolist())}
+        moving = np.zeros(m.nbody, dtype=bool)
+        for b in range(1, m.nbody):  # parents come before children in MuJoCo's body order
+            own = any(int(m.body_jntadr[b]) + k in axis_joints for k in range(int(m.body_jntnum[b])))
+            moving[b] = own or moving[m.body_parentid[b]]
+        self.moving = np.flatnonzero(moving)
+        self.tip_path = self._find_tip()
+        # The tip frame's world rotation at qpos0, for the close-up camera (before poses()
+        # reuses self.data).
+        if self.tip_path is not None:
+            _, i, kind = self.tip_path
+            xmat = self.data.geom_xmat if kind == "geom" else self.data.site_xmat
+            self._tip_rot = np.array(xmat[i]).reshape(3, 3)
+
+    def _name(self, obj: mujoco.mjtObj, i: int) -> str:
+        name = mujoco.mj_id2name(self.model, obj, i)
+        if name:
+            return name
+        prefix = {mujoco.mjtObj.mjOBJ_BODY: "body", mujoco.mjtObj.mjOBJ_GEOM: "geom",
+                  mujoco.mjtObj.mjOBJ_SITE: "site"}[obj]
+        return "world" if obj == mujoco.mjtObj.mjOBJ_BODY and i == 0 else f"{prefix}_{i}"
+
+    def geom_path(self, g: int) -> str:
+        b = int(self.model.geom_bodyid[g])
+        return f"{self.body_paths[b]}/geoms/{_part(self._name(mujoco.mjtObj.mjOBJ_GEOM, g))}"
+
+    def site_path(self, s: int) -> str:
+        b = int(self.model.site_bodyid[s])
+        return f"{self.body_paths[b]}/sites/{_part(self._name(mujoco.mjtObj.mjOBJ_SITE, s))}"
+
+    def _find_tip(self) -> tuple[str, int, str] | None:
+        """(entity path, geom/site id, "geom"/"site") of the geom named `tip`, else the site
+        named `tip`; None if neither exists (no close-up view then)."""
+        m = self.model
+        g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "tip")
+        if g >= 0:
+            return self.geom_path(g), g, "geom"
+        s = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tip")
+        if s >= 0:
+            return self.site_path(s), s, "site"
+        return None
+
+    @property
+    def closeup_path(self) -> str | None:
+        return f"{self.tip_path[0]}/{CLOSEUP_FRAME}" if self.tip_path else None
+
+    # --- static logging -----------------------------------------------------------
+
+    def log_static(self, stream: rr.RecordingStream) -> int:
+        """Geometry, local frames and static body poses. Returns the number of geoms logged."""
+        m, d = self.model, self.data
+        rr.log(SCENE, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True, recording=stream)
+        moving = set(self.moving.tolist())
+        for b in range(m.nbody):
+            if b not in moving:
+                rr.log(self.body_paths[b], _transform(d.xpos[b], d.xquat[b]), static=True, recording=stream)
+        n_geoms = 0
+        for g in range(m.ngeom):
+            shape = self._shape(g)
+            if shape is None:
+                continue
+            path = self.geom_path(g)
+            rr.log(path, _transform(m.geom_pos[g], m.geom_quat[g]), shape, static=True, recording=stream)
+            n_geoms += 1
+        for s in range(m.nsite):
+            rr.log(self.site_path(s), _transform(m.site_pos[s], m.site_quat[s]), static=True, recording=stream)
+        if self.tip_path is not None:
+            # Child units are millimetres: parent point = 1e-3 * child point.
+            rr.log(self.closeup_path, rr.Transform3D(scale=1.0 / MM_PER_M), static=True, recording=stream)
+        return n_geoms
+
+    def _rgba(self, g: int) -> np.ndarray:
+        m = self.model
+        rgba = np.array(m.geom_rgba[g], dtype=np.float32)
+        mat = int(m.geom_matid[g])
+        if mat >= 0 and np.allclose(rgba, _MJ_DEFAULT_RGBA):  # MuJoCo: material colour unless geom rgba set
+            rgba = np.array(m.mat_rgba[mat], dtype=np.float32)
+        return np.clip(np.round(rgba * 255), 0, 255).astype(np.uint8)
+
+    def _shape(self, g: int):
+        """The Rerun archetype drawing geom g in its own frame, or None if not drawn."""
+        m = self.model
+        rgba = self._rgba(g)
+        if int(m.geom_group[g]) not in VISIBLE_GEOM_GROUPS or rgba[3] == 0:
+            return None
+        T = mujoco.mjtGeom
+        kind, size = int(m.geom_type[g]), np.array(m.geom_size[g], dtype=np.float64)
+        colors = [rgba]
+        if kind == T.mjGEOM_BOX:
+            return rr.Boxes3D(half_sizes=[size], colors=colors, fill_mode="solid")
+        if kind == T.mjGEOM_SPHERE:
+            return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=colors, fill_mode="solid")
+        if kind == T.mjGEOM_ELLIPSOID:
+            return rr.Ellipsoids3D(half_sizes=[size], colors=colors, fill_mode="solid")
+        if kind == T.mjGEOM_CYLINDER:  # MuJoCo: radius, half-length along local z; Rerun: centred on z
+            return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=colors, fill_mode="solid")
+        if kind == T.mjGEOM_CAPSULE:  # Rerun's capsule runs from z=0 to z=length
+            return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]],
+                                 colors=colors, fill_mode="solid")
+        if kind == T.mjGEOM_PLANE:  # size 0 means infinite: draw it as large as the model
+            extent = max(float(m.stat.extent), 1e-3)
+            hx, hy = (size[0] if size[0] > 0 else extent), (size[1] if size[1] > 0 else extent)
+            return rr.Boxes3D(half_sizes=[[hx, hy, 0.0]], colors=colors, fill_mode="solid")
+        if kind == T.mjGEOM_MESH:
+            mesh = int(m.geom_dataid[g])
+            v0, nv = int(m.mesh_vertadr[mesh]), int(m.mesh_vertnum[mesh])
+            f0, nf = int(m.mesh_faceadr[mesh]), int(m.mesh_facenum[mesh])
+            return rr.Mesh3D(vertex_positions=m.mesh_vert[v0:v0 + nv], triangle_indices=m.mesh_face[f0:f0 + nf],
+                             albedo_factor=rgba, face_rendering=rr.components.MeshFaceRendering.DoubleSided)
+        if kind == T.mjGEOM_HFIELD:
+            return self._hfield(int(m.geom_dataid[g]), rgba)
+        return None  # SDF and future types: not drawn
+
+    def _hfield(self, h: int, rgba: np.ndarray) -> rr.Mesh3D:
+        """Height field top surface: (nrow x ncol) elevations over [-rx, rx] x [-ry, ry]."""
+        m = self.model
+        nrow, ncol = int(m.hfield_nrow[h]), int(m.hfield_ncol[h])
+        rx, ry, rz, _base = m.hfield_size[h]
+        adr = int(m.hfield_adr[h])
+        z = np.asarray(m.hfield_data[adr:adr + nrow * ncol]).reshape(nrow, ncol) * rz
+        x, y = np.meshgrid(np.linspace(-rx, rx, ncol), np.linspace(-ry, ry, nrow))
+        verts = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+        i = np.arange(nrow * ncol).reshape(nrow, ncol)
+        a, b, c, dd = i[:-1, :-1].ravel(), i[:-1, 1:].ravel(), i[1:, :-1].ravel(), i[1:, 1:].ravel()
+        tris = np.concatenate([np.stack([a, b, dd], 1), np.stack([a, dd, c], 1)]).astype(np.uint32)
+        return rr.Mesh3D(vertex_positions=verts, triangle_indices=tris, albedo_factor=rgba,
+                         face_rendering=rr.components.MeshFaceRendering.DoubleSided)
+
+    # --- poses ------------------------------------------------------------------
+
+    def poses(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (n, nmoving, 3) and xyzw quaternions (n, nmoving, 4) of the moving
+        bodies for each row, by forward kinematics of the rows' axis positions.
+
+        One mj_kinematics per row: rows are already decimated to one per display bin.
+        """
+        m, d = self.model, self.data
+        n = len(rows)
+        qpos = np.tile(m.qpos0, (n, 1))
+        qpos[:, self.qpos_adr] = rows[:, self.pos_cols]
+        # Whole-array copies inside the loop, the selection after it: ~1 us per row
+        # instead of ~3 us with fancy indexing per row.
+        xpos = np.empty((n, m.nbody, 3))
+        xquat = np.empty((n, m.nbody, 4))
+        qp, xp, xq, kinematics = d.qpos, d.xpos, d.xquat, mujoco.mj_kinematics
+        for i in range(n):
+            qp[:] = qpos[i]
+            kinematics(m, d)
+            xpos[i] = xp
+            xquat[i] = xq
+        xpos, xquat = xpos[:, self.moving], xquat[:, self.moving]
+        return xpos, xquat[..., [1, 2, 3, 0]]  # MuJoCo wxyz -> Rerun xyzw
+
+    def closeup_eye(self) -> tuple[list[float], list[float]]:
+        """Close-up camera position and up vector in the tip frame [mm], from a world-axes
+        offset at qpos0 (so that "up" is world up even if the tip frame is rotated)."""
+        rot = self._tip_rot
+        eye = rot.T @ CLOSEUP_EYE_OFFSET_M * MM_PER_M
+        up = rot.T @ np.array([0.0, 0.0, 1.0])
+        return eye.tolist(), up.tolist()
+
+
+def _transform(pos, quat_wxyz) -> rr.Transform3D:
+    q = np.asarray(quat_wxyz, dtype=np.float64)
+    return rr.Transform3D(translation=np.asarray(pos, dtype=np.float64), quaternion=q[[1, 2, 3, 0]])
 
 
 class Recorder:
-    """Streams time-series batches to a .rrd file and/or a viewer."""
+    """Streams time-series batches (and, with `built`, the 3D scene) to a .rrd file and/or a viewer.
+
+    columns/units: the rows' columns (column 0 is t [s]) and their SI units.
+    path: the .rrd file (None: none). spawn: start a viewer and stream to it.
+    connect_url: stream to a running viewer (gRPC URL, e.g. rerun+http://127.0.0.1:9876/proxy).
+    recording_name: shown in the viewer. built: the compiled model (BuiltModel) for the 3D views.
+    display_rate_hz: bins per simulated second for decimation (see the module docstring).
+    contact_threshold_n: f_contact above this counts as contact for the events.
+    send_interval_s: least wall time between two sends of decimated data (0: every batch).
+    """
 
     def __init__(self, columns: list[str], units: list[str], *, path: Path | None = None,
-                 spawn: bool = False, connect_url: str | None = None, recording_name: str = ""):
-        self.columns = columns
-        self._paths = [entity_path(c) for c in columns[1:]]
-        self.stream = rr.RecordingStream(APP_ID, recording_id=recording_name or None)
+                 spawn: bool = False, connect_url: str | None = None, recording_name: str = "",
+                 built: BuiltModel | None = None, display_rate_hz: float = DISPLAY_RATE_HZ,
+                 contact_threshold_n: float = 0.0, send_interval_s: float = 0.25):
+        if columns[0] != "t":
+            raise ValueError(f"column 0 must be t, got {columns[0]!r}")
+        self.columns, self.units = list(columns), list(units)
+        self.rate_hz = float(display_rate_hz)
+        self.contact_threshold_n = float(contact_threshold_n)
+        self._closed = False
+        self._last_t = 0.0  # time of the latest row [s]
+        self._carry = np.empty((0, len(columns)))  # rows of the last, still open display bin
+        self._pending: list[np.ndarray] = []  # rows of complete bins not sent yet
+        self.send_interval_s = float(send_interval_s)
+        self._last_send = -math.inf  # the first complete bins go out at once
+        self._in_contact = False
+        self._had_contact = False
+        self._contact_events = 0
+        self._contact_col = self.columns.index("f_contact") if "f_contact" in self.columns else None
+
+        self.series = [
+            _Series(i, entity_path(c, u), UN_PER_N if entity_path(c, u).startswith(FORCE + "/") else 1.0)
+            for i, (c, u) in enumerate(zip(self.columns, self.units)) if i > 0
+        ]
+        self._value_cols = np.array([s.column for s in self.series], dtype=np.int64)
+        self.scene = _Scene(built, self.columns) if built is not None else None
+
+        # A fresh recording id per run: runs streamed to one viewer stay separate.
+        self.stream = rr.RecordingStream(APP_ID)
+        sinks = []
         if path is not None:
-            self.stream.save(path)
+            sinks.append(rr.FileSink(Path(path)))
         if spawn:
-            self.stream.spawn(connect=path is None)
-        if connect_url is not None:
-            self.stream.connect_grpc(connect_url)
-        for p, unit in zip(self._paths, units[1:]):
-            rr.log(p, rr.SeriesLines(names=f"{p.rsplit('/', 1)[-1]} [{unit}]"), static=True, recording=self.stream)
+            from rerun.sinks import spawn as spawn_viewer  # starts the viewer only; the sink is below
+
+            spawn_viewer(connect=False, recording=self.stream)
+            sinks.append(rr.GrpcSink(SPAWN_URL))
+        if connect_url is not None and not (spawn and connect_url == SPAWN_URL):
+            sinks.append(rr.GrpcSink(connect_url))
+        self.blueprint = self._blueprint()
+        if sinks:
+            self.stream.set_sinks(*sinks, default_blueprint=self.blueprint)
+        if recording_name:
+            self.stream.send_recording_name(recording_name)
+        self._log_static()
+
+    # --- static content ---------------------------------------------------------
+
+    def _series_name(self, s: _Series) -> str:
+        column, unit = self.columns[s.column], self.units[s.column]
+        if s.scale == UN_PER_N:
+            return f"{FORCE_LABEL.get(column, column)} [uN]"
+        return f"{column} [{unit}]"
+
+    def _log_static(self) -> None:
+        for s in self.series:
+            quantity = self.columns[s.column].rsplit(".", 1)[-1]
+            style = {}
+            if quantity.endswith("_des") or quantity == "f_desired":
+                style["colors"] = [_DESIRED_RGB]
+            elif quantity.endswith("_est"):
+                style["colors"] = [_ESTIMATE_RGB]
+            rr.log(s.path, rr.SeriesLines(names=self._series_name(s), **style), static=True, recording=self.stream)
+        if self.scene is not None:
+            self.scene.log_static(self.stream)
+
+    def _blueprint(self) -> rrb.Blueprint:
+        """Default layout: 3D left (whole robot, tip close-up), plots right (force, axes, events)."""
+        left = []
+        if self.scene is not None:
+            left.append(rrb.Spatial3DView(name="Robot", origin=SCENE))
+            if self.scene.tip_path is not None:
+                eye, up = self.scene.closeup_eye()
+                left.append(rrb.Spatial3DView(
+                    name="Tip close-up [mm]", origin=self.scene.closeup_path, contents=f"/{SCENE}/**",
+                    eye_controls=rrb.EyeControls3D(position=eye, look_target=[0.0, 0.0, 0.0], eye_up=up),
+                    line_grid=rrb.LineGrid3D(visible=True, spacing=0.1)))
+        right = []
+        forces = [s for s in self.series if s.path.startswith(FORCE + "/")]
+        if forces:
+            order = {name: i for i, name in enumerate(FORCE_ORDER)}
+            forces.sort(key=lambda s: order.get(self.columns[s.column], len(order)))
+            right.append(rrb.TimeSeriesView(name="Contact force [uN]", origin=FORCE,
+                                            contents=[f"/{s.path}" for s in forces]))
+        axis_panels = [self._axis_panel(axis) for axis in self._axis_names()]
+        if axis_panels:
+            right.append(rrb.Tabs(*axis_panels, name="Axes"))
+        others = [s for s in self.series if s.path.startswith(SIGNALS + "/")]
+        if others:
+            right.append(rrb.TimeSeriesView(name="Other signals", origin=SIGNALS))
+        right.append(rrb.TextLogView(name="Events", origin=EVENTS))
+        shares = [2] * (len(right) - 1) + [1]
+        if axis_panels:
+            shares[1 if forces else 0] = 4
+        right_panel = rrb.Vertical(*right, row_shares=shares)
+        if left:
+            layout = rrb.Horizontal(rrb.Vertical(*left), right_panel, column_shares=[1, 1])
+        else:
+            layout = right_panel
+        # Side panels folded away for room; the time panel stays: it is the sim_time scrubber.
+        return rrb.Blueprint(layout, rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+                             rrb.TimePanel(state="expanded"))
+
+    def _axis_names(self) -> list[str]:
+        names: list[str] = []
+        for c in self.columns[1:]:
+            if "." in c and c.split(".", 1)[0] not in names:
+                names.append(c.split(".", 1)[0])
+        return names
+
+    def _axis_panel(self, axis: str) -> rrb.Vertical:
+        """One panel per axis: a stack of time-series views, one per quantity group."""
+        prefix = f"{axis}."
+        present = {c[len(prefix):]: i for i, c in enumerate(self.columns) if c.startswith(prefix)}
+        origin = f"{AXES}/{_part(axis)}"
+        views, used = [], set()
+        for title, quantities in AXIS_GROUPS:
+            have = [q for q in quantities if q in present]
+            if have:
+                used.update(have)
+                unit = self.units[present[have[0]]]
+                views.append(rrb.TimeSeriesView(name=f"{axis}: {title} [{unit}]", origin=origin,
+                                                contents=[f"$origin/{_part(q)}" for q in have]))
+        by_unit: dict[str, list[str]] = {}
+        for q, i in present.items():
+            if q not in used:
+                by_unit.setdefault(self.units[i], []).append(q)
+        for unit, qs in by_unit.items():
+            views.append(rrb.TimeSeriesView(name=f"{axis}: {', '.join(qs)} [{unit}]", origin=origin,
+                                            contents=[f"$origin/{_part(q)}" for q in qs]))
+        return rrb.Vertical(*views, name=f"axis {axis}")
+
+    # --- streaming --------------------------------------------------------------
 
     def log_rows(self, rows: np.ndarray) -> None:
-        """One batch of rows (column 0 is t [s]) as one send_columns call per series."""
+        """One batch of rows (column 0 is t [s], time-ordered, continuing the previous batch).
+
+        Events are found at full rate right away. Rows of complete display bins are
+        queued and sent (decimated) once `send_interval_s` of wall time has passed since
+        the last send: fewer, larger send_columns calls, still several per second for a
+        viewer. The last, possibly partial, bin waits for the next batch or close().
+        """
+        if self._closed:
+            raise RuntimeError("Recorder is closed")
+        rows = np.asarray(rows, dtype=np.float64)
         if not len(rows):
             return
-        index = [rr.TimeColumn("sim_time", duration=rows[:, 0])]
-        for i, p in enumerate(self._paths, start=1):
-            rr.send_columns(p, indexes=index, columns=rr.Scalars.columns(scalars=rows[:, i]),
-                            recording=self.stream)
+        self._last_t = float(rows[-1, 0])
+        self._detect_contact(rows)
+        rows = np.concatenate([self._carry, rows]) if len(self._carry) else rows
+        bins = bin_index(rows[:, 0], self.rate_hz)
+        n_done = int(np.searchsorted(bins, bins[-1], side="left"))  # rows before the last bin
+        self._carry = rows[n_done:].copy()
+        if n_done:
+            self._pending.append(rows[:n_done])
+        if self._pending and time.perf_counter() - self._last_send >= self.send_interval_s:
+            self._send_pending()
+
+    def _send_pending(self) -> None:
+        rows = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
+        self._pending = []
+        self._send(rows, bin_index(rows[:, 0], self.rate_hz))
+        self._last_send = time.perf_counter()
+
+    def _send(self, rows: np.ndarray, bins: np.ndarray) -> None:
+        starts, imin, imax = bin_extrema(bins, rows[:, self._value_cols])
+        t = rows[:, 0]
+        for k, s in enumerate(self.series):
+            idx = minmax_indices(imin[:, k], imax[:, k])
+            values = rows[idx, s.column] * s.scale if s.scale != 1.0 else rows[idx, s.column]
+            rr.send_columns(s.path, indexes=[_time_column(t[idx])],
+                            columns=rr.Scalars.columns(scalars=values), recording=self.stream)
+        if self.scene is not None and len(self.scene.moving):
+            first = rows[starts]
+            xpos, xquat = self.scene.poses(first)
+            index = [_time_column(first[:, 0])]
+            for j, b in enumerate(self.scene.moving):
+                rr.send_columns(self.scene.body_paths[b], indexes=index,
+                                columns=rr.Transform3D.columns(translation=xpos[:, j], quaternion=xquat[:, j]),
+                                recording=self.stream)
+
+    def _detect_contact(self, rows: np.ndarray) -> None:
+        """First contact / contact lost / regained, from f_contact at full row rate.
+
+        State carries across batches. Non-finite rows are skipped (the run's error event
+        says what happened).
+        """
+        if self._contact_col is None or self._contact_events > MAX_CONTACT_EVENTS:
+            return
+        f = rows[:, self._contact_col]
+        finite = np.isfinite(f)
+        t, f = rows[finite, 0], f[finite]
+        if not len(f):
+            return
+        state = f > self.contact_threshold_n
+        changes = np.flatnonzero(state != np.r_[self._in_contact, state[:-1]])
+        self._in_contact = bool(state[-1])
+        times, texts, levels = [], [], []
+        for i in changes:  # a handful per run: the loop is over transitions, not rows
+            if self._contact_events == MAX_CONTACT_EVENTS:
+                times.append(t[i])
+                texts.append(f"more than {MAX_CONTACT_EVENTS} contact changes: no further contact events logged")
+                levels.append("WARN")
+                self._contact_events += 1
+                break
+            if state[i]:
+                what = "contact regained" if self._had_contact else "first contact"
+                self._had_contact = True
+                texts.append(f"{what}: f_contact = {f[i] * UN_PER_N:.6g} uN")
+            else:
+                peak = f[i - 1] if i > 0 else 0.0
+                texts.append(f"contact lost (f_contact was {peak * UN_PER_N:.6g} uN one row before)")
+            times.append(t[i])
+            levels.append("INFO")
+            self._contact_events += 1
+        if times:
+            self._send_events(np.array(times), texts, levels)
+
+    def _send_events(self, times: np.ndarray, texts: list[str], levels: list[str]) -> None:
+        rr.send_columns(EVENTS, indexes=[_time_column(times)],
+                        columns=rr.TextLog.columns(text=texts, level=levels), recording=self.stream)
 
     def log_event(self, time_s: float, text: str, level: str = "INFO") -> None:
-        self.stream.set_time("sim_time", duration=time_s)
-        rr.log("events", rr.TextLog(text, level=level), recording=self.stream)
+        """A scenario event (an error, a limit hit, ...) at its simulated time [s]."""
+        if self._closed:
+            raise RuntimeError("Recorder is closed")
+        if not math.isfinite(time_s):  # never lose an error message over its time stamp
+            time_s = self._last_t
+        self._send_events(np.array([float(time_s)]), [text], [level])
 
     def close(self) -> None:
-        """Flush and close; writes the file footer so the .rrd is complete."""
-        self.stream.flush()
+        """Flush the carried-over bin, then close the sinks: writes the .rrd footer."""
+        if self._closed:
+            return
+        self._closed = True
+        if len(self._carry):
+            self._pending.append(self._carry)
+            self._carry = self._carry[:0]
+        if self._pending:
+            self._send_pending()
+        try:
+            self.stream.flush()
+        except RuntimeError as exc:  # e.g. --connect to a viewer that is not there
+            _log.warning("Rerun: could not deliver everything to the viewer: %s", exc)
+        # Closes every sink; for the file sink this writes the footer, even if a
+        # viewer connection failed above.
         self.stream.disconnect()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

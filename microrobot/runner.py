@@ -61,8 +61,10 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
     if record or spawn or connect_url:
         from microrobot.recording import Recorder  # the only place rerun is imported
 
+        # recorder call site: the model goes along for the 3D views (the recorder keeps its own MjData)
         recorder = Recorder(columns, sim.units, path=(out_dir / "recording.rrd") if record else None,
-                            spawn=spawn, connect_url=connect_url, recording_name=scenario.name)
+                            spawn=spawn, connect_url=connect_url, recording_name=scenario.name,
+                            built=sim.built)
     chunk_steps = CHUNK_ROWS * scenario.record.every_n_steps
     buffer = np.empty((sim.rows_for(chunk_steps) + 1, len(columns)))
     kept: list[np.ndarray] = []
@@ -93,7 +95,7 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
             recorder.close()
     wall = time.perf_counter() - start
     rows = np.concatenate(kept) if kept else np.empty((0, len(columns)))
-    summary = metrics.open_loop(scenario, columns, rows) if len(rows) else {}
+    summary = metrics.summarize(scenario, columns, rows, sim.stats_dict())
     output.write_json(out_dir / "metrics.json", {
         "scenario": scenario.name,
         "status": status,

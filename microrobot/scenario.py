@@ -13,11 +13,14 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from microrobot.control.config import ControlParams, ForceParams, UncertaintyParams
 from microrobot.control.open_loop import SineDriveParams
+from microrobot.control.trajectory import TrajectoryParams
 from microrobot.params import ScenarioError, from_mapping, param, section
 from microrobot.physics.contact import ContactParams
 from microrobot.physics.lugre import LuGreParams
 from microrobot.physics.ripple import RippleParams
+from microrobot.physics.sensors import SensorParams
 from microrobot.resources import shipped_scenarios
 
 DEFAULT_SCENARIO = "openloop_stickslip"
@@ -64,7 +67,17 @@ class Scenario:
     drive: SineDriveParams = section(SineDriveParams, "open-loop sinusoidal drive")
     axes: dict[str, AxisParams] = param({}, "-", "per-axis parameters, [axes.A] for axis A")
     contact: ContactParams = section(ContactParams, "gripper-wafer contact")
+    control: ControlParams = section(ControlParams, "controller")
+    force: ForceParams = section(ForceParams, "force-control task")
+    trajectory: TrajectoryParams = section(TrajectoryParams, "motion-control reference")
+    sensors: SensorParams = section(SensorParams, "encoder and force sensor")
+    uncertainty: UncertaintyParams = section(UncertaintyParams, "plant-model mismatch")
     record: RecordParams = section(RecordParams, "recording")
+
+    @property
+    def steps_per_sample(self) -> int:
+        """Physics steps per controller sample (sample_period_s / dt_s)."""
+        return int(round(self.control.sample_period_s / self.dt_s))
 
     @property
     def n_steps(self) -> int:
@@ -159,4 +172,13 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
             raise ScenarioError(origin(key), key, f"F_s >= F_c = {axis.friction.F_c}", axis.friction.F_s)
     if s.dt_s > s.duration_s:
         raise ScenarioError(origin("dt_s"), "dt_s", f"a time step <= duration_s = {s.duration_s}", s.dt_s)
+    ratio = s.control.sample_period_s / s.dt_s
+    if s.control.mode != "open_loop" and (abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1):
+        key = "control.sample_period_s"
+        raise ScenarioError(origin(key), key, f"a whole multiple (>= 1) of dt_s = {s.dt_s:g} s",
+                            s.control.sample_period_s)
+    if s.control.mode != "open_loop" and s.control.gains.eta <= 1.0:
+        key = "control.gains.eta"
+        raise ScenarioError(origin(key), key, "eta > 1 (the boundary-layer bound needs eta^2 - 1 > 0)",
+                            s.control.gains.eta)
     return dataclasses.replace(s, axes=axes)

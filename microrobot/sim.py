@@ -1,16 +1,19 @@
-"""The per-step loop: friction, ripple and drive into MuJoCo, one physics step at a time.
+"""The per-step loop: controllers, friction, ripple and drive into MuJoCo, one physics step at a time.
 
-Each physics step, for every axis and from the same state (x, v, z):
-  1. friction f_f (LuGre) and ripple f_r; the bristle state z advanced by dt,
-  2. the motor current u of the drive, clipped at the current limit,
-  3. qfrc_applied[dof] = -(f_f + f_r), ctrl[actuator] = u, then mj_step,
-  4. every `every_n_steps` steps, one row of the time series into a
-     preallocated buffer; the contact force comes from MuJoCo's contact sensor,
-     which mj_step evaluates for the state the step started from.
+Each physics step k (time t = k*dt), for every axis and from the same state (x, v, z):
+  1. the command: the open-loop drive, or, every `steps_per_sample` steps, one
+     controller sample (encoder, force sensor, force law, estimator, observer,
+     sliding mode) whose current is held until the next sample (zero-order hold);
+  2. plant friction f_f (LuGre) and ripple f_r; the bristle state z advanced by dt;
+  3. qfrc_applied[dof] = -(f_f + f_r), ctrl[actuator] = u, then mj_step;
+  4. the contact force from MuJoCo's contact sensor (evaluated by mj_step for
+     the state the step started from) feeds the force sensor and the records;
+  5. every `every_n_steps` steps, one row of the time series into a
+     preallocated buffer, and full-rate contact statistics on every step.
 
 The loop is compiled (numba) and calls libmujoco's mj_step directly, so it costs
 little more than MuJoCo's own step (see `microrobot bench`). It stops at the
-first non-finite value or joint-limit hit and says where.
+first non-finite value, joint-limit hit or MuJoCo instability warning and says where.
 """
 from __future__ import annotations
 
@@ -22,19 +25,28 @@ import numba
 import numpy as np
 
 from microrobot._mujoco_c import mj_step
+from microrobot.control import controller as ctl
+from microrobot.control.config import MODES
 from microrobot.model import BuiltModel, build
 from microrobot.physics.lugre import lugre_force_and_update
 from microrobot.physics.ripple import ripple_force
+from microrobot.physics.sensors import quantize
 from microrobot.scenario import Scenario
 
 AXIS_COLUMNS = ("pos", "vel", "z", "f_friction", "f_ripple", "current", "f_motor")
 AXIS_UNITS = ("m", "m/s", "m", "N", "N", "A", "N")
-COLS_PER_AXIS = len(AXIS_COLUMNS)
+CONTROL_COLUMNS = ("pos_des", "vel_des", "acc_des", "s", "f_friction_est")
+CONTROL_UNITS = ("m", "m/s", "m/s^2", "m/s", "N")
 
 # Status codes returned by the compiled loop.
 OK, NON_FINITE, JOINT_LIMIT, MUJOCO_WARNING = 0, 1, 2, 3
 # Which quantity was bad, for NON_FINITE.
-WHAT = ("position", "velocity", "friction force", "contact force")
+WHAT = ("position", "velocity", "friction force", "contact force", "motor current")
+
+# Full-rate statistics kept by the loop (indices into Simulation.stats).
+(ST_FIRST_CONTACT_T, ST_PEAK_AFTER_CONTACT, ST_CONTACT_LOSSES, ST_IN_CONTACT, ST_MAX_ABS_CURRENT,
+ ST_PEAK_FORCE) = range(6)
+PEAK_WINDOW_S = 0.05  # peak_force_n is the largest contact force within this time after first contact
 
 # MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets
 # the data on a bad acceleration and carries on, so they must be checked).
@@ -58,28 +70,42 @@ class ChunkResult:
 
 
 @numba.njit(cache=True)
-def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata,
-             qadr, dadr, aadr, f_adr, f_axis,
-             lugre, ripple, K_f, i_limit, amplitude_n, frequency_hz, lo, hi, z,
-             step0, n_steps, dt, every_n, rows, fail, warnings, fatal_warnings):
+def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal_warnings,
+             qadr, dadr, aadr, f_adr, f_axis, lo, hi,
+             lugre, ripple, K_f, i_limit, amplitude_n, frequency_hz,
+             cparams, cstate, lugre_nom, ripple_nom, traj, Ad, Bd, force_axis, steps_per_sample,
+             noise, noise_std, force_res, sensor_state,
+             z, stats, step0, n_steps, dt, every_n, closed_loop, rows, fail):
     """Advance n_steps physics steps from global step index step0.
 
-    Writes rows (t, per-axis AXIS_COLUMNS..., f_contact) for every step whose
+    Rows: t, per axis AXIS_COLUMNS (+ CONTROL_COLUMNS when closed_loop), then
+    f_contact (+ f_measured, f_desired when closed_loop), for every step whose
     index is a multiple of every_n. Returns (status, steps done, rows written);
-    on failure fail[:] = (axis, what, value); for a MuJoCo warning, what is
-    the mjtWarning index and value its count. `warnings` is MjData.warning.number.
+    on failure fail[:] = (axis, what, value) (for a MuJoCo warning: -1, the
+    mjtWarning index, its count). `warnings` is MjData.warning.number.
+    sensor_state = [last true contact force, noise samples used in this chunk].
     """
     n_axes = z.shape[0]
+    per_axis = 12 if closed_loop else 7
+    tail = 1 + n_axes * per_axis
     n_fatal = fatal_warnings.shape[0]
     warnings_before = np.empty(n_fatal, dtype=np.int64)
     for w in range(n_fatal):
         warnings_before[w] = warnings[fatal_warnings[w]]
     row = 0
     two_pi = 2.0 * math.pi
+    noise_i = 0
     for i in range(n_steps):
         k = step0 + i
         t = k * dt
         record = (k % every_n) == 0
+        sample = closed_loop and (k % steps_per_sample) == 0
+        f_measured = 0.0
+        if sample:
+            # One force-sensor reading per control sample, shared by the axes.
+            f_measured = sensor_state[0] + noise_std * noise[noise_i]
+            noise_i += 1
+            f_measured = quantize(f_measured, force_res)
         if record:
             rows[row, 0] = t
         for j in range(n_axes):
@@ -95,19 +121,30 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata,
                 fail[1] = 0
                 fail[2] = x
                 return JOINT_LIMIT, i, row
+            mode = int(cparams[j, ctl.CP_MODE])
+            if mode == ctl.MODE_OPEN_LOOP:
+                u = amplitude_n[j] / K_f[j] * math.sin(two_pi * frequency_hz[j] * t)
+                u = min(max(u, -i_limit[j]), i_limit[j])
+            else:
+                if sample:
+                    f_in = f_measured if j == force_axis else 0.0
+                    ctl.control_sample(t, x, f_in, cparams[j], cstate[j], lugre_nom[j], ripple_nom[j],
+                                       traj[j], Ad[j], Bd[j])
+                u = cstate[j, ctl.CS_U]
             f_fric, z_next = lugre_force_and_update(z[j], v, dt, lugre[j])
-            if not math.isfinite(f_fric):
+            if not (math.isfinite(f_fric) and math.isfinite(u)):
                 fail[0] = j
-                fail[1] = 2
-                fail[2] = f_fric
+                fail[1] = 2 if not math.isfinite(f_fric) else 4
+                fail[2] = f_fric if not math.isfinite(f_fric) else u
                 return NON_FINITE, i, row
             f_rip = ripple_force(x, ripple[j])
-            u = amplitude_n[j] / K_f[j] * math.sin(two_pi * frequency_hz[j] * t)
-            u = min(max(u, -i_limit[j]), i_limit[j])
             qfrc[dadr[j]] = -(f_fric + f_rip)
             ctrl[aadr[j]] = u
+            au = abs(u)
+            if au > stats[ST_MAX_ABS_CURRENT]:
+                stats[ST_MAX_ABS_CURRENT] = au
             if record:
-                c = 1 + j * 7
+                c = 1 + j * per_axis
                 rows[row, c] = x
                 rows[row, c + 1] = v
                 rows[row, c + 2] = z[j]
@@ -115,6 +152,12 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata,
                 rows[row, c + 4] = f_rip
                 rows[row, c + 5] = u
                 rows[row, c + 6] = K_f[j] * u
+                if closed_loop:
+                    rows[row, c + 7] = cstate[j, ctl.CS_XD]
+                    rows[row, c + 8] = cstate[j, ctl.CS_VD]
+                    rows[row, c + 9] = cstate[j, ctl.CS_AD]
+                    rows[row, c + 10] = cstate[j, ctl.CS_S]
+                    rows[row, c + 11] = cstate[j, ctl.CS_FHAT]
             z[j] = z_next
         mj_step(m_addr, d_addr)
         for w in range(n_fatal):
@@ -124,50 +167,96 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata,
                 fail[1] = fatal_warnings[w]
                 fail[2] = warnings[fatal_warnings[w]]
                 return MUJOCO_WARNING, i, row
+        fc = (sensordata[f_adr] * f_axis[0] + sensordata[f_adr + 1] * f_axis[1]
+              + sensordata[f_adr + 2] * f_axis[2])
+        if not math.isfinite(fc):
+            fail[0] = -1
+            fail[1] = 3
+            fail[2] = fc
+            return NON_FINITE, i + 1, row
+        sensor_state[0] = fc
+        # Full-rate contact statistics.
+        if fc > 0.0:
+            if stats[ST_FIRST_CONTACT_T] < 0.0:
+                stats[ST_FIRST_CONTACT_T] = t
+            if t - stats[ST_FIRST_CONTACT_T] <= PEAK_WINDOW_S and fc > stats[ST_PEAK_AFTER_CONTACT]:
+                stats[ST_PEAK_AFTER_CONTACT] = fc
+            if fc > stats[ST_PEAK_FORCE]:
+                stats[ST_PEAK_FORCE] = fc
+            stats[ST_IN_CONTACT] = 1.0
+        elif stats[ST_IN_CONTACT] != 0.0:
+            stats[ST_CONTACT_LOSSES] += 1.0
+            stats[ST_IN_CONTACT] = 0.0
         if record:
-            fc = (sensordata[f_adr] * f_axis[0] + sensordata[f_adr + 1] * f_axis[1]
-                  + sensordata[f_adr + 2] * f_axis[2])
-            rows[row, 1 + n_axes * 7] = fc
+            rows[row, tail] = fc
+            if closed_loop:
+                fa = force_axis if force_axis >= 0 else 0
+                rows[row, tail + 1] = cstate[fa, ctl.CS_FM]
+                rows[row, tail + 2] = cparams[fa, ctl.CP_FD]
             row += 1
-            if not math.isfinite(fc):
-                fail[0] = -1
-                fail[1] = 3
-                fail[2] = fc
-                return NON_FINITE, i + 1, row
+    sensor_state[1] = noise_i
     return OK, n_steps, row
 
 
 class Simulation:
-    """One scenario's plant in MuJoCo, advanced in chunks by the compiled loop."""
+    """One scenario's plant and controllers in MuJoCo, advanced in chunks by the compiled loop."""
 
     def __init__(self, scenario: Scenario, built: BuiltModel | None = None):
-        self.scenario = scenario
-        self.built = built if built is not None else build(scenario)
+        s = scenario
+        self.scenario = s
+        self.built = built if built is not None else build(s)
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
-        axes = [scenario.axes[name] for name in self.built.axes.names]
         self.axis_names = self.built.axes.names
-        self._lugre = np.array([a.friction.packed() for a in axes])
+        axes = [s.axes[name] for name in self.axis_names]
+        n = len(axes)
+        scale = s.uncertainty.scale
+        # The plant is the nominal model times the uncertainty scale; the controller keeps the nominal one.
+        self._lugre_nom = np.array([a.friction.packed() for a in axes])
+        self._ripple_nom = np.array([a.ripple.packed() for a in axes])
+        self._lugre = np.array([a.friction.scaled(scale).packed() for a in axes])
         self._ripple = np.array([a.ripple.packed() for a in axes])
+        self._ripple[:, :2] *= scale
         self._K_f = np.array([a.motor.K_f for a in axes])
         self._i_limit = np.array([a.motor.current_limit_a for a in axes])
-        self._amplitude = np.full(len(axes), scenario.drive.amplitude_n)
-        self._frequency = np.full(len(axes), scenario.drive.frequency_hz)
-        self.z = np.zeros(len(axes))  # bristle states [m]
+        self._amplitude = np.full(n, s.drive.amplitude_n)
+        self._frequency = np.full(n, s.drive.frequency_hz)
+        self.closed_loop = s.control.mode != "open_loop"
+        self._cparams = np.array([
+            ctl.pack(s.control, s.force, a.mass_kg, a.motor.K_f, a.motor.current_limit_a, ln, rn,
+                     s.sensors.encoder_resolution_m)
+            for a, ln, rn in zip(axes, self._lugre_nom, self._ripple_nom)])
+        self._cstate = np.zeros((n, ctl.N_CS))
+        Ad, Bd = ctl.estimator_matrices(s.control)
+        self._Ad = np.tile(Ad, (n, 1, 1))
+        self._Bd = np.tile(Bd, (n, 1))
+        self._traj = np.tile(s.trajectory.packed(), (n, 1))
+        self._force_axis = 0 if s.control.mode == "force" else -1
+        self._noise_rng = np.random.default_rng(s.sensors.seed)
+        self._sensor_state = np.zeros(2)
+        self.z = np.zeros(n)  # plant bristle states [m]
+        self.stats = np.zeros(6)
+        self.stats[ST_FIRST_CONTACT_T] = -1.0
         self.step_index = 0  # physics steps taken so far
         self._fail = np.zeros(3)
         self.last_result = ChunkResult(steps=0, rows=0)
+        # Start the trajectory where the stage is (motion mode).
+        if s.control.mode == "motion":
+            self.data.qpos[self.built.axes.qpos_adr] = s.trajectory.start_m
+            mujoco.mj_forward(self.model, self.data)
 
     @property
     def columns(self) -> list[str]:
         cols = ["t"]
+        extra = CONTROL_COLUMNS if self.closed_loop else ()
         for name in self.axis_names:
-            cols += [f"{name}.{c}" for c in AXIS_COLUMNS]
-        return cols + ["f_contact"]
+            cols += [f"{name}.{c}" for c in AXIS_COLUMNS + extra]
+        return cols + (["f_contact", "f_measured", "f_desired"] if self.closed_loop else ["f_contact"])
 
     @property
     def units(self) -> list[str]:
-        return ["s"] + list(AXIS_UNITS) * len(self.axis_names) + ["N"]
+        extra = CONTROL_UNITS if self.closed_loop else ()
+        return ["s"] + list(AXIS_UNITS + extra) * len(self.axis_names) + (["N"] * (3 if self.closed_loop else 1))
 
     @property
     def time_s(self) -> float:
@@ -175,10 +264,7 @@ class Simulation:
 
     def rows_for(self, n_steps: int) -> int:
         """Rows that n_steps steps from the current step index will write."""
-        every = self.scenario.record.every_n_steps
-        first = -(-self.step_index // every)  # first multiple of `every` at or after step_index
-        last = self.step_index + n_steps - 1
-        return max(0, last // every - first + 1)
+        return _multiples_in(self.step_index, n_steps, self.scenario.record.every_n_steps)
 
     def advance(self, n_steps: int, rows: np.ndarray) -> ChunkResult:
         """Take n_steps physics steps, writing rows into `rows` (shape >= rows_for(n_steps)).
@@ -186,21 +272,36 @@ class Simulation:
         Raises SimulationError (after recording what came before it) when the
         state goes non-finite, an axis reaches its end stop or MuJoCo flags bad state.
         """
-        d, a = self.data, self.built.axes
+        d, a, s = self.data, self.built.axes, self.scenario
+        n_samples = _multiples_in(self.step_index, n_steps, s.steps_per_sample) if self.closed_loop else 0
+        # Noise drawn in Python from a seeded generator: the same run gives the same noise.
+        noise = self._noise_rng.standard_normal(n_samples) if s.sensors.force_noise_std_n > 0 else np.zeros(n_samples)
         status, steps, nrows = _advance(
             self.model._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata,
-            a.qpos_adr, a.dof_adr, a.actuator_id, a.contact_force_adr, a.contact_axis,
+            d.warning.number, _FATAL_WARNINGS,
+            a.qpos_adr, a.dof_adr, a.actuator_id, a.contact_force_adr, a.contact_axis, a.range_lo, a.range_hi,
             self._lugre, self._ripple, self._K_f, self._i_limit, self._amplitude, self._frequency,
-            a.range_lo, a.range_hi, self.z,
-            self.step_index, n_steps, self.scenario.dt_s, self.scenario.record.every_n_steps, rows, self._fail,
-            d.warning.number, _FATAL_WARNINGS)
-        t_fail = (self.step_index + steps) * self.scenario.dt_s
+            self._cparams, self._cstate, self._lugre_nom, self._ripple_nom, self._traj, self._Ad, self._Bd,
+            self._force_axis, s.steps_per_sample, noise, s.sensors.force_noise_std_n, s.sensors.force_resolution_n,
+            self._sensor_state, self.z, self.stats, self.step_index, n_steps, s.dt_s, s.record.every_n_steps,
+            self.closed_loop, rows, self._fail)
+        t_fail = (self.step_index + steps) * s.dt_s
         self.step_index += steps
-        result = ChunkResult(steps=steps, rows=nrows)
-        self.last_result = result
+        self.last_result = ChunkResult(steps=steps, rows=nrows)
         if status != OK:
             raise SimulationError(self._describe(status, t_fail), t_fail)
-        return result
+        return self.last_result
+
+    def stats_dict(self) -> dict[str, float | None]:
+        """The loop's full-rate statistics, SI units (None where there was no contact)."""
+        st = self.stats
+        contact = st[ST_FIRST_CONTACT_T] >= 0.0
+        return {
+            "first_contact_s": float(st[ST_FIRST_CONTACT_T]) if contact else None,
+            "peak_force_n": float(st[ST_PEAK_AFTER_CONTACT]) if contact else None,
+            "contact_losses": float(st[ST_CONTACT_LOSSES]),
+            "max_current_a": float(st[ST_MAX_ABS_CURRENT]),
+        }
 
     def _describe(self, status: int, t: float) -> str:
         axis_i, what_i, value = int(self._fail[0]), int(self._fail[1]), self._fail[2]
@@ -214,3 +315,12 @@ class Simulation:
             return (f"joint limit at t = {t:.6g} s: {where} position {value:.6g} m "
                     f"reached its end stop (range [{lo:.6g}, {hi:.6g}] m)")
         return f"non-finite value at t = {t:.6g} s: {where} {WHAT[what_i]} = {value}"
+
+
+def _multiples_in(start: int, count: int, every: int) -> int:
+    """How many of the integers start .. start+count-1 are multiples of `every`."""
+    if count <= 0:
+        return 0
+    first = -(-start // every)
+    last = (start + count - 1) // every
+    return max(0, last - first + 1)

@@ -1,0 +1,146 @@
+"""Linearized, sampled-data stability of a force-controlled axis in contact.
+
+`microrobot analyze` asks, before simulating: with these gains, this contact
+stiffness, time step and sample period, does the in-contact loop settle?
+
+The model is the loop as implemented, linearized about a resting contact:
+
+- plant, per physics step dt (MuJoCo's semi-implicit Euler):
+      a = (K_f u - sigma0 z - (sigma1 + sigma2) v - k_r x - K x - B v) / m
+      v+ = v + dt a,  x+ = x + dt v+,  z+ = z + dt v
+  with presliding friction (zdot = v: at rest |v|/g(v) z vanishes to first
+  order), ripple slope k_r = d f_r/dx at the contact point, contact stiffness
+  K and damping B (the calibrated MuJoCo contact), and the force sensor
+  register f = K x + B v of the step just taken (its one-step latency);
+- controller, every sample period T = N dt, exactly the sampled update of
+  control/controller.py: backward-difference velocity, PI force law, estimator
+  (exact ZOH discretization, estimates from the previous sample), observer
+  (zhat+ = zhat + T (v - k e1), the exact update at v = 0) and sliding mode with
+  the smooth switching term linearized to (rho/eps) s; the current is held
+  for N steps.
+
+The closed-loop map over one sample, M = P^N C, is built numerically from
+these linear pieces; its eigenvalues are the poles (z-plane). One eigenvalue
+is 1 up to rounding: the friction memory z - x, which no input moves (a
+resting stage keeps whatever bristle deflection it has). It is reported but
+not counted against stability. The loop is stable when every other pole has
+|z| < 1. Equivalent continuous poles are s = ln(z)/T.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from microrobot.control.estimator import discretize
+from microrobot.physics.lugre import SIGMA_0, SIGMA_1, SIGMA_2
+from microrobot.scenario import Scenario
+
+# State of the sampled closed loop.
+STATE = ("x", "v", "z", "f_sensor", "zhat", "integral", "y1", "y2", "y3", "x_prev", "u")
+X, V, Z, FS, ZH, INT, Y1, Y2, Y3, XP, U = range(len(STATE))
+N = len(STATE)
+MEMORY_TOL = 1e-6  # |z - 1| below this is the friction-memory mode
+
+
+@dataclasses.dataclass
+class Analysis:
+    sample_period_s: float
+    poles_z: np.ndarray  # all eigenvalues of M, sorted by decreasing |z|
+    memory_pole: complex | None  # the friction-memory eigenvalue (~1), excluded from the verdict
+    stable: bool
+    spectral_radius: float  # max |z| over the counted poles
+
+    def poles_s(self) -> np.ndarray:
+        """Equivalent continuous poles ln(z)/T [1/s] of the counted poles."""
+        counted = [p for p in self.poles_z if p is not self.memory_pole and p != self.memory_pole]
+        with np.errstate(divide="ignore"):
+            return np.log(np.asarray(counted, dtype=complex)) / self.sample_period_s
+
+
+def _unit(i: int) -> np.ndarray:
+    e = np.zeros(N)
+    e[i] = 1.0
+    return e
+
+
+def closed_loop_map(s: Scenario, sample_period_s: float | None = None) -> np.ndarray:
+    """M: the linearized closed loop over one controller sample (see module doc)."""
+    T = s.control.sample_period_s if sample_period_s is None else sample_period_s
+    dt = s.dt_s
+    steps = int(round(T / dt))
+    axis = s.axes["x"]
+    scale = s.uncertainty.scale
+    m, K_f = axis.mass_kg, axis.motor.K_f
+    nominal = axis.friction.packed()
+    plant = axis.friction.scaled(scale).packed()
+    rp = axis.ripple
+    on = 1.0 if rp.enabled else 0.0
+    x0 = s.contact.initial_gap_m  # the contact point
+    slope = on * rp.omega * (rp.A_r1 * math.cos(rp.omega * x0) - rp.A_r2 * math.sin(rp.omega * x0))
+    k_r_plant, k_r_nominal = scale * slope, slope
+    K, B = s.contact.stiffness_n_per_m, s.contact.damping
+    g = s.control.gains
+    lam, phi, eps, eta = g.lambda_, g.phi, g.eps, g.eta
+    bound = 1.0 + s.control.parameter_bound
+    rho = eta * (bound * axis.friction.F_s + 2 * bound * on * abs(rp.A_r1) + 2 * bound * on * abs(rp.A_r2)) / m
+    ff = 1.0 if s.control.estimator.feedforward else 0.0
+    Ad, Bd = discretize(s.control.estimator, T)
+
+    # Controller sample: every row expresses a new value as a linear function of the old state.
+    C = np.eye(N)
+    v_m = (_unit(X) - _unit(XP)) / T
+    f_m = _unit(FS)
+    ft = -f_m  # f_desired is a constant: it drops out of the linearization
+    integral = _unit(INT) + T * ft
+    x_d = (g.K_p * ft + g.K_i * integral) / (phi * lam)
+    y = np.array([_unit(Y1), _unit(Y2), _unit(Y3)])
+    xd_dot, xd_ddot = ff * _unit(Y2), ff * _unit(Y3)
+    e1 = _unit(X) - x_d
+    e2 = v_m - xd_dot
+    drive = v_m - g.k * e1
+    f_hat = (nominal[SIGMA_0] * _unit(ZH) + nominal[SIGMA_1] * drive + nominal[SIGMA_2] * v_m
+             + k_r_nominal * _unit(X))
+    sl = e2 + lam * e1
+    u = (m / K_f) * (f_hat / m + xd_ddot - lam * e2 - phi * sl - (rho / eps) * sl)
+    C[ZH] = _unit(ZH) + T * drive
+    C[INT] = integral
+    C[Y1:Y3 + 1] = Ad @ y + np.outer(Bd, x_d)
+    C[XP] = _unit(X)
+    C[U] = u
+
+    # One physics step with the current held.
+    P = np.eye(N)
+    acc = (K_f * _unit(U) - plant[SIGMA_0] * _unit(Z) - (plant[SIGMA_1] + plant[SIGMA_2]) * _unit(V)
+           - k_r_plant * _unit(X) - K * _unit(X) - B * _unit(V)) / m
+    P[V] = _unit(V) + dt * acc
+    P[X] = _unit(X) + dt * P[V]
+    P[Z] = _unit(Z) + dt * _unit(V)
+    P[FS] = K * _unit(X) + B * _unit(V)  # the sensor register: force of the step just taken
+    return np.linalg.matrix_power(P, steps) @ C
+
+
+def analyze(s: Scenario, sample_period_s: float | None = None) -> Analysis:
+    T = s.control.sample_period_s if sample_period_s is None else sample_period_s
+    poles = np.linalg.eigvals(closed_loop_map(s, T))
+    poles = poles[np.argsort(-np.abs(poles))]
+    memory = None
+    near_one = np.abs(poles - 1.0)
+    if near_one.min() < MEMORY_TOL:
+        memory = poles[int(np.argmin(near_one))]
+    counted = [p for i, p in enumerate(poles) if memory is None or i != int(np.argmin(near_one))]
+    radius = float(max(abs(p) for p in counted))
+    return Analysis(sample_period_s=T, poles_z=poles, memory_pole=memory, stable=radius < 1.0,
+                    spectral_radius=radius)
+
+
+def largest_stable_sample_period(s: Scenario, max_period_s: float = 1e-2) -> float | None:
+    """The largest T = N*dt such that every sample period dt..T is stable (None if dt is not)."""
+    best = None
+    steps_max = int(round(max_period_s / s.dt_s))
+    for n in range(1, steps_max + 1):
+        if not analyze(s, n * s.dt_s).stable:
+            break
+        best = n * s.dt_s
+    return best
