@@ -1,4 +1,4 @@
-"""Command line: microrobot run | list | bench | keys.
+"""Command line: microrobot run | list | bench | analyze | sweep | keys.
 
 Exit codes: 0 success, 1 the simulation failed (diverged / joint limit; outputs
 kept), 2 bad input (nothing written).
@@ -59,6 +59,43 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_analyze(args) -> int:
+    try:
+        overrides = scenario_mod.parse_set(args.set or [])
+        scenario = scenario_mod.load(args.scenario, overrides)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if scenario.control.mode != "force":
+        print(f"error: {scenario.name}: control.mode: expected \"force\" (analyze linearizes the in-contact "
+              f"force loop), got {scenario.control.mode!r}", file=sys.stderr)
+        return 2
+    from microrobot.control.analysis import report
+
+    print(report(scenario, max_period_s=args.max_period))
+    return 0
+
+
+def _cmd_sweep(args) -> int:
+    from microrobot.sweep import parse_vary, sweep
+
+    try:
+        vary = parse_vary(args.vary)
+        base = scenario_mod.parse_set(args.set or [])
+        name = scenario_mod.load(args.scenario, base).name
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out_dir = Path(args.out) if args.out else Path("runs") / f"sweep_{name}"
+    try:
+        sweep(args.scenario, vary, base, out_dir)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"-> {out_dir / 'sweep.csv'}")
+    return 0
+
+
 def _toml_literal(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -97,6 +134,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", help="benchmark one model only")
     p.add_argument("--steps", type=int, default=200_000, help="physics steps per timing (default 200000)")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("analyze", help="linearized in-contact closed-loop poles and stability of a force scenario")
+    p.add_argument("scenario", nargs="?", help="scenario file path or shipped scenario name")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
+    p.add_argument("--max-period", type=float, default=2e-3,
+                   help="largest sample period [s] searched for the stability limit (default 2e-3)")
+    p.set_defaults(func=_cmd_analyze)
+
+    p = sub.add_parser("sweep", help="run a scenario over a grid of values; writes sweep.csv")
+    p.add_argument("scenario", help="scenario file path or shipped scenario name")
+    p.add_argument("--vary", action="append", required=True, metavar="KEY=V1,V2,...",
+                   help="a grid axis: dotted key and comma-separated values (repeatable)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
+    p.add_argument("--out", help="output directory (default: runs/sweep_<scenario name>/)")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("keys", help="print the scenario key reference (Markdown)")
     p.set_defaults(func=_cmd_keys)

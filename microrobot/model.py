@@ -27,8 +27,7 @@ class AxisMap:
     actuator_id: np.ndarray  # int64, index into ctrl
     range_lo: np.ndarray  # joint lower limit [m or rad]
     range_hi: np.ndarray  # joint upper limit [m or rad]
-    contact_force_adr: int  # index of the tip contact sensor's force (x, y, z) in sensordata
-    contact_axis: np.ndarray  # unit vector: f_contact = force . contact_axis (positive when pressing)
+    contact_adr: int  # start of the tip contact sensor in sensordata: found, force(3), dist, linvel(3)
 
 
 @dataclasses.dataclass
@@ -36,6 +35,7 @@ class BuiltModel:
     model: mujoco.MjModel
     axes: AxisMap
     contact_stiffness_n_per_m: float  # the calibrated K, read back from the compiled model
+    contact_damping_ns_per_m: float  # the contact damping B
 
 
 def build(scenario: Scenario) -> BuiltModel:
@@ -72,9 +72,7 @@ def build_single_stage(s: Scenario) -> BuiltModel:
     pair.solimp = contact.solimp_for()
     model = spec.compile()
 
-    sensor = model.sensor("tip_contact")
-    # data="found force": one 'found' value, then the net force (x, y, z) in the global frame.
-    force_adr = int(sensor.adr[0]) + 1
+    sensor_adr = int(model.sensor("tip_contact").adr[0])
     jid = model.joint("x").id
     axes = AxisMap(
         names=("x",),
@@ -83,8 +81,8 @@ def build_single_stage(s: Scenario) -> BuiltModel:
         actuator_id=np.array([model.actuator("x_motor").id], dtype=np.int64),
         range_lo=np.array([model.jnt_range[jid, 0]]),
         range_hi=np.array([model.jnt_range[jid, 1]]),
-        contact_force_adr=force_adr,
-        contact_axis=np.array([1.0, 0.0, 0.0]),
+        contact_adr=sensor_adr,
     )
     k_read = contact.effective_stiffness(float(model.pair_solref[0, 0]), inv_weight)
-    return BuiltModel(model=model, axes=axes, contact_stiffness_n_per_m=k_read)
+    return BuiltModel(model=model, axes=axes, contact_stiffness_n_per_m=k_read,
+                      contact_damping_ns_per_m=s.contact.damping)

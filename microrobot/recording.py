@@ -39,10 +39,23 @@ Body poses take the first row of each bin (<= 1 kHz). A bin is emitted once a
 row of a later bin has arrived, so the last, possibly partial, bin of every
 batch is carried over to the next one and flushed on close().
 
-Everything is logged with `send_columns`, one call per series per batch, never
-per physics step or per row; the .rrd file is written by Rerun's background
-thread, so with a viewer attached (--spawn/--connect) data streams as the run
-goes (one batch per runner chunk, a few per second of wall time).
+Everything is logged with `send_columns`, one call per series for a whole block
+of rows, never per physics step or per row. Blocks go out at most every
+`send_interval_s` (0.25 s) of wall time, the first at once; the .rrd file and any
+viewer connection are written by Rerun's own threads. With a viewer attached
+(--spawn/--connect) the data therefore streams while the run goes, a few
+updates per second.
+
+Precision: scalars are float64 (the CSV's values exactly; uN = N * 1e6); sim_time
+is rounded to the nearest ns; Rerun stores transforms as float32, so 3D poses
+resolve ~4 nm at 5 cm from the origin (plenty for display; the plots are exact).
+
+The close-up view: Rerun's 3D eye clips everything nearer than 0.01 scene units
+(hard-coded in re_view_spatial/src/eye.rs), 1 cm in metres, which makes a
+sub-millimetre close-up impossible in a metre frame. The close-up is therefore
+rooted at `<tip entity>/closeup`, a child frame of the tip scaled by 1e-3: in
+that view one unit is a millimetre, the near plane is 10 um, and because the
+frame rides on the tip, the camera follows it.
 """
 from __future__ import annotations
 
@@ -81,11 +94,9 @@ FORCE = "force"
 SIGNALS = "signals"
 EVENTS = "events"
 
-# Rerun's 3D eye clips everything nearer than 0.01 scene units (hard-coded in
-# re_view_spatial/src/eye.rs). In metres that is 1 cm, far too coarse for a
-# 100 um tip, so the close-up view is rooted in a frame scaled to millimetres.
+# The close-up view's frame under the tip, scaled to millimetres (see module docstring).
 CLOSEUP_FRAME = "closeup"
-CLOSEUP_EYE_OFFSET_M = np.array([-1.2e-3, -3.0e-3, 1.5e-3])  # camera offset from the tip, world axes
+CLOSEUP_EYE_OFFSET_M = np.array([-1.0e-3, -2.5e-3, 2.5e-3])  # camera offset from the tip, world axes
 
 SPAWN_URL = "rerun+http://127.0.0.1:9876/proxy"  # where a viewer started by spawn() listens
 
@@ -106,9 +117,22 @@ AXIS_GROUPS = (
 FORCE_ORDER = ("f_contact", "f_measured", "f_desired")
 FORCE_LABEL = {"f_contact": "f_contact (true)"}
 
-# Desired values green, estimates orange, true/measured values keep Rerun's colours.
-_DESIRED_RGB = (46, 160, 67)
-_ESTIMATE_RGB = (255, 140, 0)
+# Series colours, so that lines sharing a view differ: true values blue, desired green,
+# estimates orange, measured red, the motor force purple; other columns get Rerun's own.
+_BLUE, _GREEN, _ORANGE, _RED, _PURPLE = (31, 119, 180), (44, 160, 44), (255, 127, 14), (214, 39, 40), (148, 103, 189)
+_COLOURS = {"f_measured": _RED, "f_desired": _GREEN, "f_motor": _PURPLE}
+_TRUE_QUANTITIES = ("pos", "vel", "z", "f_friction", "f_ripple", "current", "s", "f_contact")
+
+
+def _colour(quantity: str) -> tuple[int, int, int] | None:
+    if quantity in _COLOURS:
+        return _COLOURS[quantity]
+    if quantity.endswith("_des"):
+        return _GREEN
+    if quantity.endswith("_est"):
+        return _ORANGE
+    return _BLUE if quantity in _TRUE_QUANTITIES else None
+
 
 # MuJoCo viewers show geom groups 0-2 by default; 3-5 are for collision-only or hidden geoms.
 VISIBLE_GEOM_GROUPS = (0, 1, 2)
@@ -406,6 +430,7 @@ class Recorder:
         self.send_interval_s = float(send_interval_s)
         self._last_send = -math.inf  # the first complete bins go out at once
         self._in_contact = False
+        self._last_f = 0.0  # the latest finite f_contact [N]
         self._had_contact = False
         self._contact_events = 0
         self._contact_col = self.columns.index("f_contact") if "f_contact" in self.columns else None
@@ -446,12 +471,8 @@ class Recorder:
 
     def _log_static(self) -> None:
         for s in self.series:
-            quantity = self.columns[s.column].rsplit(".", 1)[-1]
-            style = {}
-            if quantity.endswith("_des") or quantity == "f_desired":
-                style["colors"] = [_DESIRED_RGB]
-            elif quantity.endswith("_est"):
-                style["colors"] = [_ESTIMATE_RGB]
+            colour = _colour(self.columns[s.column].split(".", 1)[-1])
+            style = {"colors": [colour]} if colour else {}
             rr.log(s.path, rr.SeriesLines(names=self._series_name(s), **style), static=True, recording=self.stream)
         if self.scene is not None:
             self.scene.log_static(self.stream)
@@ -500,8 +521,8 @@ class Recorder:
                 names.append(c.split(".", 1)[0])
         return names
 
-    def _axis_panel(self, axis: str) -> rrb.Vertical:
-        """One panel per axis: a stack of time-series views, one per quantity group."""
+    def _axis_panel(self, axis: str) -> rrb.Container:
+        """One panel per axis: time-series views, one per quantity group (AXIS_GROUPS order)."""
         prefix = f"{axis}."
         present = {c[len(prefix):]: i for i, c in enumerate(self.columns) if c.startswith(prefix)}
         origin = f"{AXES}/{_part(axis)}"
@@ -520,6 +541,8 @@ class Recorder:
         for unit, qs in by_unit.items():
             views.append(rrb.TimeSeriesView(name=f"{axis}: {', '.join(qs)} [{unit}]", origin=origin,
                                             contents=[f"$origin/{_part(q)}" for q in qs]))
+        if len(views) > 4:  # a single column of 6-8 plots leaves each too flat to read
+            return rrb.Grid(*views, grid_columns=2, name=f"axis {axis}")
         return rrb.Vertical(*views, name=f"axis {axis}")
 
     # --- streaming --------------------------------------------------------------
@@ -586,7 +609,8 @@ class Recorder:
             return
         state = f > self.contact_threshold_n
         changes = np.flatnonzero(state != np.r_[self._in_contact, state[:-1]])
-        self._in_contact = bool(state[-1])
+        before = np.r_[self._last_f, f[:-1]]  # each row's previous force, across batches
+        self._in_contact, self._last_f = bool(state[-1]), float(f[-1])
         times, texts, levels = [], [], []
         for i in changes:  # a handful per run: the loop is over transitions, not rows
             if self._contact_events == MAX_CONTACT_EVENTS:
@@ -600,8 +624,7 @@ class Recorder:
                 self._had_contact = True
                 texts.append(f"{what}: f_contact = {f[i] * UN_PER_N:.6g} uN")
             else:
-                peak = f[i - 1] if i > 0 else 0.0
-                texts.append(f"contact lost (f_contact was {peak * UN_PER_N:.6g} uN one row before)")
+                texts.append(f"contact lost (f_contact was {before[i] * UN_PER_N:.6g} uN one row before)")
             times.append(t[i])
             levels.append("INFO")
             self._contact_events += 1

@@ -28,6 +28,7 @@ from microrobot._mujoco_c import mj_step
 from microrobot.control import controller as ctl
 from microrobot.control.config import MODES
 from microrobot.model import BuiltModel, build
+from microrobot.physics.contact import SENSOR_NORMAL_FORCE, spring_force
 from microrobot.physics.lugre import lugre_force_and_update
 from microrobot.physics.ripple import ripple_force
 from microrobot.physics.sensors import quantize
@@ -71,7 +72,7 @@ class ChunkResult:
 
 @numba.njit(cache=True)
 def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal_warnings,
-             qadr, dadr, aadr, f_adr, f_axis, lo, hi,
+             qadr, dadr, aadr, c_adr, k_contact, b_contact, lo, hi,
              lugre, ripple, K_f, i_limit, amplitude_n, frequency_hz,
              cparams, cstate, lugre_nom, ripple_nom, traj, Ad, Bd, force_axis, steps_per_sample,
              noise, noise_std, force_res, sensor_state,
@@ -83,7 +84,7 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal
     index is a multiple of every_n. Returns (status, steps done, rows written);
     on failure fail[:] = (axis, what, value) (for a MuJoCo warning: -1, the
     mjtWarning index, its count). `warnings` is MjData.warning.number.
-    sensor_state = [last true contact force, noise samples used in this chunk].
+    sensor_state = [last contact spring force, noise samples used in this chunk].
     """
     n_axes = z.shape[0]
     per_axis = 12 if closed_loop else 7
@@ -167,14 +168,14 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal
                 fail[1] = fatal_warnings[w]
                 fail[2] = warnings[fatal_warnings[w]]
                 return MUJOCO_WARNING, i, row
-        fc = (sensordata[f_adr] * f_axis[0] + sensordata[f_adr + 1] * f_axis[1]
-              + sensordata[f_adr + 2] * f_axis[2])
+        fc = sensordata[c_adr + SENSOR_NORMAL_FORCE]
         if not math.isfinite(fc):
             fail[0] = -1
             fail[1] = 3
             fail[2] = fc
             return NON_FINITE, i + 1, row
-        sensor_state[0] = fc
+        # The force sensor reads the contact's spring force (see physics/contact.py).
+        sensor_state[0] = spring_force(sensordata, c_adr, k_contact, b_contact)
         # Full-rate contact statistics.
         if fc > 0.0:
             if stats[ST_FIRST_CONTACT_T] < 0.0:
@@ -279,7 +280,8 @@ class Simulation:
         status, steps, nrows = _advance(
             self.model._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata,
             d.warning.number, _FATAL_WARNINGS,
-            a.qpos_adr, a.dof_adr, a.actuator_id, a.contact_force_adr, a.contact_axis, a.range_lo, a.range_hi,
+            a.qpos_adr, a.dof_adr, a.actuator_id, a.contact_adr, self.built.contact_stiffness_n_per_m,
+            self.built.contact_damping_ns_per_m, a.range_lo, a.range_hi,
             self._lugre, self._ripple, self._K_f, self._i_limit, self._amplitude, self._frequency,
             self._cparams, self._cstate, self._lugre_nom, self._ripple_nom, self._traj, self._Ad, self._Bd,
             self._force_axis, s.steps_per_sample, noise, s.sensors.force_noise_std_n, s.sensors.force_resolution_n,

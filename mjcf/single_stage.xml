@@ -48,7 +48,7 @@
        solref/solimp are set by microrobot.physics.contact from the physical stiffness. -->
   <contact>
     <pair name="tip_wafer" geom1="tip" geom2="wafer" condim="1"
-          solref="-1 0" solimp="0.001 0.001 0.001 0.5 2"/>
+          solref="-1 0" solimp="0.0001 0.0001 0.001 0.5 2"/>
   </contact>
 
   <actuator>
@@ -57,7 +57,9 @@
   </actuator>
 
   <sensor>
-    <!-- Net contact force on the tip, global frame [N]. -->
-    <contact name="tip_contact" geom1="tip" geom2="wafer" data="found force" reduce="netforce"/>
+    <!-- The tip-wafer contact: found, force (contact frame: normal first) [N],
+         penetration distance [m] (negative when penetrating), relative velocity
+         (normal first, positive when separating) [m/s]. -->
+    <contact name="tip_contact" geom1="tip" geom2="wafer" data="found force dist linvel" reduce="mindist"/>
   </sensor>
 </mujoco>

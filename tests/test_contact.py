@@ -19,8 +19,8 @@ def _static_contact(load_n: float, damping: float, steps: int) -> tuple[float, f
     d.qfrc_applied[0] = load_n
     mujoco.mj_step(m, d, nstep=steps)
     mujoco.mj_forward(m, d)
-    adr = built.axes.contact_force_adr
-    force = float(d.sensordata[adr])  # x component of the net contact force
+    adr = built.axes.contact_adr
+    force = float(d.sensordata[adr + contact.SENSOR_NORMAL_FORCE])  # normal contact force
     penetration = float(d.qpos[0] - gap)  # tip beyond the wafer face, from the joint position
     assert d.ncon == 1, "a sphere tip must make a single contact point"
     return force, penetration
@@ -59,4 +59,4 @@ def test_no_contact_before_the_gap_closes():
     d = mujoco.MjData(built.model)
     d.qpos[0] = 0.999e-6
     mujoco.mj_forward(built.model, d)
-    assert d.ncon == 0 or float(d.sensordata[built.axes.contact_force_adr]) == 0.0
+    assert d.ncon == 0 or float(d.sensordata[built.axes.contact_adr + contact.SENSOR_NORMAL_FORCE]) == 0.0

@@ -52,12 +52,6 @@ class Analysis:
     stable: bool
     spectral_radius: float  # max |z| over the counted poles
 
-    def poles_s(self) -> np.ndarray:
-        """Equivalent continuous poles ln(z)/T [1/s] of the counted poles."""
-        counted = [p for p in self.poles_z if p is not self.memory_pole and p != self.memory_pole]
-        with np.errstate(divide="ignore"):
-            return np.log(np.asarray(counted, dtype=complex)) / self.sample_period_s
-
 
 def _unit(i: int) -> np.ndarray:
     e = np.zeros(N)
@@ -131,16 +125,52 @@ def analyze(s: Scenario, sample_period_s: float | None = None) -> Analysis:
         memory = poles[int(np.argmin(near_one))]
     counted = [p for i, p in enumerate(poles) if memory is None or i != int(np.argmin(near_one))]
     radius = float(max(abs(p) for p in counted))
+    # Sort the counted poles slowest-decaying first, the memory pole kept aside.
+    poles = np.array(sorted(counted, key=lambda p: -abs(p)) + ([memory] if memory is not None else []))
     return Analysis(sample_period_s=T, poles_z=poles, memory_pole=memory, stable=radius < 1.0,
                     spectral_radius=radius)
 
 
-def largest_stable_sample_period(s: Scenario, max_period_s: float = 1e-2) -> float | None:
-    """The largest T = N*dt such that every sample period dt..T is stable (None if dt is not)."""
+def largest_stable_sample_period(s: Scenario, max_period_s: float = 2e-3) -> float | None:
+    """The largest T = N*dt <= max_period_s such that every sample period dt..T is stable
+    (None if T = dt is not). Scans N = 1, 2, ... (geometrically beyond 64)."""
     best = None
-    steps_max = int(round(max_period_s / s.dt_s))
-    for n in range(1, steps_max + 1):
+    steps_max = max(1, int(round(max_period_s / s.dt_s)))
+    n = 1
+    while n <= steps_max:
         if not analyze(s, n * s.dt_s).stable:
             break
         best = n * s.dt_s
+        n = n + 1 if n < 64 else int(n * 1.05) + 1
     return best
+
+
+def report(s: Scenario, max_period_s: float = 2e-3) -> str:
+    """Human-readable analysis: poles, verdict, and the largest stable sample period."""
+    a = analyze(s)
+    g = s.control.gains
+    K = s.contact.stiffness_n_per_m
+    lines = [
+        f"scenario {s.name}: in-contact force loop, linearized (see microrobot/control/analysis.py)",
+        f"  dt = {s.dt_s:g} s, sample period = {a.sample_period_s:g} s, contact stiffness = {K:.4g} N/m",
+        f"  force loop gain K_p*K/(phi*lambda) = {g.K_p * K / (g.phi * g.lambda_):.4g}",
+        f"  estimator tau = {s.control.estimator.tau:g} s, feedforward = {str(s.control.estimator.feedforward).lower()}",
+        "  poles (z-plane |z|, and s = ln(z)/T: rad/s, damping ratio), slowest-decaying first:",
+    ]
+    counted = [p for p in a.poles_z if a.memory_pole is None or p != a.memory_pole]
+    for z in counted:
+        sp = np.log(complex(z)) / a.sample_period_s if z != 0 else complex(-np.inf)
+        wn = abs(sp)
+        zeta = -sp.real / wn if np.isfinite(wn) and wn > 0 else float("nan")
+        mark = "  UNSTABLE" if abs(z) >= 1.0 else ""
+        lines.append(f"    |z| = {abs(z):.9f}   s = {sp.real:12.5g} {sp.imag:+12.5g}j   zeta = {zeta:7.4f}{mark}")
+    if a.memory_pole is not None:
+        lines.append(f"    (friction memory z - x: z = {a.memory_pole.real:.12f}, not counted)")
+    lines.append(f"  verdict: {'STABLE' if a.stable else 'UNSTABLE'} (spectral radius {a.spectral_radius:.9f})")
+    largest = largest_stable_sample_period(s, max_period_s)
+    if largest is None:
+        lines.append(f"  largest stable sample period: none (unstable already at T = dt = {s.dt_s:g} s)")
+    else:
+        at_limit = " (the search limit)" if largest >= max_period_s * 0.999 else ""
+        lines.append(f"  largest stable sample period: {largest:.4g} s{at_limit}")
+    return "\n".join(lines)

@@ -20,20 +20,30 @@ Solving for f:
                                      m_v = d / ((1-d)*A_hat).
 
 So solref = (-K*(1-d)*A_hat, -B*(1-d)*A_hat) gives stiffness K and damping B.
-m_v is a virtual mass that is not part of the physical spring: with d = 1e-3
-it is 0.1 % of the moving mass (A_hat = 1/m for a slide-only leaf body), and
-at rest (a = 0) f/pen is exactly K. A sphere tip gives one contact point and
+m_v is a virtual mass that is not part of the physical spring: with d = 1e-4
+it is 0.01 % of the moving mass (A_hat = 1/m for a slide-only leaf body), and
+at rest (a = 0) f/pen is exactly K. To the plant m_v is only extra inertia
+while in contact; but MuJoCo's reported force, K*pen + m_v*xddot, then depends
+on the applied force within the same step. A force sensor that fed this back
+would close an artificial algebraic loop (a controller that reacts to the
+force changes the acceleration, which changes the reported force, which
+chatters at the step rate), so the force sensor reads what a real strain-gauge
+sensor reads, the spring force K*pen + B*pen_dot from MuJoCo's contact
+penetration and velocity (`spring_force`). A sphere tip gives one contact point and
 condim 1 a pure normal row, so the whole force is carried by that one row.
 """
 from __future__ import annotations
 
 import dataclasses
 
+import numba
+import numpy as np
+
 from microrobot.params import param
 
-# Constant solver impedance d. Small, so the virtual mass m_v = d/((1-d)*A_hat)
-# stays negligible against the moving mass; MuJoCo's lower bound is 1e-4.
-IMPEDANCE = 1e-3
+# Constant solver impedance d, at MuJoCo's lower bound (mjMINIMP), so that the
+# virtual mass m_v = d/((1-d)*A_hat) is 0.01 % of the moving mass.
+IMPEDANCE = 1e-4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +59,19 @@ class ContactParams:
     def stiffness_n_per_m(self) -> float:
         """Series stiffness k_e*k_s/(k_e+k_s) [N/m]."""
         return self.k_e * self.k_s / (self.k_e + self.k_s)
+
+
+# Offsets in the tip contact sensor (data="found force dist linvel", one contact).
+SENSOR_FOUND, SENSOR_NORMAL_FORCE, SENSOR_DIST, SENSOR_NORMAL_VEL = 0, 1, 4, 5
+
+
+@numba.njit(cache=True, inline="always")
+def spring_force(sensordata: np.ndarray, adr: int, stiffness: float, damping: float) -> float:
+    """K*pen + B*pen_dot [N] of the sensed contact (0 when there is none; never pulling)."""
+    if sensordata[adr + SENSOR_FOUND] <= 0.0:
+        return 0.0
+    f = -stiffness * sensordata[adr + SENSOR_DIST] - damping * sensordata[adr + SENSOR_NORMAL_VEL]
+    return f if f > 0.0 else 0.0
 
 
 def solref_for(stiffness_n_per_m: float, damping_ns_per_m: float, inv_weight: float,
