@@ -1,4 +1,4 @@
-"""Command line: microrobot run | list | bench | analyze | sweep | keys.
+"""Command line: microrobot run | list | bench | analyze | sweep | plot | keys.
 
 Exit codes: 0 success, 1 the simulation failed (diverged / joint limit; outputs
 kept), 2 bad input (nothing written).
@@ -96,6 +96,24 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _cmd_plot(args) -> int:
+    run_dir = Path(args.run_dir)
+    for needed in ("timeseries.csv", "scenario.json"):
+        if not (run_dir / needed).is_file():
+            print(f"error: {run_dir}: expected a run directory with {needed}", file=sys.stderr)
+            return 2
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        print("error: plot needs matplotlib: pip install -e '.[plot]'", file=sys.stderr)
+        return 2
+    from microrobot.plot import plot_run
+
+    for path in plot_run(run_dir):
+        print(path)
+    return 0
+
+
 def _toml_literal(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -149,6 +167,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
     p.add_argument("--out", help="output directory (default: runs/sweep_<scenario name>/)")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("plot", help="PNG figures of a run in the style of the paper (needs matplotlib)")
+    p.add_argument("run_dir", help="a run directory (with timeseries.csv and scenario.json)")
+    p.set_defaults(func=_cmd_plot)
 
     p = sub.add_parser("keys", help="print the scenario key reference (Markdown)")
     p.set_defaults(func=_cmd_keys)

@@ -124,3 +124,17 @@ def test_bench_prints_one_json_object_per_model(tmp_path):
     assert set(row) == {"model", "dt_s", "steps", "us_per_step", "bare_mj_step_us", "ratio"}
     assert row["us_per_step"] > 0 and row["bare_mj_step_us"] > 0
     assert row["ratio"] == pytest.approx(row["us_per_step"] / row["bare_mj_step_us"], rel=1e-2)
+
+
+def test_plot_writes_figures(tmp_path, run_scenario):
+    r = run_scenario("openloop_presliding", **{"duration_s": 1.0})
+    out = cli("plot", str(r.out_dir), cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    png = r.out_dir / "openloop.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    r = run_scenario("force_servo_10khz", **{"duration_s": 5.5})
+    out = cli("plot", str(r.out_dir), cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert (r.out_dir / "force.png").stat().st_size > 10_000
+    assert (r.out_dir / "first_contact.png").stat().st_size > 10_000
+    assert cli("plot", str(tmp_path / "nowhere"), cwd=tmp_path).returncode == 2
