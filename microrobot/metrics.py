@@ -102,11 +102,11 @@ def force_control(scenario: Scenario, columns: list[str], rows: np.ndarray, stat
 
 
 def motion_control(scenario: Scenario, columns: list[str], rows: np.ndarray, stats: dict[str, float]) -> dict:
-    """Metrics of a motion-control run: tracking error e1 = pos - pos_des per axis."""
+    """Metrics of a motion-control run: tracking error e1 = pos - pos_des per axis (m; rad for theta)."""
     col = {name: i for i, name in enumerate(columns)}
     t = rows[:, col["t"]]
     out: dict[str, float | None] = {"max_current_a": stats["max_current_a"]}
-    for name in scenario.axes:
+    for name in [c[: -len(".pos_des")] for c in columns if c.endswith(".pos_des")]:
         e1 = rows[:, col[f"{name}.pos"]] - rows[:, col[f"{name}.pos_des"]]
         late = t >= t[-1] / 2
         out[f"{name}.max_abs_tracking_error_m"] = float(np.max(np.abs(e1))) if len(e1) else None

@@ -13,8 +13,25 @@ import mujoco
 import numpy as np
 
 from microrobot.physics import contact
+from microrobot.physics.lugre import LuGreParams
+from microrobot.physics.ripple import RippleParams
 from microrobot.resources import mjcf_dir
 from microrobot.scenario import Scenario
+
+
+@dataclasses.dataclass(frozen=True)
+class AxisPlant:
+    """What the loop and the controller need to know about one axis (SI; N*m and rad for theta)."""
+
+    name: str
+    friction: LuGreParams  # nominal; the plant's is this times uncertainty.scale
+    ripple: RippleParams
+    K_f: float  # N/A (N*m/A)
+    current_limit_a: float
+    moving_mass: float  # kg (kg*m^2): what this motor moves, the controller's nominal mass
+    load: float  # N (N*m): static load the motor holds at home (gravity on z)
+    limits: tuple[float, float, float]  # trajectory v, a, jerk limits
+    home: float  # start position
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,14 +51,20 @@ class AxisMap:
 class BuiltModel:
     model: mujoco.MjModel
     axes: AxisMap
+    plants: list[AxisPlant]
     contact_stiffness_n_per_m: float  # the calibrated K, read back from the compiled model
     contact_damping_ns_per_m: float  # the contact damping B
+    # The force sensor: -1 = the contact's spring force (bench); else the sensordata
+    # address of a site force sensor (robot), read along force_sensor_axis and tared.
+    force_sensor_adr: int = -1
+    force_sensor_axis: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    force_direction: float = 1.0  # +1: pressing moves the force axis towards +; -1 towards -
 
 
 def build(scenario: Scenario) -> BuiltModel:
-    """Compile the scenario's model (currently the single-stage bench)."""
-    if scenario.model != "single_stage":
-        raise ValueError(f"unknown model {scenario.model!r}")
+    """Compile the scenario's model: the single-stage bench or the robot."""
+    if scenario.model == "robot":
+        return build_robot(scenario)
     return build_single_stage(scenario)
 
 
@@ -84,5 +107,59 @@ def build_single_stage(s: Scenario) -> BuiltModel:
         contact_adr=sensor_adr,
     )
     k_read = contact.effective_stiffness(float(model.pair_solref[0, 0]), inv_weight)
-    return BuiltModel(model=model, axes=axes, contact_stiffness_n_per_m=k_read,
+    t = s.trajectory
+    plant = AxisPlant(name="x", friction=axis.friction, ripple=axis.ripple, K_f=axis.motor.K_f,
+                      current_limit_a=axis.motor.current_limit_a, moving_mass=axis.mass_kg, load=0.0,
+                      limits=(t.max_vel_m_per_s, t.max_acc_m_per_s2, t.max_jerk_m_per_s3),
+                      home=t.start_m if s.control.mode == "motion" else 0.0)
+    return BuiltModel(model=model, axes=axes, plants=[plant], contact_stiffness_n_per_m=k_read,
                       contact_damping_ns_per_m=s.contact.damping)
+
+
+def build_robot(s: Scenario) -> BuiltModel:
+    """The Fig. 1 robot from mjcf/robot.xml and the scenario's layout (see robot_model.py)."""
+    from microrobot.robot_model import build_spec
+
+    layout = s.layout
+    K, B = s.contact.stiffness_n_per_m, s.contact.damping
+    spec, _ = build_spec(layout, s.dt_s, K, B)
+    model = spec.compile()
+    inv_weight = float(model.body_invweight0[model.body("gripper").id, 0]
+                       + model.body_invweight0[model.body("chuck").id, 0])
+    spec.pair("tip_wafer").solref = contact.solref_for(K, B, inv_weight)
+    model = spec.compile()
+
+    names = ("x", "y", "z", "theta", "grip")
+    jids = [model.joint(n).id for n in names]
+    # Home pose; the moving masses and gravity loads the motors see there.
+    data = mujoco.MjData(model)
+    for n, j in zip(names, jids):
+        data.qpos[model.jnt_qposadr[j]] = layout.axes[n].home
+    model.qpos0[:] = data.qpos
+    mujoco.mj_forward(model, data)
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, M)
+    plants = []
+    for n, j in zip(names, jids):
+        st, dof = layout.axes[n], model.jnt_dofadr[j]
+        # grip drives both fingers through the coupling: it moves two fingers' mass.
+        mass = M[dof, dof] * (2.0 if n == "grip" else 1.0)
+        plants.append(AxisPlant(name=n, friction=st.friction, ripple=st.ripple, K_f=st.motor.K_f,
+                                current_limit_a=st.motor.current_limit_a, moving_mass=float(mass),
+                                load=float(data.qfrc_bias[dof]), limits=(st.max_vel, st.max_acc, st.max_jerk),
+                                home=st.home))
+    axes = AxisMap(
+        names=names,
+        qpos_adr=np.array([model.jnt_qposadr[j] for j in jids], dtype=np.int64),
+        dof_adr=np.array([model.jnt_dofadr[j] for j in jids], dtype=np.int64),
+        actuator_id=np.array([model.actuator(f"{n}_motor").id for n in names], dtype=np.int64),
+        range_lo=np.array([model.jnt_range[j, 0] for j in jids]),
+        range_hi=np.array([model.jnt_range[j, 1] for j in jids]),
+        contact_adr=int(model.sensor("tip_contact").adr[0]),
+    )
+    k_read = contact.effective_stiffness(float(model.pair_solref[0, 0]), inv_weight)
+    # The site force sensor reads the force the gripper's parent exerts on it, in
+    # the site frame (z up): the wafer pushing the tip up lowers it. Pressing = -F_z.
+    return BuiltModel(model=model, axes=axes, plants=plants, contact_stiffness_n_per_m=k_read,
+                      contact_damping_ns_per_m=B, force_sensor_adr=int(model.sensor("force_sensor").adr[0]),
+                      force_sensor_axis=np.array([0.0, 0.0, -1.0]), force_direction=-1.0)

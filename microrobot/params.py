@@ -106,6 +106,8 @@ def from_mapping(cls: type, data: Mapping[str, Any], origin: typing.Callable[[st
             kwargs[f.name] = from_mapping(tp, value, origin, key + ".")
         elif typing.get_origin(tp) is dict:
             kwargs[f.name] = _dict_of(tp, value, origin, key)
+        elif typing.get_origin(tp) is list:
+            kwargs[f.name] = _list_of(tp, value, origin, key, f.metadata.get("check", "any"))
         else:
             kwargs[f.name] = _convert(tp, f.metadata.get("check", "any"), value, origin(key), key)
             choices = f.metadata.get("choices")
@@ -120,11 +122,25 @@ def toml_key(f: dataclasses.Field) -> str:
 
 
 def _dict_of(tp: Any, value: Any, origin, key: str) -> dict:
-    """A TOML table of named sub-tables, e.g. [axes.x] -> {"x": AxisParams}."""
+    """A TOML table of named sub-tables ([axes.x] -> {"x": AxisParams}) or of named numbers."""
     _, item_type = typing.get_args(tp)
     if not isinstance(value, Mapping):
         raise ScenarioError(origin(key), key, "a table", value)
-    return {name: from_mapping(item_type, sub, origin, f"{key}.{name}.") for name, sub in value.items()}
+    if dataclasses.is_dataclass(item_type):
+        return {name: from_mapping(item_type, sub, origin, f"{key}.{name}.") for name, sub in value.items()}
+    return {name: _convert(item_type, "any", sub, origin(f"{key}.{name}"), f"{key}.{name}")
+            for name, sub in value.items()}
+
+
+def _list_of(tp: Any, value: Any, origin, key: str, check: str) -> list:
+    """A TOML array: of tables ([[moves]]) or of plain values."""
+    (item_type,) = typing.get_args(tp)
+    if not isinstance(value, list):
+        what = "an array of tables" if dataclasses.is_dataclass(item_type) else f"an array of {_describe(item_type, check)}"
+        raise ScenarioError(origin(key), key, what, value)
+    if dataclasses.is_dataclass(item_type):
+        return [from_mapping(item_type, item, origin, f"{key}[{i}].") for i, item in enumerate(value)]
+    return [_convert(item_type, check, item, origin(key), f"{key}[{i}]") for i, item in enumerate(value)]
 
 
 def iter_keys(cls: type, prefix: str = ""):
@@ -141,11 +157,13 @@ def iter_keys(cls: type, prefix: str = ""):
         key = prefix + toml_key(f)
         if dataclasses.is_dataclass(tp):
             yield from iter_keys(tp, key + ".")
-        elif typing.get_origin(tp) is dict:
+        elif typing.get_origin(tp) is dict and dataclasses.is_dataclass(typing.get_args(tp)[1]):
             yield from iter_keys(typing.get_args(tp)[1], key + ".A.")
+        elif typing.get_origin(tp) is list and dataclasses.is_dataclass(typing.get_args(tp)[0]):
+            yield from iter_keys(typing.get_args(tp)[0], key + "[].")
         else:
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
             doc = f.metadata.get("doc", "")
             if f.metadata.get("choices"):
                 doc += " (" + " / ".join(f.metadata["choices"]) + ")"
-            yield key, tp.__name__, f.metadata.get("unit", "-"), default, doc
+            yield key, getattr(tp, "__name__", str(tp)), f.metadata.get("unit", "-"), default, doc

@@ -16,17 +16,19 @@ from typing import Any
 from microrobot.control.config import ControlParams, ForceParams, UncertaintyParams
 from microrobot.control.open_loop import SineDriveParams
 from microrobot.control.trajectory import TrajectoryParams
+from microrobot.layout import ROBOT_AXES, LayoutParams
+from microrobot.layout import check as check_layout
 from microrobot.params import ScenarioError, from_mapping, param, section
 from microrobot.physics.contact import ContactParams
 from microrobot.physics.lugre import LuGreParams
 from microrobot.physics.ripple import RippleParams
 from microrobot.physics.sensors import SensorParams
-from microrobot.resources import shipped_scenarios
+from microrobot.resources import scenarios_dir, shipped_scenarios
 
 DEFAULT_SCENARIO = "openloop_stickslip"
 
 # The axes each model has, in DOF order.
-MODEL_AXES = {"single_stage": ("x",)}
+MODEL_AXES = {"single_stage": ("x",), "robot": ROBOT_AXES}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,12 +58,21 @@ class RecordParams:
 
 
 @dataclasses.dataclass(frozen=True)
+class MoveParams:
+    """One synchronized point-to-point move of the robot (a [[moves]] entry)."""
+
+    to: dict[str, float] = param({}, "m (rad for theta)", "target per axis, e.g. {x = 0.05, z = -0.01}; "
+                                 "axes not named stay where they are")
+    dwell_s: float = param(0.0, "s", "wait after the move", "nonnegative")
+
+
+@dataclasses.dataclass(frozen=True)
 class Scenario:
     """A complete, validated run description (SI units throughout)."""
 
     name: str = param("", "-", "scenario name (default: the file name without .toml)")
     description: str = param("", "-", "one line shown by `microrobot list`")
-    model: str = param("single_stage", "-", "which model to build (single_stage)")
+    model: str = param("single_stage", "-", "which model to build", choices=tuple(MODEL_AXES))
     duration_s: float = param(5.0, "s", "simulated time", "positive")
     dt_s: float = param(1e-5, "s", "physics time step", "positive")
     drive: SineDriveParams = section(SineDriveParams, "open-loop sinusoidal drive")
@@ -72,6 +83,8 @@ class Scenario:
     trajectory: TrajectoryParams = section(TrajectoryParams, "motion-control reference")
     sensors: SensorParams = section(SensorParams, "encoder and force sensor")
     uncertainty: UncertaintyParams = section(UncertaintyParams, "plant-model mismatch")
+    layout: LayoutParams = section(LayoutParams, "robot layout (model = robot): the file, and overrides of its keys")
+    moves: list[MoveParams] = param([], "-", "robot moves, in order ([[moves]])")
     record: RecordParams = section(RecordParams, "recording")
 
     @property
@@ -143,14 +156,65 @@ def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = Non
     return from_raw(raw, str(path), set(overrides))
 
 
+def resolve_layout(name_or_path: str) -> Path:
+    """A layout file path, or the name of a shipped layout (scenarios/layouts/NAME.toml)."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = scenarios_dir() / "layouts" / f"{name_or_path}.toml"
+    if path.suffix != ".toml" and shipped.is_file():
+        return shipped
+    names = ", ".join(p.stem for p in sorted((scenarios_dir() / "layouts").glob("*.toml")))
+    raise FileNotFoundError(f"a layout file or one of the shipped layouts ({names})")
+
+
+def _flat_keys(table: dict, prefix: str) -> set[str]:
+    keys = set()
+    for k, v in table.items():
+        keys.add(prefix + k)
+        if isinstance(v, dict):
+            keys |= _flat_keys(v, prefix + k + ".")
+    return keys
+
+
+def _deep_merge(base: dict, top: dict) -> dict:
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
 def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str] = frozenset()) -> Scenario:
     """Validate a raw mapping (as read from TOML) into a Scenario."""
+    layout_source, scenario_layout_keys = None, set()
+    if raw.get("model") == "robot":
+        # The layout file underneath, the scenario's [layout] table and --set on top of it.
+        table = raw.get("layout", {})
+        if not isinstance(table, dict):
+            raise ScenarioError(source, "layout", "a table with file = \"NAME\" and layout overrides", table)
+        scenario_layout_keys = {"layout." + k for k in _flat_keys(table, "")}
+        name = table.get("file", "gantry")
+        try:
+            layout_path = resolve_layout(str(name))
+        except FileNotFoundError as exc:
+            key = "layout.file"
+            raise ScenarioError("--set" if key in set_keys else source, key, str(exc), name) from None
+        try:
+            layout_raw = tomllib.loads(layout_path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(str(layout_path), "<syntax>", f"valid TOML ({exc})") from None
+        layout_source = str(layout_path)
+        raw = {**raw, "layout": _deep_merge(layout_raw, table)}
 
     def origin(key: str) -> str:
         parts = key.split(".")
         overridden = (any(".".join(parts[:i]) in set_keys for i in range(1, len(parts) + 1))
                       or any(k.startswith(key + ".") for k in set_keys))
-        return "--set" if overridden else source
+        if overridden:
+            return "--set"
+        if layout_source and key.startswith("layout.") and key not in scenario_layout_keys:
+            return layout_source
+        return source
 
     scenario = from_mapping(Scenario, raw, origin)
     return _check_consistency(scenario, origin)
@@ -161,11 +225,29 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
     if s.model not in MODEL_AXES:
         raise ScenarioError(origin("model"), "model", f"one of {', '.join(MODEL_AXES)}", s.model)
     names = MODEL_AXES[s.model]
-    for axis in s.axes:
-        if axis not in names:
-            key = f"axes.{axis}"
-            raise ScenarioError(origin(key), key, f"an axis of model {s.model} ({', '.join(names)})")
-    axes = {name: s.axes.get(name, AxisParams()) for name in names}
+    if s.model == "robot":
+        if s.axes:
+            raise ScenarioError(origin("axes"), "axes", "no [axes] for the robot: its axes are in the layout "
+                                "([layout.axes.A])")
+        check_layout(s.layout, origin)
+        axes = {}
+        for i, move in enumerate(s.moves):
+            for axis, target in move.to.items():
+                key = f"moves[{i}].to.{axis}"
+                if axis not in names:
+                    raise ScenarioError(origin(key), key, f"an axis of the robot ({', '.join(names)})")
+                st = s.layout.axes[axis]
+                if not st.min_pos <= target <= st.max_pos:
+                    raise ScenarioError(origin(key), key, f"a target within the end stops [{st.min_pos}, "
+                                        f"{st.max_pos}] of layout.axes.{axis}", target)
+    else:
+        for axis in s.axes:
+            if axis not in names:
+                key = f"axes.{axis}"
+                raise ScenarioError(origin(key), key, f"an axis of model {s.model} ({', '.join(names)})")
+        if s.moves:
+            raise ScenarioError(origin("moves"), "moves", "no [[moves]] on the single-stage bench (use [trajectory])")
+        axes = {name: s.axes.get(name, AxisParams()) for name in names}
     for name, axis in axes.items():
         if axis.friction.F_s < axis.friction.F_c:
             key = f"axes.{name}.friction.F_s"
@@ -177,6 +259,13 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
         key = "control.sample_period_s"
         raise ScenarioError(origin(key), key, f"a whole multiple (>= 1) of dt_s = {s.dt_s:g} s",
                             s.control.sample_period_s)
+    if s.control.mode == "open_loop" and s.drive.axis not in names:
+        raise ScenarioError(origin("drive.axis"), "drive.axis", f"an axis of model {s.model} ({', '.join(names)})",
+                            s.drive.axis)
+    force_axes = ("z",) if s.model == "robot" else ("x",)
+    if s.control.mode == "force" and s.force.axis not in force_axes:
+        raise ScenarioError(origin("force.axis"), "force.axis", f"one of {', '.join(force_axes)} for model {s.model}",
+                            s.force.axis)
     if s.control.mode != "open_loop" and s.control.gains.eta <= 1.0:
         key = "control.gains.eta"
         raise ScenarioError(origin(key), key, "eta > 1 (the boundary-layer bound needs eta^2 - 1 > 0)",

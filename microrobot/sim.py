@@ -26,7 +26,7 @@ import numpy as np
 
 from microrobot._mujoco_c import mj_step
 from microrobot.control import controller as ctl
-from microrobot.control.config import MODES
+from microrobot.control import trajectory as traj
 from microrobot.model import BuiltModel, build
 from microrobot.physics.contact import SENSOR_NORMAL_FORCE, spring_force
 from microrobot.physics.lugre import lugre_force_and_update
@@ -74,8 +74,8 @@ class ChunkResult:
 def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal_warnings,
              qadr, dadr, aadr, c_adr, k_contact, b_contact, lo, hi,
              lugre, ripple, K_f, i_limit, amplitude_n, frequency_hz,
-             cparams, cstate, lugre_nom, ripple_nom, traj, Ad, Bd, force_axis, steps_per_sample,
-             noise, noise_std, force_res, sensor_state,
+             cparams, cstate, lugre_nom, ripple_nom, traj, segs, Ad, Bd, force_axis, steps_per_sample,
+             noise, noise_std, force_res, sensor_state, fs_adr, fs_axis, force_start_s,
              z, stats, step0, n_steps, dt, every_n, closed_loop, rows, fail):
     """Advance n_steps physics steps from global step index step0.
 
@@ -84,7 +84,9 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal
     index is a multiple of every_n. Returns (status, steps done, rows written);
     on failure fail[:] = (axis, what, value) (for a MuJoCo warning: -1, the
     mjtWarning index, its count). `warnings` is MjData.warning.number.
-    sensor_state = [last contact spring force, noise samples used in this chunk].
+    sensor_state = [last force-sensor reading (before noise), noise samples used in this
+    chunk, tare, tared flag]. fs_adr < 0: the sensor reads the contact's spring force;
+    else a site force sensor at fs_adr read along fs_axis, tared when force control starts.
     """
     n_axes = z.shape[0]
     per_axis = 12 if closed_loop else 7
@@ -104,7 +106,10 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal
         f_measured = 0.0
         if sample:
             # One force-sensor reading per control sample, shared by the axes.
-            f_measured = sensor_state[0] + noise_std * noise[noise_i]
+            if fs_adr >= 0 and sensor_state[3] == 0.0 and t >= force_start_s:
+                sensor_state[2] = sensor_state[0]  # tare: zero the sensor before touch-down
+                sensor_state[3] = 1.0
+            f_measured = sensor_state[0] - sensor_state[2] + noise_std * noise[noise_i]
             noise_i += 1
             f_measured = quantize(f_measured, force_res)
         if record:
@@ -124,13 +129,18 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal
                 return JOINT_LIMIT, i, row
             mode = int(cparams[j, ctl.CP_MODE])
             if mode == ctl.MODE_OPEN_LOOP:
-                u = amplitude_n[j] / K_f[j] * math.sin(two_pi * frequency_hz[j] * t)
+                # amplitude_n[j] < 0 marks a ramp of slope frequency_hz[j] [N/s].
+                if amplitude_n[j] >= 0.0:
+                    f_drive = amplitude_n[j] * math.sin(two_pi * frequency_hz[j] * t)
+                else:
+                    f_drive = frequency_hz[j] * t
+                u = (f_drive + cparams[j, ctl.CP_LOAD]) / K_f[j]
                 u = min(max(u, -i_limit[j]), i_limit[j])
             else:
                 if sample:
                     f_in = f_measured if j == force_axis else 0.0
                     ctl.control_sample(t, x, f_in, cparams[j], cstate[j], lugre_nom[j], ripple_nom[j],
-                                       traj[j], Ad[j], Bd[j])
+                                       traj[j], segs[j], Ad[j], Bd[j])
                 u = cstate[j, ctl.CS_U]
             f_fric, z_next = lugre_force_and_update(z[j], v, dt, lugre[j])
             if not (math.isfinite(f_fric) and math.isfinite(u)):
@@ -174,8 +184,12 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal
             fail[1] = 3
             fail[2] = fc
             return NON_FINITE, i + 1, row
-        # The force sensor reads the contact's spring force (see physics/contact.py).
-        sensor_state[0] = spring_force(sensordata, c_adr, k_contact, b_contact)
+        if fs_adr < 0:
+            # The force sensor reads the contact's spring force (see physics/contact.py).
+            sensor_state[0] = spring_force(sensordata, c_adr, k_contact, b_contact)
+        else:
+            sensor_state[0] = (sensordata[fs_adr] * fs_axis[0] + sensordata[fs_adr + 1] * fs_axis[1]
+                               + sensordata[fs_adr + 2] * fs_axis[2])
         # Full-rate contact statistics.
         if fc > 0.0:
             if stats[ST_FIRST_CONTACT_T] < 0.0:
@@ -209,42 +223,50 @@ class Simulation:
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
         self.axis_names = self.built.axes.names
-        axes = [s.axes[name] for name in self.axis_names]
-        n = len(axes)
+        plants = self.built.plants
+        n = len(plants)
         scale = s.uncertainty.scale
         # The plant is the nominal model times the uncertainty scale; the controller keeps the nominal one.
-        self._lugre_nom = np.array([a.friction.packed() for a in axes])
-        self._ripple_nom = np.array([a.ripple.packed() for a in axes])
-        self._lugre = np.array([a.friction.scaled(scale).packed() for a in axes])
-        self._ripple = np.array([a.ripple.packed() for a in axes])
+        self._lugre_nom = np.array([p.friction.packed() for p in plants])
+        self._ripple_nom = np.array([p.ripple.packed() for p in plants])
+        self._lugre = np.array([p.friction.scaled(scale).packed() for p in plants])
+        self._ripple = self._ripple_nom.copy()
         self._ripple[:, :2] *= scale
-        self._K_f = np.array([a.motor.K_f for a in axes])
-        self._i_limit = np.array([a.motor.current_limit_a for a in axes])
-        self._amplitude = np.full(n, s.drive.amplitude_n)
-        self._frequency = np.full(n, s.drive.frequency_hz)
+        self._K_f = np.array([p.K_f for p in plants])
+        self._i_limit = np.array([p.current_limit_a for p in plants])
+        # Open-loop drive per axis: (amplitude, frequency) of a sine, or (-1, slope) of a ramp.
+        driven = np.array([name == s.drive.axis for name in self.axis_names], dtype=float)
+        if s.drive.kind == "sine":
+            self._amplitude = driven * s.drive.amplitude_n
+            self._frequency = np.full(n, s.drive.frequency_hz)
+        else:
+            self._amplitude = np.full(n, -1.0)
+            self._frequency = driven * s.drive.ramp_rate_n_per_s
         self.closed_loop = s.control.mode != "open_loop"
+        force_axis = self.axis_names.index(s.force.axis) if s.control.mode == "force" else -1
+        self._force_axis = force_axis
         self._cparams = np.array([
-            ctl.pack(s.control, s.force, a.mass_kg, a.motor.K_f, a.motor.current_limit_a, ln, rn,
-                     s.sensors.encoder_resolution_m)
-            for a, ln, rn in zip(axes, self._lugre_nom, self._ripple_nom)])
+            ctl.pack(s.control, s.force, p.moving_mass, p.K_f, p.current_limit_a, ln, rn,
+                     s.sensors.encoder_resolution_m, load_n=p.load if s.control.gravity_feedforward else 0.0,
+                     force_controlled=(i == force_axis),
+                     force_direction=self.built.force_direction, force_start_s=s.force.start_s)
+            for i, (p, ln, rn) in enumerate(zip(plants, self._lugre_nom, self._ripple_nom))])
         self._cstate = np.zeros((n, ctl.N_CS))
         Ad, Bd = ctl.estimator_matrices(s.control)
         self._Ad = np.tile(Ad, (n, 1, 1))
         self._Bd = np.tile(Bd, (n, 1))
-        self._traj = np.tile(s.trajectory.packed(), (n, 1))
-        self._force_axis = 0 if s.control.mode == "force" else -1
+        self._traj, self._segs, self.moves_end_s = _references(s, plants)
         self._noise_rng = np.random.default_rng(s.sensors.seed)
-        self._sensor_state = np.zeros(2)
+        self._sensor_state = np.zeros(4)
         self.z = np.zeros(n)  # plant bristle states [m]
         self.stats = np.zeros(6)
         self.stats[ST_FIRST_CONTACT_T] = -1.0
         self.step_index = 0  # physics steps taken so far
         self._fail = np.zeros(3)
         self.last_result = ChunkResult(steps=0, rows=0)
-        # Start the trajectory where the stage is (motion mode).
-        if s.control.mode == "motion":
-            self.data.qpos[self.built.axes.qpos_adr] = s.trajectory.start_m
-            mujoco.mj_forward(self.model, self.data)
+        # Start every axis at home (robot) or at the trajectory's start (bench, motion mode).
+        self.data.qpos[self.built.axes.qpos_adr] = [p.home for p in plants]
+        mujoco.mj_forward(self.model, self.data)
 
     @property
     def columns(self) -> list[str]:
@@ -283,9 +305,10 @@ class Simulation:
             a.qpos_adr, a.dof_adr, a.actuator_id, a.contact_adr, self.built.contact_stiffness_n_per_m,
             self.built.contact_damping_ns_per_m, a.range_lo, a.range_hi,
             self._lugre, self._ripple, self._K_f, self._i_limit, self._amplitude, self._frequency,
-            self._cparams, self._cstate, self._lugre_nom, self._ripple_nom, self._traj, self._Ad, self._Bd,
-            self._force_axis, s.steps_per_sample, noise, s.sensors.force_noise_std_n, s.sensors.force_resolution_n,
-            self._sensor_state, self.z, self.stats, self.step_index, n_steps, s.dt_s, s.record.every_n_steps,
+            self._cparams, self._cstate, self._lugre_nom, self._ripple_nom, self._traj, self._segs, self._Ad,
+            self._Bd, self._force_axis, s.steps_per_sample, noise, s.sensors.force_noise_std_n,
+            s.sensors.force_resolution_n, self._sensor_state, self.built.force_sensor_adr,
+            self.built.force_sensor_axis, s.force.start_s, self.z, self.stats, self.step_index, n_steps, s.dt_s, s.record.every_n_steps,
             self.closed_loop, rows, self._fail)
         t_fail = (self.step_index + steps) * s.dt_s
         self.step_index += steps
@@ -317,6 +340,23 @@ class Simulation:
             return (f"joint limit at t = {t:.6g} s: {where} position {value:.6g} m "
                     f"reached its end stop (range [{lo:.6g}, {hi:.6g}] m)")
         return f"non-finite value at t = {t:.6g} s: {where} {WHAT[what_i]} = {value}"
+
+
+def _references(s: Scenario, plants) -> tuple[np.ndarray, np.ndarray, float]:
+    """Per-axis reference rows and segment tables; and when the last move ends [s]."""
+    n = len(plants)
+    if s.model != "robot":
+        row, segs = traj.bench_reference(s.trajectory)
+        return row[None, :], segs[None, :, :], float(segs[-1, traj.SEG_T0] + segs[-1, traj.SEG_T])
+    names = [p.name for p in plants]
+    targets = [np.array([m.to.get(name, np.nan) for name in names]) for m in s.moves]
+    limits = np.array([p.limits for p in plants])
+    segs, t_end = traj.plan_moves(np.array([p.home for p in plants]), targets, [m.dwell_s for m in s.moves], limits)
+    rows = np.zeros((n, traj.N_PARAMS))
+    rows[:, traj.TP_KIND] = traj.KIND_SEGMENTS
+    rows[:, traj.TP_START] = [p.home for p in plants]
+    rows[:, traj.TP_NSEG] = segs.shape[1]
+    return rows, segs, t_end
 
 
 def _multiples_in(start: int, count: int, every: int) -> int:

@@ -116,12 +116,12 @@ def test_scenario_by_path_and_list(tmp_path):
 
 
 def test_bench_prints_one_json_object_per_model(tmp_path):
-    r = cli("bench", "--steps", "20000", cwd=tmp_path)
+    r = cli("bench", "--model", "single_stage", "--steps", "20000", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     rows = [json.loads(line) for line in r.stdout.splitlines()]
     assert [row["model"] for row in rows] == ["single_stage"]
     row = rows[0]
-    assert set(row) == {"model", "dt_s", "steps", "us_per_step", "bare_mj_step_us", "ratio"}
+    assert {"model", "dt_s", "steps", "us_per_step", "bare_mj_step_us", "ratio", "real_time_factor"} == set(row)
     assert row["us_per_step"] > 0 and row["bare_mj_step_us"] > 0
     assert row["ratio"] == pytest.approx(row["us_per_step"] / row["bare_mj_step_us"], rel=1e-2)
 

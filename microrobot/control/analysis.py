@@ -5,7 +5,9 @@ stiffness, time step and sample period, does the in-contact loop settle?
 
 The model is the loop as implemented, linearized about a resting contact:
 
-- plant, per physics step dt (MuJoCo's semi-implicit Euler):
+- plant (the force-controlled axis: x on the bench, z on the robot with its
+  moving mass from the model; gravity is constant and drops out), per physics
+  step dt (MuJoCo's semi-implicit Euler):
       a = (K_f u - sigma0 z - (sigma1 + sigma2) v - k_r x - K x - B v) / m
       v+ = v + dt a,  x+ = x + dt v+,  z+ = z + dt v
   with presliding friction (zdot = v: at rest |v|/g(v) z vanishes to first
@@ -59,19 +61,23 @@ def _unit(i: int) -> np.ndarray:
     return e
 
 
-def closed_loop_map(s: Scenario, sample_period_s: float | None = None) -> np.ndarray:
-    """M: the linearized closed loop over one controller sample (see module doc)."""
+def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axis=None) -> np.ndarray:
+    """M: the linearized closed loop over one controller sample (see module doc).
+
+    plant_axis: the force axis's AxisPlant (built from the scenario when not given)."""
     T = s.control.sample_period_s if sample_period_s is None else sample_period_s
     dt = s.dt_s
     steps = int(round(T / dt))
-    axis = s.axes["x"]
+    axis = plant_axis if plant_axis is not None else _force_axis_plant(s)
     scale = s.uncertainty.scale
-    m, K_f = axis.mass_kg, axis.motor.K_f
+    m, K_f = axis.moving_mass, axis.K_f
     nominal = axis.friction.packed()
     plant = axis.friction.scaled(scale).packed()
     rp = axis.ripple
     on = 1.0 if rp.enabled else 0.0
-    x0 = s.contact.initial_gap_m  # the contact point
+    # The contact point: on the bench the wafer's distance; on the robot the tip meets
+    # the wafer at z = -clearance.
+    x0 = s.contact.initial_gap_m if s.model != "robot" else -s.layout.gripper.clearance_m
     slope = on * rp.omega * (rp.A_r1 * math.cos(rp.omega * x0) - rp.A_r2 * math.sin(rp.omega * x0))
     k_r_plant, k_r_nominal = scale * slope, slope
     K, B = s.contact.stiffness_n_per_m, s.contact.damping
@@ -115,9 +121,17 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None) -> np.nda
     return np.linalg.matrix_power(P, steps) @ C
 
 
-def analyze(s: Scenario, sample_period_s: float | None = None) -> Analysis:
+def _force_axis_plant(s: Scenario):
+    """The force-controlled axis as the controller sees it (moving mass from the built model)."""
+    from microrobot.model import build
+
+    built = build(s)
+    return built.plants[built.axes.names.index(s.force.axis)]
+
+
+def analyze(s: Scenario, sample_period_s: float | None = None, plant_axis=None) -> Analysis:
     T = s.control.sample_period_s if sample_period_s is None else sample_period_s
-    poles = np.linalg.eigvals(closed_loop_map(s, T))
+    poles = np.linalg.eigvals(closed_loop_map(s, T, plant_axis))
     poles = poles[np.argsort(-np.abs(poles))]
     memory = None
     near_one = np.abs(poles - 1.0)
@@ -136,9 +150,10 @@ def largest_stable_sample_period(s: Scenario, max_period_s: float = 2e-3) -> flo
     (None if T = dt is not). Scans N = 1, 2, ... (geometrically beyond 64)."""
     best = None
     steps_max = max(1, int(round(max_period_s / s.dt_s)))
+    plant = _force_axis_plant(s)
     n = 1
     while n <= steps_max:
-        if not analyze(s, n * s.dt_s).stable:
+        if not analyze(s, n * s.dt_s, plant).stable:
             break
         best = n * s.dt_s
         n = n + 1 if n < 64 else int(n * 1.05) + 1
@@ -147,7 +162,7 @@ def largest_stable_sample_period(s: Scenario, max_period_s: float = 2e-3) -> flo
 
 def report(s: Scenario, max_period_s: float = 2e-3) -> str:
     """Human-readable analysis: poles, verdict, and the largest stable sample period."""
-    a = analyze(s)
+    a = analyze(s, plant_axis=_force_axis_plant(s))
     g = s.control.gains
     K = s.contact.stiffness_n_per_m
     lines = [

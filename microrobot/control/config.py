@@ -33,6 +33,8 @@ class ControlParams:
                                    "positive")
     parameter_bound: float = param(0.05, "-", "relative bound on the plant's friction/ripple parameters "
                                    "assumed by the switching gain (max = nominal*(1+bound))", "nonnegative")
+    gravity_feedforward: bool = param(True, "-", "feed the nominal gravity load of each axis (z) forward; the "
+                                      "robot has no counterbalance")
     gains: ControlGains = section(ControlGains, "controller gains")
     estimator: EstimatorParams = section(EstimatorParams, "high-gain trajectory estimator")
 
@@ -42,6 +44,9 @@ class ForceParams:
     """The force-control task."""
 
     desired_n: float = param(50e-6, "N", "desired contact force f_cd", "nonnegative")
+    axis: str = param("x", "-", "the force-controlled axis (x on the bench, z on the robot)")
+    start_s: float = param(0.0, "s", "the axis tracks its trajectory (moves) until then, then switches to "
+                           "force control", "nonnegative")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -24,25 +24,37 @@ MODE_OPEN_LOOP, MODE_MOTION, MODE_FORCE = range(3)
 
 # Packed controller parameters, one row per axis.
 (CP_MODE, CP_PHI, CP_LAMBDA, CP_EPS, CP_ETA, CP_K_OBS, CP_KP, CP_KI, CP_DELTA0, CP_DELTA1, CP_MASS, CP_KF,
- CP_ILIM, CP_FD, CP_ENC_Q, CP_FF, CP_T) = range(17)
-N_CP = 17
+ CP_ILIM, CP_FD, CP_ENC_Q, CP_FF, CP_T, CP_LOAD, CP_FDIR, CP_FSTART) = range(20)
+N_CP = 20
 
 # Controller state, one row per axis.
 (CS_ZHAT, CS_INT, CS_Y1, CS_Y2, CS_Y3, CS_XM_PREV, CS_U, CS_XD, CS_VD, CS_AD, CS_S, CS_FHAT, CS_FM,
- CS_STARTED) = range(14)
-N_CS = 14
+ CS_STARTED, CS_X0, CS_FORCE_ON) = range(16)
+N_CS = 16
 
 
 def pack(control: ControlParams, force: ForceParams, mass_kg: float, K_f: float, current_limit_a: float,
-         lugre_nominal: np.ndarray, ripple_nominal: np.ndarray, encoder_resolution_m: float) -> np.ndarray:
-    """The packed parameter row of one axis (nominal = the controller's model)."""
+         lugre_nominal: np.ndarray, ripple_nominal: np.ndarray, encoder_resolution_m: float,
+         load_n: float = 0.0, force_controlled: bool = True, force_direction: float = 1.0,
+         force_start_s: float = 0.0) -> np.ndarray:
+    """The packed parameter row of one axis (nominal = the controller's model).
+
+    load_n: the static load the motor must hold (gravity on a vertical axis), fed
+    forward like the friction estimate. force_controlled: in force mode, whether
+    this axis runs the force law (the others keep tracking their trajectory);
+    it tracks its trajectory until force_start_s, then switches to the force law.
+    force_direction: +1 if pressing moves the axis towards +, -1 towards -.
+    """
     g = control.gains
     b = 1.0 + control.parameter_bound
     # Delta = delta0 + delta1*|v| (Eq. 25): bounds are nominal*(1 + parameter_bound).
     delta0 = (b * lugre_nominal[F_S] + 2 * b * abs(ripple_nominal[A_R1]) + 2 * b * abs(ripple_nominal[A_R2])) / mass_kg
     delta1 = (b - 1.0) * lugre_nominal[SIGMA_2] / mass_kg
     row = np.zeros(N_CP)
-    row[CP_MODE] = MODES.index(control.mode)
+    mode = MODES.index(control.mode)
+    if mode == MODE_FORCE and not force_controlled:
+        mode = MODE_MOTION
+    row[CP_MODE] = mode
     row[CP_PHI], row[CP_LAMBDA], row[CP_EPS], row[CP_ETA] = g.phi, g.lambda_, g.eps, g.eta
     row[CP_K_OBS], row[CP_KP], row[CP_KI] = g.k, g.K_p, g.K_i
     row[CP_DELTA0], row[CP_DELTA1] = delta0, delta1
@@ -51,6 +63,9 @@ def pack(control: ControlParams, force: ForceParams, mass_kg: float, K_f: float,
     row[CP_ENC_Q] = encoder_resolution_m
     row[CP_FF] = 1.0 if control.estimator.feedforward else 0.0
     row[CP_T] = control.sample_period_s
+    row[CP_LOAD] = load_n
+    row[CP_FDIR] = force_direction
+    row[CP_FSTART] = force_start_s
     return row
 
 
@@ -60,7 +75,8 @@ def estimator_matrices(control: ControlParams) -> tuple[np.ndarray, np.ndarray]:
 
 @numba.njit(cache=True)
 def control_sample(t: float, x: float, f_sensor: float, p: np.ndarray, st: np.ndarray, lugre_nom: np.ndarray,
-                   ripple_nom: np.ndarray, traj: np.ndarray, Ad: np.ndarray, Bd: np.ndarray) -> float:
+                   ripple_nom: np.ndarray, traj: np.ndarray, segs: np.ndarray, Ad: np.ndarray,
+                   Bd: np.ndarray) -> float:
     """Compute the motor current [A] held until the next sample; updates the state row st.
 
     x: true position (the encoder quantizes it); f_sensor: the force-sensor reading [N].
@@ -71,27 +87,34 @@ def control_sample(t: float, x: float, f_sensor: float, p: np.ndarray, st: np.nd
     if st[CS_STARTED] == 0.0:
         st[CS_XM_PREV] = x_m
         st[CS_STARTED] = 1.0
-        if p[CP_MODE] == MODE_FORCE:
-            # Start the estimator at rest at the first force-law command.
-            st[CS_Y1] = (p[CP_KP] * (p[CP_FD] - f_sensor)) / (phi * lam)
     v_m = (x_m - st[CS_XM_PREV]) / T
     st[CS_XM_PREV] = x_m
     st[CS_FM] = f_sensor
 
-    if p[CP_MODE] == MODE_FORCE:
-        x_d, st[CS_INT] = force_pi(p[CP_FD], f_sensor, st[CS_INT], T, p[CP_KP], p[CP_KI], phi, lam)
+    if p[CP_MODE] == MODE_FORCE and t >= p[CP_FSTART]:
+        if st[CS_FORCE_ON] == 0.0:
+            # Switch to force control: x_d of Eq. 28 is a displacement from here;
+            # the estimator starts at rest at the first command.
+            st[CS_FORCE_ON] = 1.0
+            st[CS_X0] = x_m
+            st[CS_INT] = 0.0
+            st[CS_Y1] = x_m + p[CP_FDIR] * (p[CP_KP] * (p[CP_FD] - f_sensor)) / (phi * lam)
+            st[CS_Y2] = 0.0
+            st[CS_Y3] = 0.0
+        dx_d, st[CS_INT] = force_pi(p[CP_FD], f_sensor, st[CS_INT], T, p[CP_KP], p[CP_KI], phi, lam)
+        x_d = st[CS_X0] + p[CP_FDIR] * dx_d
         if p[CP_FF] != 0.0:
             xd_dot, xd_ddot = st[CS_Y2], st[CS_Y3]
         else:
             xd_dot, xd_ddot = 0.0, 0.0
         estimator_update(st[CS_Y1:CS_Y3 + 1], x_d, Ad, Bd)
     else:
-        x_d, xd_dot, xd_ddot = reference(t, traj)
+        x_d, xd_dot, xd_ddot = reference(t, traj, segs)
 
     e1 = x_m - x_d
     e2 = v_m - xd_dot
     f_hat_friction, st[CS_ZHAT] = observer_update(st[CS_ZHAT], v_m, e1, p[CP_K_OBS], T, lugre_nom)
-    f_hat = f_hat_friction + ripple_force(x_m, ripple_nom)
+    f_hat = f_hat_friction + ripple_force(x_m, ripple_nom) + p[CP_LOAD]
     rho = p[CP_ETA] * (p[CP_DELTA0] + p[CP_DELTA1] * abs(v_m))
     u, s = sliding_mode_current(e1, e2, xd_ddot, f_hat, lam, phi, rho, p[CP_EPS], p[CP_MASS], p[CP_KF])
     u = min(max(u, -p[CP_ILIM]), p[CP_ILIM])
