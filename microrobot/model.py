@@ -135,7 +135,9 @@ def build_robot(s: Scenario) -> BuiltModel:
     data = mujoco.MjData(model)
     for n, j in zip(names, jids):
         data.qpos[model.jnt_qposadr[j]] = layout.axes[n].home
-    model.qpos0[:] = data.qpos
+    # The second finger mirrors grip (a joint equality): same value, same range.
+    data.qpos[model.jnt_qposadr[model.joint("grip_follower").id]] = layout.axes["grip"].home
+    model.qpos0[:] = data.qpos  # the bodies' modelled positions are the home pose
     mujoco.mj_forward(model, data)
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)

@@ -233,6 +233,14 @@ class _Scene:
                  if f"{name}.pos" in col]
         self.pos_cols = np.array([p[0] for p in pairs], dtype=np.int64)
         self.qpos_adr = np.array([p[1] for p in pairs], dtype=np.int64)
+        # Joints coupled to an axis by a joint equality (the gripper's second finger):
+        # q1 - q1_0 = poly(q2 - q2_0), MuJoCo's own rule, so they are posed too.
+        self.coupled = []
+        for e in range(m.neq):
+            if m.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT and m.eq_obj2id[e] >= 0:
+                lead = int(m.jnt_qposadr[m.eq_obj2id[e]])
+                if lead in set(self.qpos_adr.tolist()):
+                    self.coupled.append((int(m.jnt_qposadr[m.eq_obj1id[e]]), lead, np.array(m.eq_data[e, :5])))
 
         # Bodies that an axis moves: an axis joint on the body or on any ancestor.
         axis_joints = {j for j in range(m.njnt) if int(m.jnt_qposadr[j]) in set(self.qpos_adr.tolist())}
@@ -375,6 +383,9 @@ class _Scene:
         n = len(rows)
         qpos = np.tile(m.qpos0, (n, 1))
         qpos[:, self.qpos_adr] = rows[:, self.pos_cols]
+        for follower, lead, c in self.coupled:
+            dq = qpos[:, lead] - m.qpos0[lead]
+            qpos[:, follower] = m.qpos0[follower] + c[0] + dq * (c[1] + dq * (c[2] + dq * (c[3] + dq * c[4])))
         # Whole-array copies inside the loop, the selection after it: ~1 us per row
         # instead of ~3 us with fancy indexing per row.
         xpos = np.empty((n, m.nbody, 3))

@@ -65,8 +65,10 @@ def _add_gripper(parent, layout: LayoutParams):
                   pos=[0, 0, -GRIPPER_BODY_HALF[2]], rgba=(0.75, 0.75, 0.78, 1), contype=0, conaffinity=0, density=0)
     finger_half = (1e-4, 5e-4, g.finger_length_m / 2)
     z_finger = -2 * GRIPPER_BODY_HALF[2] - finger_half[2]
+    # The bodies are modelled at home (qpos0 = home): each finger's inner face is then
+    # grip.home from the axis, so grip = 0 closes the fingers onto each other.
     for side, sign in (("left", -1.0), ("right", 1.0)):
-        f = body.add_body(name=f"finger_{side}", pos=[sign * finger_half[0], 0, 0])
+        f = body.add_body(name=f"finger_{side}", pos=[sign * grip.home, 0, 0])
         f.add_joint(name="grip" if side == "left" else "grip_follower", type=mujoco.mjtJoint.mjJNT_SLIDE,
                     axis=[sign, 0, 0], range=[grip.min_pos, grip.max_pos])
         f.mass, f.inertia, f.explicitinertial = g.finger_mass_kg, _box_inertia(g.finger_mass_kg, finger_half), True
@@ -150,6 +152,7 @@ def build_spec(layout: LayoutParams, dt: float, contact_stiffness: float, contac
     for name in ("x", "y", "z", "theta", "grip"):
         spec.joint(name).ref = 0.0
     spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1="grip_follower", name2="grip", data=[0, 1, 0, 0, 0] + [0] * 7)
+    spec.add_exclude(bodyname1="finger_left", bodyname2="finger_right")
     for name in ("x", "y", "z", "theta", "grip"):
         st = layout.axes[name]
         spec.add_actuator(name=f"{name}_motor", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,

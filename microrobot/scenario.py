@@ -237,9 +237,9 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
                 if axis not in names:
                     raise ScenarioError(origin(key), key, f"an axis of the robot ({', '.join(names)})")
                 st = s.layout.axes[axis]
-                if not st.min_pos <= target <= st.max_pos:
-                    raise ScenarioError(origin(key), key, f"a target within the end stops [{st.min_pos}, "
-                                        f"{st.max_pos}] of layout.axes.{axis}", target)
+                if not st.min_pos < target < st.max_pos:
+                    raise ScenarioError(origin(key), key, f"a target strictly within the end stops ({st.min_pos}, "
+                                        f"{st.max_pos}) of layout.axes.{axis}", target)
     else:
         for axis in s.axes:
             if axis not in names:

@@ -17,7 +17,7 @@ def run_scenario(tmp_path_factory):
     cache = {}
 
     def _run(name: str, **overrides):
-        key = (name, tuple(sorted(overrides.items())))
+        key = (name, repr(sorted(overrides.items())))
         if key not in cache:
             s = scenario_mod.load(name, overrides)
             out = tmp_path_factory.mktemp(name)

@@ -422,3 +422,19 @@ def test_only_the_recorder_imports_rerun():
     importers = sorted(p.relative_to(package).as_posix() for p in package.rglob("*.py")
                        if "import rerun" in p.read_text())
     assert importers == ["recording.py"]
+
+
+def test_robot_recording_poses_stages_and_the_coupled_finger(tmp_path):
+    # The gantry opens its gripper by 0.2 mm per finger while X moves 5 mm.
+    sets = ["duration_s=0.4", "moves=[{to = {x = 0.005, grip = 0.00045}}]", "layout.parts.rows=0"]
+    run = _run(tmp_path, "robot_corners_gantry", sets)
+    assert run.code == 0
+    t_ns, left = run.rrd.column("/scene/finger_left", "Transform3D:translation")
+    _, right = run.rrd.column("/scene/finger_right", "Transform3D:translation")
+    _, grip = run.rrd.column("/scene/gripper", "Transform3D:translation")
+    left, right, grip = (np.array([v[0] for v in a]) for a in (left, right, grip))
+    # The fingers open symmetrically about the gripper, by grip.pos each.
+    opening = right[:, 0] - left[:, 0]
+    assert opening[-1] - opening[0] == pytest.approx(2 * (0.00045 - 0.00025), rel=1e-3)
+    assert np.allclose(right[:, 0] - grip[:, 0], grip[:, 0] - left[:, 0], atol=1e-7)
+    assert grip[-1, 0] - grip[0, 0] == pytest.approx(0.005, rel=1e-4)  # X carries the gripper

@@ -1,0 +1,296 @@
+"""The Fig. 1 robot in both layouts: kinematics, reach, breakaway, gravity, touch-down, bad layouts."""
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from conftest import cli
+from microrobot import model, scenario
+from microrobot.output import read_csv
+from microrobot.sim import Simulation, SimulationError
+
+LAYOUTS = ["gantry", "wafer_stage"]
+AXES = ["x", "y", "z", "theta", "grip"]
+
+
+def _robot(layout: str, **over):
+    raw = {"model": "robot", "control": {"mode": "motion"}, "layout": {"file": layout}, "duration_s": 0.1}
+    s = scenario.from_raw(raw, "<test>")
+    return scenario.load("robot_corners_" + layout, over) if over else s
+
+
+def _frame(d, body):
+    return d.body(body).xpos.copy(), d.body(body).xmat.reshape(3, 3).copy()
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+@pytest.mark.parametrize("axis", ["x", "y", "z", "theta"])
+def test_each_joint_moves_tool_relative_to_wafer_along_its_axis_only(layout, axis):
+    s = _robot(layout)
+    built = model.build(s)
+    m = built.model
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+
+    def tip_in_chuck():
+        c, R = _frame(d, "chuck")
+        g, Rg = _frame(d, "gripper")
+        return R.T @ (d.site("tip").xpos - c), R.T @ Rg
+
+    p0, R0 = tip_in_chuck()
+    delta = 0.3 if axis == "theta" else 0.01
+    d.qpos[m.jnt_qposadr[m.joint(axis).id]] += delta
+    mujoco.mj_kinematics(m, d)
+    p1, R1 = tip_in_chuck()
+    sign = 1.0 if axis in s.layout.stack.tool else -1.0  # a work-chain stage moves the wafer instead
+    if axis == "theta":
+        assert np.allclose(p1, p0, atol=1e-12)  # the rotary axis passes through the tip / wafer centre
+        rel = R0.T @ R1
+        assert np.arctan2(rel[1, 0], rel[0, 0]) == pytest.approx(sign * delta, abs=1e-12)
+    else:
+        expected = np.zeros(3)
+        expected["xyz".index(axis)] = sign * delta
+        assert np.allclose(p1 - p0, expected, atol=1e-12)
+        assert np.allclose(R1, R0, atol=1e-12)
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_all_eight_workspace_corners_are_reached(run_scenario, layout):
+    # Parts are not needed to check the stages' reach (and cost 4x on the moving chuck).
+    r = run_scenario(f"robot_corners_{layout}", **{"layout.parts.rows": 0})
+    assert r.status == "ok", r.message
+    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    pos = np.stack([rows[:, cols.index(f"{a}.pos")] for a in "xyz"], axis=1)
+    reached = set()
+    for cx in (-0.05, 0.05):
+        for cy in (-0.05, 0.05):
+            for cz in (-0.025, 0.005):
+                err = np.max(np.abs(pos - [cx, cy, cz]), axis=1)
+                if np.min(err) < 1e-6:
+                    reached.add((cx, cy, cz))
+    assert len(reached) == 8
+    assert r.metrics["x.max_abs_tracking_error_m"] < 5e-6
+
+
+def _breakaway(layout: str, axis: str, ripple: bool):
+    s0 = _robot(layout)
+    st = s0.layout.axes[axis]
+    rate = st.friction.F_s / 2.0  # reaches F_s in 2 s
+    over = {"control.mode": "open_loop", "drive.kind": "ramp", "drive.axis": axis, "drive.ramp_rate_n_per_s": rate,
+            "duration_s": 2.3, "record.every_n_steps": 1, "moves": [], "layout.parts.rows": 0}
+    if not ripple:
+        over[f"layout.axes.{axis}.ripple.enabled"] = False
+    s = scenario.load(f"robot_corners_{layout}", over)
+    sim = Simulation(s)
+    buf = np.empty((sim.rows_for(s.n_steps) + 1, len(sim.columns)))
+    try:
+        sim.advance(s.n_steps, buf)
+    except SimulationError:  # once it slides it may run into its end stop: fine, we have the rows
+        pass
+    rows = buf[: sim.last_result.rows]
+    v = rows[:, sim.columns.index(f"{axis}.vel")]
+    moving = np.nonzero(np.abs(v) > st.friction.v_s)[0]
+    assert len(moving), f"{axis} never broke away"
+    t_break = rows[moving[0], 0]
+    ripple_at_home = (st.ripple.A_r1 * np.sin(st.ripple.omega * st.home)
+                      + st.ripple.A_r2 * np.cos(st.ripple.omega * st.home)) if ripple and st.ripple.enabled else 0.0
+    return rate * t_break, st.friction.F_s + ripple_at_home
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+@pytest.mark.parametrize("axis", AXES)
+def test_slow_force_ramp_breaks_away_at_static_friction(layout, axis):
+    applied, expected = _breakaway(layout, axis, ripple=False)
+    assert applied == pytest.approx(expected, rel=0.02)
+
+
+def test_breakaway_includes_the_ripple_at_home():
+    applied, expected = _breakaway("gantry", "x", ripple=True)
+    assert expected != pytest.approx(3.2, rel=0.02)  # the ripple shifts it measurably
+    assert applied == pytest.approx(expected, rel=0.02)
+
+
+def test_gripper_closes_and_opens_over_its_whole_stroke(run_scenario):
+    # Both fingers follow grip from closed (0) to fully open (0.5 mm each: 1 mm stroke).
+    r = run_scenario("robot_corners_gantry", **{"moves": [{"to": {"grip": 0.0}, "dwell_s": 0.05},
+                                                          {"to": {"grip": 0.0005}, "dwell_s": 0.05}],
+                                                "duration_s": 0.7, "layout.parts.rows": 0})
+    assert r.status == "ok", r.message
+    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    g = rows[:, cols.index("grip.pos")]
+    assert abs(g.min()) < 1e-6 and abs(g.max() - 0.0005) < 1e-6
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_random_moves_raise_no_mujoco_warning(layout):
+    rng = np.random.default_rng(7)
+    s0 = _robot(layout)
+    moves = []
+    for _ in range(5):
+        to = {}
+        for a in AXES:
+            st = s0.layout.axes[a]
+            span = st.max_pos - st.min_pos
+            to[a] = float(rng.uniform(st.min_pos + 0.05 * span, st.max_pos - 0.05 * span))
+            if a == "z":
+                to[a] = float(rng.uniform(-0.0045, 0.0045))  # keep the tip above the wafer
+            if a in ("x", "y"):
+                to[a] = float(rng.uniform(-0.01, 0.01))  # short moves: five of them in 1 s
+        moves.append({"to": to, "dwell_s": 0.0})
+    s = scenario.load(f"robot_corners_{layout}", {"moves": moves, "duration_s": 1.0})
+    sim = Simulation(s)
+    buf = np.empty((sim.rows_for(s.n_steps) + 1, len(sim.columns)))
+    sim.advance(s.n_steps, buf)
+    assert [w.number for w in sim.data.warning] == [0] * len(sim.data.warning)
+    assert sim.step_index == s.n_steps
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_z_holds_against_gravity_only_with_the_feed_forward(run_scenario, layout):
+    hold = {"moves": [], "duration_s": 0.5, "layout.parts.rows": 0}
+    r = run_scenario(f"robot_corners_{layout}", **hold)
+    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    z = rows[:, cols.index("z.pos")]
+    assert np.max(np.abs(z[rows[:, 0] > 0.1])) < 1e-7  # holds to 0.1 um
+    sag = run_scenario(f"robot_corners_{layout}", **hold, **{"control.gravity_feedforward": False})
+    cols, rows = read_csv(sag.out_dir / "timeseries.csv")
+    assert np.max(np.abs(rows[:, cols.index("z.pos")])) > 10e-6  # without it the sliding mode sags
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_touchdown_settles_at_50_uN(run_scenario, layout):
+    r = run_scenario(f"robot_touchdown_{layout}")
+    m = r.metrics
+    assert r.status == "ok", r.message
+    assert m["steady_force_mean_n"] == pytest.approx(50e-6, rel=0.01)
+    assert m["settle_time_s"] is not None and m["settle_time_s"] < 3.0
+    assert m["first_contact_s"] > 0.4  # after force control took over from the approach move
+    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    late = rows[:, 0] > 3.5
+    # The tared site sensor reads what the wafer pushes (plus the gripper's inertia).
+    f_meas = rows[late, cols.index("f_measured")]
+    assert np.mean(f_meas) == pytest.approx(50e-6, rel=0.01)
+
+
+def test_micro_parts_ride_the_moving_chuck():
+    s = scenario.load("robot_corners_wafer_stage", {"duration_s": 1.2, "moves": [{"to": {"x": 0.02, "y": -0.01}}]})
+    sim = Simulation(s)
+    d = sim.data
+
+    def parts_in_chuck():
+        c, R = _frame(d, "chuck")
+        return np.array([R.T @ (d.body(f"part_{i}{j}").xpos - c) for i in range(2) for j in range(3)])
+
+    before = parts_in_chuck()
+    buf = np.empty((sim.rows_for(s.n_steps) + 1, len(sim.columns)))
+    sim.advance(s.n_steps, buf)
+    after = parts_in_chuck()
+    assert np.max(np.abs(after - before)) < 2e-6  # resting on the tray within 2 um over a 22 mm move
+    assert abs(d.qpos[sim.built.axes.qpos_adr[0]] - 0.02) < 1e-6
+    assert [w.number for w in d.warning] == [0] * len(d.warning)
+    # Parts weigh what a 300 um silicon cube weighs.
+    m = sim.model
+    assert m.body_mass[m.body("part_00").id] == pytest.approx(2330 * (300e-6) ** 3, rel=1e-6)
+
+
+def test_robot_runs_are_byte_identical(tmp_path):
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"r{i}"
+        r = cli("run", "robot_touchdown_gantry", "--no-record", "--set", "duration_s=0.3", "--out", str(out),
+                cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        outs.append((out / "timeseries.csv").read_bytes())
+    assert outs[0] == outs[1]
+
+
+BAD_LAYOUTS = [
+    ("[axes.z]\nbogus = 1\n", ["layout.axes.z.bogus", "known keys"]),
+    ("[stack]\ntool = [\"x\", \"x\", \"z\", \"theta\"]\n", ["layout.stack", "exactly once"]),
+    ("[stack]\ntool = [\"x\", \"y\", \"theta\"]\nwork = [\"z\"]\n", ["layout.stack.tool", "z in the tool chain"]),
+    ("[axes.y]\ncarriage_mass_kg = -1.6\n", ["layout.axes.y.carriage_mass_kg", "> 0"]),
+    ("[axes.x]\nhome = 0.08\n", ["layout.axes.x.home", "inside the end stops"]),
+    ("[axes.x]\nmin_pos = 0.06\n", ["layout.axes.x.max_pos", "> min_pos"]),
+]
+
+
+@pytest.mark.parametrize("patch, words", BAD_LAYOUTS)
+def test_bad_layout_files(tmp_path, patch, words):
+    from microrobot.resources import scenarios_dir
+
+    base = (scenarios_dir() / "layouts" / "gantry.toml").read_text()
+    # Replace whole tables the patch names, so that a key is not defined twice.
+    layout = tmp_path / "bad_layout.toml"
+    layout.write_text(_patched(base, patch))
+    scen = tmp_path / "s.toml"
+    scen.write_text(f'model = "robot"\n[control]\nmode = "motion"\n[layout]\nfile = "{layout}"\n')
+    r = cli("run", str(scen), "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    line = r.stderr.strip()
+    assert "\n" not in line and "bad_layout.toml" in line
+    for w in words:
+        assert w in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_move_beyond_the_end_stops_is_rejected(tmp_path):
+    r = cli("run", "robot_corners_gantry", "--set", "moves=[{to = {x = 0.07}}]", "--out", str(tmp_path / "o"),
+            cwd=tmp_path)
+    assert r.returncode == 2
+    assert "moves[0].to.x" in r.stderr and "end stops" in r.stderr
+
+
+def test_set_reaches_layout_values(tmp_path):
+    r = cli("run", "robot_corners_gantry", "--no-record", "--set", "duration_s=0.01", "--set",
+            "layout.axes.z.carriage_mass_kg=1.1", "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    saved = json.loads((tmp_path / "o" / "scenario.json").read_text())
+    assert saved["layout"]["axes"]["z"]["carriage_mass_kg"] == 1.1
+    r = cli("run", "robot_corners_gantry", "--set", "layout.axes.z.carriage_mass_kg=-1", "--out",
+            str(tmp_path / "p"), cwd=tmp_path)
+    assert r.returncode == 2 and "--set: layout.axes.z.carriage_mass_kg" in r.stderr
+
+
+def test_moving_masses_are_what_each_motor_carries():
+    g = model.build(_robot("gantry"))
+    w = model.build(_robot("wafer_stage"))
+    mass = {b.plants[i].name: b.plants[i].moving_mass for b in (g,) for i in range(5)}
+    lay = _robot("gantry").layout
+    tool = lay.gripper.body_mass_kg + 2 * lay.gripper.finger_mass_kg
+    assert mass["z"] == pytest.approx(lay.axes["z"].carriage_mass_kg + lay.axes["theta"].carriage_mass_kg + tool)
+    assert mass["x"] > mass["y"] > mass["z"]
+    zw = {p.name: p for p in w.plants}["z"]
+    layw = _robot("wafer_stage").layout
+    assert zw.moving_mass == pytest.approx(layw.axes["z"].carriage_mass_kg + tool)
+    assert zw.load == pytest.approx(zw.moving_mass * 9.81)  # gravity on z only
+    assert {p.name: p for p in w.plants}["x"].load == 0.0
+
+
+def _patched(base: str, patch: str) -> str:
+    """base TOML with the tables of `patch` merged in (patch keys win)."""
+    import tomllib
+
+    def dump(d, prefix=""):
+        lines, subs = [], []
+        for k, v in d.items():
+            if isinstance(v, dict):
+                subs.append((k, v))
+            else:
+                lines.append(f"{k} = {json.dumps(v)}")
+        out = ([f"[{prefix}]"] if prefix and lines else []) + lines
+        for k, v in subs:
+            out += dump(v, f"{prefix}.{k}" if prefix else k)
+        return out
+
+    merged = tomllib.loads(base)
+    for k, v in tomllib.loads(patch).items():
+        if isinstance(v, dict):
+            for k2, v2 in v.items():
+                if isinstance(v2, dict):
+                    merged[k].setdefault(k2, {}).update(v2)
+                else:
+                    merged[k][k2] = v2
+        else:
+            merged[k] = v
+    return "\n".join(dump(merged)) + "\n"
