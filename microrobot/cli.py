@@ -15,12 +15,18 @@ from microrobot import scenario as scenario_mod
 from microrobot.params import ScenarioError, iter_keys
 
 
-def _cmd_run(args) -> int:
+def _load_scenario(args):
+    """The scenario named on the command line with its --set values, or None after printing why not."""
     try:
-        overrides = scenario_mod.parse_set(args.set or [])
-        scenario = scenario_mod.load(args.scenario, overrides)
+        return scenario_mod.load(args.scenario, scenario_mod.parse_set(args.set or []))
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return None
+
+
+def _cmd_run(args) -> int:
+    scenario = _load_scenario(args)
+    if scenario is None:
         return 2
     from microrobot.runner import run  # imports numba/mujoco: only once input is known good
 
@@ -60,11 +66,8 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_analyze(args) -> int:
-    try:
-        overrides = scenario_mod.parse_set(args.set or [])
-        scenario = scenario_mod.load(args.scenario, overrides)
-    except ScenarioError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    scenario = _load_scenario(args)
+    if scenario is None:
         return 2
     if scenario.control.mode != "force":
         print(f"error: {scenario.name}: control.mode: expected \"force\" (analyze linearizes the in-contact "

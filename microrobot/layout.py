@@ -16,18 +16,11 @@ import dataclasses
 
 from microrobot.params import ScenarioError, param, section
 from microrobot.physics.lugre import LuGreParams
+from microrobot.physics.motor import MotorParams
 from microrobot.physics.ripple import RippleParams
 
 ROBOT_AXES = ("x", "y", "z", "theta", "grip")
 STACKED_AXES = ("x", "y", "z", "theta")  # grip is always at the tool end
-
-
-@dataclasses.dataclass(frozen=True)
-class StageMotorParams:
-    """Motor and amplifier of one stage."""
-
-    K_f: float = param(10.4, "N/A (N*m/A for theta)", "motor force (torque) constant", "positive")
-    current_limit_a: float = param(5.0, "A", "amplifier current limit", "positive")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,7 +38,7 @@ class StageParams:
     max_jerk: float = param(100.0, "m/s^3 (rad/s^3)", "trajectory jerk limit", "positive")
     friction: LuGreParams = section(LuGreParams, "LuGre friction (N, m; N*m, rad for theta)")
     ripple: RippleParams = section(RippleParams, "force ripple / cogging torque")
-    motor: StageMotorParams = section(StageMotorParams, "motor and amplifier")
+    motor: MotorParams = section(MotorParams, "motor and amplifier")
 
 
 @dataclasses.dataclass(frozen=True)

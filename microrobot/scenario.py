@@ -21,6 +21,7 @@ from microrobot.layout import check as check_layout
 from microrobot.params import ScenarioError, from_mapping, param, section
 from microrobot.physics.contact import ContactParams
 from microrobot.physics.lugre import LuGreParams
+from microrobot.physics.motor import MotorParams
 from microrobot.physics.ripple import RippleParams
 from microrobot.physics.sensors import SensorParams
 from microrobot.resources import scenarios_dir, shipped_scenarios
@@ -29,14 +30,6 @@ DEFAULT_SCENARIO = "openloop_stickslip"
 
 # The axes each model has, in DOF order.
 MODEL_AXES = {"single_stage": ("x",), "robot": ROBOT_AXES}
-
-
-@dataclasses.dataclass(frozen=True)
-class MotorParams:
-    """Linear motor and amplifier of one axis."""
-
-    K_f: float = param(10.4, "N/A", "motor force constant (MuJoCo actuator gear)", "positive")
-    current_limit_a: float = param(5.0, "A", "amplifier current limit (actuator ctrlrange)", "positive")
 
 
 @dataclasses.dataclass(frozen=True)

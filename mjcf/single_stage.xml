@@ -29,7 +29,7 @@
       <inertial pos="0 0 0" mass="2" diaginertia="0.002 0.002 0.002"/>
       <geom name="carriage" type="box" size="0.02 0.02 0.01" pos="0 0 -0.01" rgba="0.2 0.45 0.8 1"
             contype="0" conaffinity="0" mass="0"/>
-      <geom name="arm" type="box" size="0.01 0.002 0.002" pos="0.02 0 0" rgba="0.7 0.7 0.7 1"
+      <geom name="arm" type="box" size="0.0099 0.0005 0.0005" pos="0.0199 0 0" rgba="0.7 0.7 0.7 1"
             contype="0" conaffinity="0" mass="0"/>
       <!-- Gripper tip: a 100 um sphere, so the stage-wafer contact is one point. -->
       <geom name="tip" type="sphere" size="1e-4" pos="0.0299 0 0" rgba="0.9 0.6 0.1 1"
