@@ -68,6 +68,7 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
     chunk_steps = CHUNK_ROWS * scenario.record.every_n_steps
     buffer = np.empty((sim.rows_for(chunk_steps) + 1, len(columns)))
     kept: list[np.ndarray] = []
+    phases = list(sim.phases)
     status, message = "ok", ""
     bar = _Progress(scenario.name, scenario.duration_s, progress)
     start = time.perf_counter()
@@ -82,6 +83,9 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
                 writer.append(done)
                 if recorder is not None:
                     recorder.log_rows(done)
+                    # Scenario phases the simulation has now passed, as events at their sim times.
+                    while phases and phases[0][0] <= sim.time_s:
+                        recorder.log_event(*phases.pop(0))
                 kept.append(done)
             remaining -= result.steps
             bar.update(sim.time_s)

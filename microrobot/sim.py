@@ -256,6 +256,7 @@ class Simulation:
         self._Ad = np.tile(Ad, (n, 1, 1))
         self._Bd = np.tile(Bd, (n, 1))
         self._traj, self._segs, self.moves_end_s = _references(s, plants)
+        self.phases = _phases(s, self._segs, self.axis_names)  # (t [s], text), in time order
         self._noise_rng = np.random.default_rng(s.sensors.seed)
         self._sensor_state = np.zeros(4)
         self.z = np.zeros(n)  # plant bristle states [m]
@@ -357,6 +358,17 @@ def _references(s: Scenario, plants) -> tuple[np.ndarray, np.ndarray, float]:
     rows[:, traj.TP_START] = [p.home for p in plants]
     rows[:, traj.TP_NSEG] = segs.shape[1]
     return rows, segs, t_end
+
+
+def _phases(s: Scenario, segs: np.ndarray, names) -> list[tuple[float, str]]:
+    """The scenario's phases: each robot move's start, and the switch to force control."""
+    out = []
+    for k, move in enumerate(s.moves):
+        targets = ", ".join(f"{a} -> {v:g}" for a, v in move.to.items())
+        out.append((float(segs[0, k, traj.SEG_T0]), f"move {k + 1}/{len(s.moves)}: {targets}"))
+    if s.control.mode == "force":
+        out.append((s.force.start_s, f"force control on {s.force.axis}: {s.force.desired_n:g} N desired"))
+    return sorted(out)
 
 
 def _multiples_in(start: int, count: int, every: int) -> int:

@@ -438,3 +438,13 @@ def test_robot_recording_poses_stages_and_the_coupled_finger(tmp_path):
     assert opening[-1] - opening[0] == pytest.approx(2 * (0.00045 - 0.00025), rel=1e-3)
     assert np.allclose(right[:, 0] - grip[:, 0], grip[:, 0] - left[:, 0], atol=1e-7)
     assert grip[-1, 0] - grip[0, 0] == pytest.approx(0.005, rel=1e-4)  # X carries the gripper
+
+
+def test_scenario_phases_are_events_at_their_sim_times(tmp_path):
+    run = _run(tmp_path, "robot_touchdown_gantry", ["duration_s=0.5", "layout.parts.rows=0"])
+    assert run.code == 0
+    texts = {e[1]: e[0] for e in run.rrd.events()}
+    move = [k for k in texts if k.startswith("move 1/1: z -> -0.004998")]
+    force = [k for k in texts if k.startswith("force control on z")]
+    assert move and texts[move[0]] == 0
+    assert force and texts[force[0]] == ns(0.4)
