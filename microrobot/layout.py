@@ -28,7 +28,7 @@ class StageParams:
     """One stage of the robot (or the gripper's finger drive, for grip)."""
 
     carriage_mass_kg: float = param(1.0, "kg", "mass of this stage's own moving carriage (what it carries is "
-                                    "added from the layout)", "positive")
+                                    "added from the layout); for grip, the mass of one finger", "positive")
     carriage_inertia_kg_m2: float = param(1e-4, "kg*m^2", "rotor inertia about the axis (theta only)", "positive")
     min_pos: float = param(-0.05, "m (rad for theta)", "lower end stop (joint range)")
     max_pos: float = param(0.05, "m (rad for theta)", "upper end stop (joint range)")
@@ -54,7 +54,6 @@ class GripperParams:
     """Two-finger microgripper with a force sensor at its mount and a probe tip."""
 
     body_mass_kg: float = param(0.05, "kg", "gripper body (below the force sensor)", "positive")
-    finger_mass_kg: float = param(1e-3, "kg", "mass of one finger", "positive")
     finger_length_m: float = param(0.01, "m", "finger length below the gripper body", "positive")
     tip_radius_m: float = param(50e-6, "m", "radius of the probe tip that touches the wafer", "positive")
     clearance_m: float = param(5e-3, "m", "tip height above the process wafer at z = home", "positive")

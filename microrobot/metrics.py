@@ -74,7 +74,8 @@ def force_control(scenario: Scenario, columns: list[str], rows: np.ndarray, stat
     """Metrics of a force-control run (true contact force from MuJoCo, SI units).
 
     first_contact_s, peak_force_n (largest force within 50 ms of first contact),
-    contact_losses and max_current_a come from the loop's full-rate statistics;
+    max_force_n (largest of the whole run), contact_losses and max_current_a come
+    from the loop's full-rate statistics;
     settle_time_s (first time after which the force stays within +-5 % of the
     desired force; None if it never does), steady_force_mean_n and
     steady_force_std_n (last 0.2 s) from the recorded rows.
@@ -88,6 +89,7 @@ def force_control(scenario: Scenario, columns: list[str], rows: np.ndarray, stat
         "peak_force_n": stats["peak_force_n"],
         "contact_losses": stats["contact_losses"],
         "max_current_a": stats["max_current_a"],
+        "max_force_n": stats["max_force_n"],
     }
     outside = np.abs(fc - f_d) > SETTLE_BAND * f_d
     if len(fc) and not outside[-1]:

@@ -59,6 +59,10 @@ class BuiltModel:
     force_sensor_adr: int = -1
     force_sensor_axis: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     force_direction: float = 1.0  # +1: pressing moves the force axis towards +; -1 towards -
+    # The site sensor's reading with the robot held still at home (the weight below it) [N],
+    # and the mass below it [kg], whose inertia the sensor also feels.
+    force_sensor_static_n: float = 0.0
+    force_sensor_mass_kg: float = 0.0
 
 
 def build(scenario: Scenario) -> BuiltModel:
@@ -111,7 +115,7 @@ def build_single_stage(s: Scenario) -> BuiltModel:
     plant = AxisPlant(name="x", friction=axis.friction, ripple=axis.ripple, K_f=axis.motor.K_f,
                       current_limit_a=axis.motor.current_limit_a, moving_mass=axis.mass_kg, load=0.0,
                       limits=(t.max_vel_m_per_s, t.max_acc_m_per_s2, t.max_jerk_m_per_s3),
-                      home=t.start_m if s.control.mode == "motion" else 0.0)
+                      home=t.start_m if s.control.mode != "open_loop" else 0.0)
     return BuiltModel(model=model, axes=axes, plants=[plant], contact_stiffness_n_per_m=k_read,
                       contact_damping_ns_per_m=s.contact.damping)
 
@@ -162,6 +166,12 @@ def build_robot(s: Scenario) -> BuiltModel:
     k_read = contact.effective_stiffness(float(model.pair_solref[0, 0]), inv_weight)
     # The site force sensor reads the force the gripper's parent exerts on it, in
     # the site frame (z up): the wafer pushing the tip up lowers it. Pressing = -F_z.
+    axis = np.array([0.0, 0.0, -1.0])
+    gripper = model.body("gripper").id
+    m_sub = float(model.body_subtreemass[gripper])
+    site_rot = data.site("force_sensor").xmat.reshape(3, 3)
+    static = float(axis @ (site_rot.T @ (-m_sub * model.opt.gravity)))  # held still: it carries the weight
     return BuiltModel(model=model, axes=axes, plants=plants, contact_stiffness_n_per_m=k_read,
                       contact_damping_ns_per_m=B, force_sensor_adr=int(model.sensor("force_sensor").adr[0]),
-                      force_sensor_axis=np.array([0.0, 0.0, -1.0]), force_direction=-1.0)
+                      force_sensor_axis=axis, force_direction=-1.0, force_sensor_static_n=static,
+                      force_sensor_mass_kg=m_sub)

@@ -71,7 +71,8 @@ def _add_gripper(parent, layout: LayoutParams):
         f = body.add_body(name=f"finger_{side}", pos=[sign * grip.home, 0, 0])
         f.add_joint(name="grip" if side == "left" else "grip_follower", type=mujoco.mjtJoint.mjJNT_SLIDE,
                     axis=[sign, 0, 0], range=[grip.min_pos, grip.max_pos])
-        f.mass, f.inertia, f.explicitinertial = g.finger_mass_kg, _box_inertia(g.finger_mass_kg, finger_half), True
+        m_f = grip.carriage_mass_kg  # one finger
+        f.mass, f.inertia, f.explicitinertial = m_f, _box_inertia(m_f, finger_half), True
         f.add_geom(name=f"finger_{side}", type=GEOM.mjGEOM_BOX, size=list(finger_half),
                    pos=[sign * finger_half[0], 0, z_finger], rgba=(0.8, 0.8, 0.85, 1), contype=2, conaffinity=2,
                    condim=3, density=0)

@@ -9,6 +9,7 @@ non-finite numbers and out-of-range values are errors that name the file
 from __future__ import annotations
 
 import dataclasses
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,8 @@ from microrobot.physics.sensors import SensorParams
 from microrobot.resources import scenarios_dir, shipped_scenarios
 
 DEFAULT_SCENARIO = "openloop_stickslip"
+MAX_STEPS = 1e12  # physics steps in one run: far beyond any useful run, well inside int64
+MAX_SAMPLES_PER_TAU = 200.0  # sample_period_s / estimator tau beyond which the estimator is meaningless
 
 # The axes each model has, in DOF order.
 MODEL_AXES = {"single_stage": ("x",), "robot": ROBOT_AXES}
@@ -146,12 +149,15 @@ def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = Non
     for key, value in overrides.items():
         _apply_override(raw, key, value)
     raw.setdefault("name", path.stem)
-    return from_raw(raw, str(path), set(overrides))
+    return from_raw(raw, str(path), set(overrides), base_dir=path.parent)
 
 
-def resolve_layout(name_or_path: str) -> Path:
-    """A layout file path, or the name of a shipped layout (scenarios/layouts/NAME.toml)."""
+def resolve_layout(name_or_path: str, base_dir: Path | None = None) -> Path:
+    """A layout file path (relative ones next to the scenario first), or the name of a
+    shipped layout (scenarios/layouts/NAME.toml)."""
     path = Path(name_or_path)
+    if base_dir is not None and not path.is_absolute() and (base_dir / path).is_file():
+        return base_dir / path
     if path.is_file():
         return path
     shipped = scenarios_dir() / "layouts" / f"{name_or_path}.toml"
@@ -177,18 +183,23 @@ def _deep_merge(base: dict, top: dict) -> dict:
     return out
 
 
-def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str] = frozenset()) -> Scenario:
-    """Validate a raw mapping (as read from TOML) into a Scenario."""
+def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str] = frozenset(),
+             base_dir: Path | None = None) -> Scenario:
+    """Validate a raw mapping (as read from TOML) into a Scenario.
+
+    base_dir: where relative paths in the scenario (layout.file) are looked up first.
+    """
     layout_source, scenario_layout_keys = None, set()
     if raw.get("model") == "robot":
         # The layout file underneath, the scenario's [layout] table and --set on top of it.
         table = raw.get("layout", {})
         if not isinstance(table, dict):
-            raise ScenarioError(source, "layout", "a table with file = \"NAME\" and layout overrides", table)
+            raise ScenarioError("--set" if "layout" in set_keys else source, "layout",
+                                "a table with file = \"NAME\" and layout overrides", table)
         scenario_layout_keys = {"layout." + k for k in _flat_keys(table, "")}
         name = table.get("file", "gantry")
         try:
-            layout_path = resolve_layout(str(name))
+            layout_path = resolve_layout(str(name), base_dir)
         except FileNotFoundError as exc:
             key = "layout.file"
             raise ScenarioError("--set" if key in set_keys else source, key, str(exc), name) from None
@@ -196,10 +207,13 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
             layout_raw = tomllib.loads(layout_path.read_text())
         except tomllib.TOMLDecodeError as exc:
             raise ScenarioError(str(layout_path), "<syntax>", f"valid TOML ({exc})") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(str(layout_path), "<file>", f"a readable text file ({exc})") from None
         layout_source = str(layout_path)
         raw = {**raw, "layout": _deep_merge(layout_raw, table)}
 
     def origin(key: str) -> str:
+        key = re.sub(r"\[\d+\]", "", key)  # moves[2].to.x comes from whoever set "moves"
         parts = key.split(".")
         overridden = (any(".".join(parts[:i]) in set_keys for i in range(1, len(parts) + 1))
                       or any(k.startswith(key + ".") for k in set_keys))
@@ -245,6 +259,12 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
         if axis.friction.F_s < axis.friction.F_c:
             key = f"axes.{name}.friction.F_s"
             raise ScenarioError(origin(key), key, f"F_s >= F_c = {axis.friction.F_c}", axis.friction.F_s)
+    if s.duration_s / s.dt_s > MAX_STEPS:
+        raise ScenarioError(origin("dt_s"), "dt_s", f"at most {MAX_STEPS:.0e} steps in duration_s = {s.duration_s:g} s",
+                            s.dt_s)
+    if s.record.every_n_steps > MAX_STEPS:
+        key = "record.every_n_steps"
+        raise ScenarioError(origin(key), key, f"an integer <= {MAX_STEPS:.0e}", s.record.every_n_steps)
     if s.dt_s > s.duration_s:
         raise ScenarioError(origin("dt_s"), "dt_s", f"a time step <= duration_s = {s.duration_s}", s.dt_s)
     ratio = s.control.sample_period_s / s.dt_s
@@ -259,6 +279,12 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
     if s.control.mode == "force" and s.force.axis not in force_axes:
         raise ScenarioError(origin("force.axis"), "force.axis", f"one of {', '.join(force_axes)} for model {s.model}",
                             s.force.axis)
+    if s.control.mode != "open_loop" and s.control.sample_period_s / s.control.estimator.tau > MAX_SAMPLES_PER_TAU:
+        key = "control.estimator.tau"
+        raise ScenarioError(origin(key), key, f"tau >= sample_period_s/{MAX_SAMPLES_PER_TAU:g} = "
+                            f"{s.control.sample_period_s / MAX_SAMPLES_PER_TAU:g} s (a faster estimator has "
+                            f"settled within one sample; its discretization is then only rounding)",
+                            s.control.estimator.tau)
     if s.control.mode != "open_loop" and s.control.gains.eta <= 1.0:
         key = "control.gains.eta"
         raise ScenarioError(origin(key), key, "eta > 1 (the boundary-layer bound needs eta^2 - 1 > 0)",

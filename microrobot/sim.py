@@ -39,6 +39,9 @@ AXIS_UNITS = ("m", "m/s", "m", "N", "N", "A", "N")
 CONTROL_COLUMNS = ("pos_des", "vel_des", "acc_des", "s", "f_friction_est")
 CONTROL_UNITS = ("m", "m/s", "m/s^2", "m/s", "N")
 
+# Axes read by a linear encoder (sensors.encoder_resolution_m is a length); theta and grip are ideal.
+LINEAR_ENCODER_AXES = ("x", "y", "z")
+
 # Status codes returned by the compiled loop.
 OK, NON_FINITE, JOINT_LIMIT, MUJOCO_WARNING = 0, 1, 2, 3
 # Which quantity was bad, for NON_FINITE.
@@ -46,7 +49,7 @@ WHAT = ("position", "velocity", "friction force", "contact force", "motor curren
 
 # Full-rate statistics kept by the loop (indices into Simulation.stats).
 (ST_FIRST_CONTACT_T, ST_PEAK_AFTER_CONTACT, ST_CONTACT_LOSSES, ST_IN_CONTACT, ST_MAX_ABS_CURRENT,
- ST_PEAK_FORCE) = range(6)
+ ST_PEAK_FORCE) = range(6)  # ST_PEAK_FORCE: the largest contact force of the whole run
 PEAK_WINDOW_S = 0.05  # peak_force_n is the largest contact force within this time after first contact
 
 # MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets
@@ -247,7 +250,7 @@ class Simulation:
         self._force_axis = force_axis
         self._cparams = np.array([
             ctl.pack(s.control, s.force, p.moving_mass, p.K_f, p.current_limit_a, ln, rn,
-                     s.sensors.encoder_resolution_m, load_n=p.load if s.control.gravity_feedforward else 0.0,
+                     s.sensors.encoder_resolution_m if p.name in LINEAR_ENCODER_AXES else 0.0, load_n=p.load if s.control.gravity_feedforward else 0.0,
                      force_controlled=(i == force_axis),
                      force_direction=self.built.force_direction, force_start_s=s.force.start_s)
             for i, (p, ln, rn) in enumerate(zip(plants, self._lugre_nom, self._ripple_nom))])
@@ -259,6 +262,9 @@ class Simulation:
         self.phases = _phases(s, self._segs, self.axis_names)  # (t [s], text), in time order
         self._noise_rng = np.random.default_rng(s.sensors.seed)
         self._sensor_state = np.zeros(4)
+        # Until the first step is taken the site sensor's register holds its reading with the
+        # robot held still, so a tare at t = 0 removes the weight below the sensor.
+        self._sensor_state[0] = self.built.force_sensor_static_n
         self.z = np.zeros(n)  # plant bristle states [m]
         self.stats = np.zeros(6)
         self.stats[ST_FIRST_CONTACT_T] = -1.0
@@ -327,6 +333,7 @@ class Simulation:
             "peak_force_n": float(st[ST_PEAK_AFTER_CONTACT]) if contact else None,
             "contact_losses": float(st[ST_CONTACT_LOSSES]),
             "max_current_a": float(st[ST_MAX_ABS_CURRENT]),
+            "max_force_n": float(st[ST_PEAK_FORCE]),
         }
 
     def _describe(self, status: int, t: float) -> str:

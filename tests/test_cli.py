@@ -138,3 +138,37 @@ def test_plot_writes_figures(tmp_path, run_scenario):
     assert (r.out_dir / "force.png").stat().st_size > 10_000
     assert (r.out_dir / "first_contact.png").stat().st_size > 10_000
     assert cli("plot", str(tmp_path / "nowhere"), cwd=tmp_path).returncode == 2
+
+
+@pytest.mark.parametrize("sets, words", [
+    (["control.estimator.tau=1e-9"], ["--set", "control.estimator.tau", "tau >="]),
+    (["record.every_n_steps=99999999999999999"], ["--set", "record.every_n_steps", "<="]),
+    (["dt_s=1e-300", "duration_s=1e-280"], ["--set", "dt_s", "steps"]),
+    (["moves=[{to = {z = \"a\"}}]"], ["--set", "moves[0].to.z", "finite number"]),
+    (["layout=3"], ["--set", "layout", "a table"]),
+])
+def test_more_bad_input_names_the_source(tmp_path, sets, words):
+    scen = "robot_touchdown_gantry" if any(s.startswith(("moves", "layout")) for s in sets) else "force_servo_10khz"
+    args = [a for s in sets for a in ("--set", s)]
+    r = cli("run", scen, *args, "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    line = r.stderr.strip()
+    assert "\n" not in line
+    for w in words:
+        assert w in line
+
+
+def test_layout_file_next_to_the_scenario_and_unreadable_layouts(tmp_path):
+    from microrobot.resources import scenarios_dir
+
+    folder = tmp_path / "project"
+    folder.mkdir()
+    (folder / "mylayout.toml").write_text((scenarios_dir() / "layouts" / "gantry.toml").read_text())
+    (folder / "s.toml").write_text('model = "robot"\nduration_s = 0.01\n[control]\nmode = "motion"\n'
+                                   '[layout]\nfile = "mylayout.toml"\n[layout.parts]\nrows = 0\n')
+    r = cli("run", str(folder / "s.toml"), "--no-record", "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    (folder / "binary.toml").write_bytes(b"\xff\xfe\x00bad")
+    r = cli("run", str(folder / "s.toml"), "--set", "layout.file=\"binary.toml\"", "--out", str(tmp_path / "p"),
+            cwd=tmp_path)
+    assert r.returncode == 2 and "binary.toml" in r.stderr and "readable text file" in r.stderr

@@ -257,7 +257,7 @@ def test_moving_masses_are_what_each_motor_carries():
     w = model.build(_robot("wafer_stage"))
     mass = {b.plants[i].name: b.plants[i].moving_mass for b in (g,) for i in range(5)}
     lay = _robot("gantry").layout
-    tool = lay.gripper.body_mass_kg + 2 * lay.gripper.finger_mass_kg
+    tool = lay.gripper.body_mass_kg + 2 * lay.axes["grip"].carriage_mass_kg
     assert mass["z"] == pytest.approx(lay.axes["z"].carriage_mass_kg + lay.axes["theta"].carriage_mass_kg + tool)
     assert mass["x"] > mass["y"] > mass["z"]
     zw = {p.name: p for p in w.plants}["z"]
@@ -294,3 +294,24 @@ def _patched(base: str, patch: str) -> str:
         else:
             merged[k] = v
     return "\n".join(dump(merged)) + "\n"
+
+
+def test_force_control_from_t0_tares_the_gripper_weight(run_scenario):
+    # Force control from the first sample, the tip 2 um above the wafer: the tare must remove
+    # the 0.51 N the gripper weighs on the sensor, or the loop presses with half a newton.
+    r = run_scenario("robot_touchdown_gantry", **{"moves": [], "force.start_s": 0.0, "duration_s": 3.0,
+                                                  "layout.gripper.clearance_m": 2e-6, "layout.parts.rows": 0})
+    assert r.status == "ok", r.message
+    assert r.metrics["steady_force_mean_n"] == pytest.approx(50e-6, rel=0.01)
+    assert r.metrics["max_force_n"] < 1e-3
+
+
+def test_analysis_counts_the_force_sensors_own_inertia(run_scenario):
+    from microrobot.control.analysis import analyze
+
+    over = {"control.gains.K_p": 30.0, "duration_s": 0.7, "layout.parts.rows": 0}
+    s = scenario.load("robot_touchdown_gantry", over)
+    assert not analyze(s).stable
+    m = run_scenario("robot_touchdown_gantry", **over).metrics
+    assert m["max_current_a"] == pytest.approx(s.layout.axes["z"].motor.current_limit_a)  # chatters at the limits
+    assert analyze(scenario.load("robot_touchdown_gantry")).stable

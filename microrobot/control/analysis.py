@@ -10,10 +10,14 @@ The model is the loop as implemented, linearized about a resting contact:
   step dt (MuJoCo's semi-implicit Euler):
       a = (K_f u - sigma0 z - (sigma1 + sigma2) v - k_r x - K x - B v) / m
       v+ = v + dt a,  x+ = x + dt v+,  z+ = z + dt v
-  with presliding friction (zdot = v: at rest |v|/g(v) z vanishes to first
-  order), ripple slope k_r = d f_r/dx at the contact point, contact stiffness
+  with presliding friction (zdot = v: the bristles taken unloaded, z = 0, at
+  the contact; with loaded bristles - after a sliding approach, or carrying part
+  of the weight on z - the true zdot is (1 -+ z/g) v and the friction damping
+  differs: the verdicts of the shipped scenarios are checked against simulation),
+  ripple slope k_r = d f_r/dx at the contact point, contact stiffness
   K and damping B (the calibrated MuJoCo contact), and the force sensor
-  register f = K x + B v of the step just taken (its one-step latency);
+  register f = K x + B v of the step just taken (its one-step latency); the
+  robot's site sensor also feels the mass below it, f = K x + B v + m_sub a;
 - controller, every sample period T = N dt, exactly the sampled update of
   control/controller.py: backward-difference velocity, PI force law, estimator
   (exact ZOH discretization, estimates from the previous sample), observer
@@ -64,11 +68,12 @@ def _unit(i: int) -> np.ndarray:
 def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axis=None) -> np.ndarray:
     """M: the linearized closed loop over one controller sample (see module doc).
 
-    plant_axis: the force axis's AxisPlant (built from the scenario when not given)."""
+    plant_axis: (the force axis's AxisPlant, the mass below the force sensor [kg]), built from
+    the scenario when not given."""
     T = s.control.sample_period_s if sample_period_s is None else sample_period_s
     dt = s.dt_s
     steps = int(round(T / dt))
-    axis = plant_axis if plant_axis is not None else _force_axis_plant(s)
+    axis, sensor_mass = plant_axis if plant_axis is not None else _force_axis_plant(s)
     scale = s.uncertainty.scale
     m, K_f = axis.moving_mass, axis.K_f
     nominal = axis.friction.packed()
@@ -117,16 +122,18 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
     P[V] = _unit(V) + dt * acc
     P[X] = _unit(X) + dt * P[V]
     P[Z] = _unit(Z) + dt * _unit(V)
-    P[FS] = K * _unit(X) + B * _unit(V)  # the sensor register: force of the step just taken
+    # The sensor register: force of the step just taken. The robot's site sensor also feels
+    # the inertia of the mass below it (f_c + m_sub*a along the pressing direction).
+    P[FS] = K * _unit(X) + B * _unit(V) + sensor_mass * acc
     return np.linalg.matrix_power(P, steps) @ C
 
 
 def _force_axis_plant(s: Scenario):
-    """The force-controlled axis as the controller sees it (moving mass from the built model)."""
+    """(The force-controlled axis as the controller sees it, the mass its force sensor carries)."""
     from microrobot.model import build
 
     built = build(s)
-    return built.plants[built.axes.names.index(s.force.axis)]
+    return built.plants[built.axes.names.index(s.force.axis)], built.force_sensor_mass_kg
 
 
 def analyze(s: Scenario, sample_period_s: float | None = None, plant_axis=None) -> Analysis:
@@ -145,12 +152,12 @@ def analyze(s: Scenario, sample_period_s: float | None = None, plant_axis=None) 
                     spectral_radius=radius)
 
 
-def largest_stable_sample_period(s: Scenario, max_period_s: float = 2e-3) -> float | None:
+def largest_stable_sample_period(s: Scenario, max_period_s: float = 2e-3, plant_axis=None) -> float | None:
     """The largest T = N*dt <= max_period_s such that every sample period dt..T is stable
     (None if T = dt is not). Scans N = 1, 2, ... (geometrically beyond 64)."""
     best = None
     steps_max = max(1, int(round(max_period_s / s.dt_s)))
-    plant = _force_axis_plant(s)
+    plant = plant_axis if plant_axis is not None else _force_axis_plant(s)
     n = 1
     while n <= steps_max:
         if not analyze(s, n * s.dt_s, plant).stable:
@@ -162,7 +169,8 @@ def largest_stable_sample_period(s: Scenario, max_period_s: float = 2e-3) -> flo
 
 def report(s: Scenario, max_period_s: float = 2e-3) -> str:
     """Human-readable analysis: poles, verdict, and the largest stable sample period."""
-    a = analyze(s, plant_axis=_force_axis_plant(s))
+    plant = _force_axis_plant(s)
+    a = analyze(s, plant_axis=plant)
     g = s.control.gains
     K = s.contact.stiffness_n_per_m
     lines = [
@@ -182,7 +190,7 @@ def report(s: Scenario, max_period_s: float = 2e-3) -> str:
     if a.memory_pole is not None:
         lines.append(f"    (friction memory z - x: z = {a.memory_pole.real:.12f}, not counted)")
     lines.append(f"  verdict: {'STABLE' if a.stable else 'UNSTABLE'} (spectral radius {a.spectral_radius:.9f})")
-    largest = largest_stable_sample_period(s, max_period_s)
+    largest = largest_stable_sample_period(s, max_period_s, plant)
     if largest is None:
         lines.append(f"  largest stable sample period: none (unstable already at T = dt = {s.dt_s:g} s)")
     else:

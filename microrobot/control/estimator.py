@@ -59,15 +59,26 @@ def expm(M: np.ndarray) -> np.ndarray:
 
 
 def discretize(p: EstimatorParams, period_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretization (Ad, Bd) over one sample period."""
+    """Exact zero-order-hold discretization (Ad, Bd) over one sample period.
+
+    Computed in the scaled states w = (y1, tau*y2, tau^2*y3), whose matrix has entries of
+    order 1/tau only (y's has 1/tau^3), so the matrix exponential stays accurate for any T/tau.
+    Raises ValueError if the result is not finite.
+    """
     A, B = continuous_matrices(p)
     n = A.shape[0]
-    # expm of the augmented matrix [[A, B], [0, 0]] gives Ad and Bd = int_0^T e^{As} ds B.
+    D = np.diag([1.0, p.tau, p.tau**2])
+    D_inv = np.diag([1.0, 1.0 / p.tau, 1.0 / p.tau**2])
+    # expm of the augmented matrix [[A_w, B_w], [0, 0]] T gives Ad_w and Bd_w = int_0^T e^{A_w s} ds B_w.
     aug = np.zeros((n + 1, n + 1))
-    aug[:n, :n] = A * period_s
-    aug[:n, n] = B * period_s
+    aug[:n, :n] = D @ A @ D_inv * period_s
+    aug[:n, n] = D @ B * period_s
     E = expm(aug)
-    return E[:n, :n].copy(), E[:n, n].copy()
+    Ad = D_inv @ E[:n, :n] @ D
+    Bd = D_inv @ E[:n, n]
+    if not (np.all(np.isfinite(Ad)) and np.all(np.isfinite(Bd))):
+        raise ValueError(f"estimator discretization not finite for tau = {p.tau:g} s, T = {period_s:g} s")
+    return Ad, Bd
 
 
 @numba.njit(cache=True, inline="always")

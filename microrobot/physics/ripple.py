@@ -34,10 +34,6 @@ class RippleParams:
         on = 1.0 if self.enabled else 0.0
         return np.array([on * self.A_r1, on * self.A_r2, self.omega])
 
-    def scaled(self, factor: float) -> "RippleParams":
-        """Amplitudes and spatial frequency multiplied by `factor`."""
-        return RippleParams(self.enabled, factor * self.A_r1, factor * self.A_r2, factor * self.omega)
-
 
 @numba.njit(cache=True, inline="always")
 def ripple_force(x: float, p: np.ndarray) -> float:
