@@ -107,7 +107,8 @@ def motion_control(scenario: Scenario, columns: list[str], rows: np.ndarray, sta
     """Metrics of a motion-control run: tracking error e1 = pos - pos_des per axis (m; rad for theta)."""
     col = {name: i for i, name in enumerate(columns)}
     t = rows[:, col["t"]]
-    out: dict[str, float | None] = {"max_current_a": stats["max_current_a"]}
+    # A motion run should not touch anything: any contact force is a crash into the wafer.
+    out: dict[str, float | None] = {"max_current_a": stats["max_current_a"], "max_force_n": stats["max_force_n"]}
     for name in [c[: -len(".pos_des")] for c in columns if c.endswith(".pos_des")]:
         e1 = rows[:, col[f"{name}.pos"]] - rows[:, col[f"{name}.pos_des"]]
         late = t >= t[-1] / 2

@@ -70,7 +70,11 @@ def test_all_eight_workspace_corners_are_reached(run_scenario, layout):
                 if np.min(err) < 1e-6:
                     reached.add((cx, cy, cz))
     assert len(reached) == 8
-    assert r.metrics["x.max_abs_tracking_error_m"] < 5e-6
+    for a in AXES:  # on the way too (and back home, around the wafer, not through it)
+        assert r.metrics[f"{a}.max_abs_tracking_error_m"] < 5e-6, a
+    assert r.metrics["max_force_n"] == 0.0
+    home = [0.0, 0.0, 0.0]
+    assert np.max(np.abs(pos[-1] - home)) < 1e-6
 
 
 def _breakaway(layout: str, axis: str, ripple: bool):
