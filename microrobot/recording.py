@@ -220,7 +220,7 @@ class _Scene:
     Keeps its own MjData: the simulation's is never touched.
     """
 
-    def __init__(self, built: BuiltModel, columns: list[str]):
+    def __init__(self, built: BuiltModel, columns: list[str], free_qpos_adr: np.ndarray | None = None):
         m = built.model
         self.model = m
         self.data = mujoco.MjData(m)
@@ -231,6 +231,9 @@ class _Scene:
         col = {c: i for i, c in enumerate(columns)}
         pairs = [(col[f"{name}.pos"], int(adr)) for name, adr in zip(built.axes.names, built.axes.qpos_adr)
                  if f"{name}.pos" in col]
+        # Free bodies (micro-parts): their qpos come as extra columns after the named ones.
+        free = np.asarray(free_qpos_adr if free_qpos_adr is not None else [], dtype=np.int64)
+        pairs += [(len(columns) + k, int(adr)) for k, adr in enumerate(free)]
         self.pos_cols = np.array([p[0] for p in pairs], dtype=np.int64)
         self.qpos_adr = np.array([p[1] for p in pairs], dtype=np.int64)
         # Joints coupled to an axis by a joint equality (the gripper's second finger):
@@ -428,7 +431,8 @@ class Recorder:
     def __init__(self, columns: list[str], units: list[str], *, path: Path | None = None,
                  spawn: bool = False, connect_url: str | None = None, recording_name: str = "",
                  built: BuiltModel | None = None, display_rate_hz: float = DISPLAY_RATE_HZ,
-                 contact_threshold_n: float = 0.0, send_interval_s: float = 0.25):
+                 contact_threshold_n: float = 0.0, send_interval_s: float = 0.25,
+                 free_qpos_adr: np.ndarray | None = None):
         if columns[0] != "t":
             raise ValueError(f"column 0 must be t, got {columns[0]!r}")
         self.columns, self.units = list(columns), list(units)
@@ -436,7 +440,9 @@ class Recorder:
         self.contact_threshold_n = float(contact_threshold_n)
         self._closed = False
         self._last_t = 0.0  # time of the latest row [s]
-        self._carry = np.empty((0, len(columns)))  # rows of the last, still open display bin
+        # qpos addresses of the free bodies' coordinates that log_rows receives beside the rows.
+        self._n_free = 0 if free_qpos_adr is None else len(free_qpos_adr)
+        self._carry = np.empty((0, len(columns) + self._n_free))  # rows of the last, still open display bin
         self._pending: list[np.ndarray] = []  # rows of complete bins not sent yet
         self.send_interval_s = float(send_interval_s)
         self._last_send = -math.inf  # the first complete bins go out at once
@@ -451,7 +457,7 @@ class Recorder:
             for i, (c, u) in enumerate(zip(self.columns, self.units)) if i > 0
         ]
         self._value_cols = np.array([s.column for s in self.series], dtype=np.int64)
-        self.scene = _Scene(built, self.columns) if built is not None else None
+        self.scene = _Scene(built, self.columns, free_qpos_adr) if built is not None else None
 
         # A fresh recording id per run: runs streamed to one viewer stay separate.
         self.stream = rr.RecordingStream(APP_ID)
@@ -558,8 +564,9 @@ class Recorder:
 
     # --- streaming --------------------------------------------------------------
 
-    def log_rows(self, rows: np.ndarray) -> None:
-        """One batch of rows (column 0 is t [s], time-ordered, continuing the previous batch).
+    def log_rows(self, rows: np.ndarray, free_qpos: np.ndarray | None = None) -> None:
+        """One batch of rows (column 0 is t [s], time-ordered, continuing the previous batch),
+        and, when the recorder was given free_qpos_adr, the free bodies' qpos of each row.
 
         Events are found at full rate right away. Rows of complete display bins are
         queued and sent (decimated) once `send_interval_s` of wall time has passed since
@@ -571,6 +578,8 @@ class Recorder:
         rows = np.asarray(rows, dtype=np.float64)
         if not len(rows):
             return
+        if self._n_free:
+            rows = np.hstack([rows, np.asarray(free_qpos, dtype=np.float64).reshape(len(rows), self._n_free)])
         self._last_t = float(rows[-1, 0])
         self._detect_contact(rows)
         rows = np.concatenate([self._carry, rows]) if len(self._carry) else rows

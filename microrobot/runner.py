@@ -64,9 +64,11 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
         # recorder call site: the model goes along for the 3D views (the recorder keeps its own MjData)
         recorder = Recorder(columns, sim.units, path=(out_dir / "recording.rrd") if record else None,
                             spawn=spawn, connect_url=connect_url, recording_name=scenario.name,
-                            built=sim.built)
+                            built=sim.built, free_qpos_adr=sim.free_qpos_adr)
     chunk_steps = CHUNK_ROWS * scenario.record.every_n_steps
     buffer = np.empty((sim.rows_for(chunk_steps) + 1, len(columns)))
+    # The micro-parts' poses with each row, for the recording only (not in timeseries.csv).
+    free_buffer = np.empty((len(buffer), len(sim.free_qpos_adr))) if recorder is not None else None
     kept: list[np.ndarray] = []
     phases = list(sim.phases)
     status, message = "ok", ""
@@ -77,12 +79,12 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
         while remaining > 0:
             n = min(chunk_steps, remaining)
             try:
-                result = sim.advance(n, buffer)
+                result = sim.advance(n, buffer, free_buffer)
             finally:
                 done = buffer[: sim.last_result.rows].copy()
                 writer.append(done)
                 if recorder is not None:
-                    recorder.log_rows(done)
+                    recorder.log_rows(done, free_buffer[: len(done)])
                     # Scenario phases the simulation has now passed, as events at their sim times.
                     while phases and phases[0][0] <= sim.time_s:
                         recorder.log_event(*phases.pop(0))

@@ -79,14 +79,15 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal
              lugre, ripple, K_f, i_limit, amplitude_n, frequency_hz,
              cparams, cstate, lugre_nom, ripple_nom, traj, segs, Ad, Bd, force_axis, steps_per_sample,
              noise, noise_std, force_res, sensor_state, fs_adr, fs_axis, force_start_s,
-             z, stats, step0, n_steps, dt, every_n, closed_loop, rows, fail):
+             z, stats, step0, n_steps, dt, every_n, closed_loop, rows, free_adr, free_rows, fail):
     """Advance n_steps physics steps from global step index step0.
 
     Rows: t, per axis AXIS_COLUMNS (+ CONTROL_COLUMNS when closed_loop), then
     f_contact (+ f_measured, f_desired when closed_loop), for every step whose
     index is a multiple of every_n. Returns (status, steps done, rows written);
     on failure fail[:] = (axis, what, value) (for a MuJoCo warning: -1, the
-    mjtWarning index, its count). `warnings` is MjData.warning.number.
+    mjtWarning index, its count). `warnings` is MjData.warning.number. With each row,
+    free_rows gets qpos[free_adr] (the free bodies' poses, for the recorder).
     sensor_state = [last force-sensor reading (before noise), noise samples used in this
     chunk, tare, tared flag]. fs_adr < 0: the sensor reads the contact's spring force;
     else a site force sensor at fs_adr read along fs_axis, tared when force control starts.
@@ -117,6 +118,8 @@ def _advance(m_addr, d_addr, qpos, qvel, ctrl, qfrc, sensordata, warnings, fatal
             f_measured = quantize(f_measured, force_res)
         if record:
             rows[row, 0] = t
+            for q in range(free_adr.shape[0]):
+                free_rows[row, q] = qpos[free_adr[q]]
         for j in range(n_axes):
             x = qpos[qadr[j]]
             v = qvel[dadr[j]]
@@ -271,6 +274,13 @@ class Simulation:
         self.step_index = 0  # physics steps taken so far
         self._fail = np.zeros(3)
         self.last_result = ChunkResult(steps=0, rows=0)
+        # qpos addresses of the free bodies (micro-parts), 7 each, recorded beside the rows.
+        m = self.model
+        self.free_qpos_adr = np.array([int(m.jnt_qposadr[j]) + k for j in range(m.njnt)
+                                       if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE for k in range(7)],
+                                      dtype=np.int64)
+        self._no_free = np.zeros(0, dtype=np.int64)
+        self._no_free_rows = np.zeros((1, 0))
         # Start every axis at home (robot) or at the trajectory's start (bench, motion mode).
         self.data.qpos[self.built.axes.qpos_adr] = [p.home for p in plants]
         mujoco.mj_forward(self.model, self.data)
@@ -296,8 +306,9 @@ class Simulation:
         """Rows that n_steps steps from the current step index will write."""
         return _multiples_in(self.step_index, n_steps, self.scenario.record.every_n_steps)
 
-    def advance(self, n_steps: int, rows: np.ndarray) -> ChunkResult:
-        """Take n_steps physics steps, writing rows into `rows` (shape >= rows_for(n_steps)).
+    def advance(self, n_steps: int, rows: np.ndarray, free_rows: np.ndarray | None = None) -> ChunkResult:
+        """Take n_steps physics steps, writing rows into `rows` (shape >= rows_for(n_steps)),
+        and, if given, the free bodies' qpos (free_qpos_adr) of each row into free_rows.
 
         Raises SimulationError (after recording what came before it) when the
         state goes non-finite, an axis reaches its end stop or MuJoCo flags bad state.
@@ -315,8 +326,10 @@ class Simulation:
             self._cparams, self._cstate, self._lugre_nom, self._ripple_nom, self._traj, self._segs, self._Ad,
             self._Bd, self._force_axis, s.steps_per_sample, noise, s.sensors.force_noise_std_n,
             s.sensors.force_resolution_n, self._sensor_state, self.built.force_sensor_adr,
-            self.built.force_sensor_axis, s.force.start_s, self.z, self.stats, self.step_index, n_steps, s.dt_s, s.record.every_n_steps,
-            self.closed_loop, rows, self._fail)
+            self.built.force_sensor_axis, s.force.start_s, self.z, self.stats, self.step_index, n_steps, s.dt_s,
+            s.record.every_n_steps, self.closed_loop, rows,
+            self.free_qpos_adr if free_rows is not None else self._no_free,
+            free_rows if free_rows is not None else self._no_free_rows, self._fail)
         t_fail = (self.step_index + steps) * s.dt_s
         self.step_index += steps
         self.last_result = ChunkResult(steps=steps, rows=nrows)

@@ -132,9 +132,9 @@ def _run(tmp: Path, name: str, sets: list[str]) -> Run:
     given: list[np.ndarray] = []
     original = rec_mod.Recorder.log_rows
 
-    def spy(self, rows):
+    def spy(self, rows, free_qpos=None):
         given.append(np.array(rows, copy=True))
-        return original(self, rows)
+        return original(self, rows, free_qpos)
 
     out = tmp / name
     argv = ["run", name, "--out", str(out)] + [a for s in sets for a in ("--set", s)]
@@ -448,3 +448,15 @@ def test_scenario_phases_are_events_at_their_sim_times(tmp_path):
     force = [k for k in texts if k.startswith("force control on z")]
     assert move and texts[move[0]] == 0
     assert force and texts[force[0]] == ns(0.4)
+
+
+def test_micro_parts_ride_the_chuck_in_the_recording(tmp_path):
+    # On the wafer stage the chuck carries the tray; the parts' recorded poses must follow it.
+    run = _run(tmp_path, "robot_corners_wafer_stage", ["duration_s=0.5", "moves=[{to = {x = 0.01}}]"])
+    assert run.code == 0
+    _, part = run.rrd.column("/scene/part_00", "Transform3D:translation")
+    _, chuck = run.rrd.column("/scene/chuck", "Transform3D:translation")
+    part, chuck = (np.array([v[0] for v in a]) for a in (part, chuck))
+    assert chuck[-1, 0] - chuck[0, 0] == pytest.approx(0.01, rel=1e-4)
+    assert part[-1, 0] - part[0, 0] == pytest.approx(0.01, rel=1e-3)  # the part rode along
+    assert np.allclose(part[:, 2], part[0, 2], atol=1e-6)  # resting on the tray
