@@ -41,8 +41,9 @@ batch is carried over to the next one and flushed on close().
 
 Everything is logged with `send_columns`, one call per series for a whole block
 of rows, never per physics step or per row. Blocks go out at most every
-`send_interval_s` (0.25 s) of wall time, the first at once; the .rrd file and any
-viewer connection are written by Rerun's own threads. With a viewer attached
+`send_interval_s` of wall time (0.25 s with a viewer attached, 2 s when only
+writing the file), the first at once; the .rrd file and any viewer connection
+are written by Rerun's own threads. With a viewer attached
 (--spawn/--connect) the data therefore streams while the run goes, a few
 updates per second.
 
@@ -80,6 +81,8 @@ APP_ID = "microrobot"
 TIMELINE = "sim_time"
 
 DISPLAY_RATE_HZ = 1000.0  # bins per simulated second (see module docstring)
+LIVE_SEND_INTERVAL_S = 0.25  # wall time between sends with a viewer attached: a few updates per second
+FILE_SEND_INTERVAL_S = 2.0  # wall time between sends when only writing the .rrd
 # Rows within this fraction of a bin before a bin boundary count to the next bin,
 # so that t = k*dt rounding (0.0009999999999 for 1 ms) never splits bins unevenly.
 _BIN_EPS = 1e-6
@@ -425,13 +428,15 @@ class Recorder:
     recording_name: shown in the viewer. built: the compiled model (BuiltModel) for the 3D views.
     display_rate_hz: bins per simulated second for decimation (see the module docstring).
     contact_threshold_n: f_contact above this counts as contact for the events.
-    send_interval_s: least wall time between two sends of decimated data (0: every batch).
+    send_interval_s: least wall time between two sends of decimated data (0: every batch);
+        default: 0.25 s when a viewer is attached (spawn/connect), else 2 s (a file needs no
+        live updates, and fewer, larger sends cost less: the cost is per series and send).
     """
 
     def __init__(self, columns: list[str], units: list[str], *, path: Path | None = None,
                  spawn: bool = False, connect_url: str | None = None, recording_name: str = "",
                  built: BuiltModel | None = None, display_rate_hz: float = DISPLAY_RATE_HZ,
-                 contact_threshold_n: float = 0.0, send_interval_s: float = 0.25,
+                 contact_threshold_n: float = 0.0, send_interval_s: float | None = None,
                  free_qpos_adr: np.ndarray | None = None):
         if columns[0] != "t":
             raise ValueError(f"column 0 must be t, got {columns[0]!r}")
@@ -444,6 +449,8 @@ class Recorder:
         self._n_free = 0 if free_qpos_adr is None else len(free_qpos_adr)
         self._carry = np.empty((0, len(columns) + self._n_free))  # rows of the last, still open display bin
         self._pending: list[np.ndarray] = []  # rows of complete bins not sent yet
+        if send_interval_s is None:
+            send_interval_s = LIVE_SEND_INTERVAL_S if (spawn or connect_url) else FILE_SEND_INTERVAL_S
         self.send_interval_s = float(send_interval_s)
         self._last_send = -math.inf  # the first complete bins go out at once
         self._in_contact = False
