@@ -139,17 +139,22 @@ def resolve_path(name_or_path: str | None) -> Path:
 def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = None) -> Scenario:
     """Read, override and validate a scenario. Raises ScenarioError on any bad input."""
     path = resolve_path(name_or_path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(str(path), "<syntax>", f"valid TOML ({exc})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(str(path), "<file>", f"a readable text file ({exc})") from None
+    raw = _read_toml(path)
     overrides = overrides or {}
     for key, value in overrides.items():
         _apply_override(raw, key, value)
     raw.setdefault("name", path.stem)
     return from_raw(raw, str(path), set(overrides), base_dir=path.parent)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    """A TOML file's contents; a ScenarioError naming the file when it cannot be read or parsed."""
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(path), "<syntax>", f"valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), "<file>", f"a readable text file ({exc})") from None
 
 
 def resolve_layout(name_or_path: str, base_dir: Path | None = None) -> Path:
@@ -203,12 +208,7 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
         except FileNotFoundError as exc:
             key = "layout.file"
             raise ScenarioError("--set" if key in set_keys else source, key, str(exc), name) from None
-        try:
-            layout_raw = tomllib.loads(layout_path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ScenarioError(str(layout_path), "<syntax>", f"valid TOML ({exc})") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(str(layout_path), "<file>", f"a readable text file ({exc})") from None
+        layout_raw = _read_toml(layout_path)
         layout_source = str(layout_path)
         raw = {**raw, "layout": _deep_merge(layout_raw, table)}
 
