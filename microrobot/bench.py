@@ -1,59 +1,74 @@
 """`microrobot bench`: cost of the full per-step loop against bare mj_step.
 
 For each model, in one process and on the same compiled model and time step:
-  us_per_step      the loop a run uses (friction, ripple, drive, sensing,
-                   injection into qfrc_applied/ctrl, a time-series row every
-                   record.every_n_steps), per physics step;
-  bare_mj_step_us  mujoco.mj_step(model, data, nstep=N): MuJoCo's own C loop
-                   with nothing else, per step, from the same start, each axis
-                   held against gravity by a constant force;
-  ratio            us_per_step / bare_mj_step_us;
-  real_time_factor simulated time per wall time of the full loop at the scenario's dt.
-Each is the best of several repeats, after a warm-up that compiles the loop.
+  us_per_step      the kernel a run uses (friction, ripple, controllers, sensors,
+                   monitors, injection into qfrc_applied/ctrl, a time-series row
+                   every record.every_n_steps), per physics step, with the scenario's
+                   task handling its phase events;
+  bare_mj_step_us  mujoco.mj_step(model, data, nstep=N): MuJoCo's own C loop with
+                   nothing else, per step, continuing from the state the loop has
+                   just reached (same contacts, same awake bodies) with its last
+                   forces and currents held;
+  ratio            the median over repeats of us_per_step / bare_mj_step_us, each
+                   pair timed back to back (loop, then bare), so that a machine
+                   whose load changes during the bench still gives a fair ratio;
+  real_time_factor simulated time per wall time of the loop at the scenario's dt.
+us_per_step and bare_mj_step_us are medians over the repeats, after a warm-up
+that compiles the loop.
 """
 from __future__ import annotations
 
+import statistics
 import time
 
 import mujoco
 import numpy as np
 
 from microrobot import scenario as scenario_mod
+from microrobot.kernel import EVENT
 from microrobot.sim import Simulation
+from microrobot.task import ScheduledTask
 
 # Model name -> the shipped scenario whose set-up is benchmarked.
 BENCH_SCENARIOS = {"single_stage": "openloop_ripple", "robot": "robot_touchdown_gantry",
                    "robot_wafer_stage": "robot_touchdown_wafer_stage"}
 
 
-def bench_model(name: str, steps: int = 200_000, repeats: int = 5) -> dict:
+def _loop(sim: Simulation, task: ScheduledTask, steps: int, rows: np.ndarray) -> None:
+    """Take `steps` steps through the kernel, the task handling its events, rows reused."""
+    end = sim.step_index + steps
+    while sim.step_index < end:
+        if sim.run_until(rows, None, end - sim.step_index) == EVENT:
+            task.on_event(sim)
+
+
+def bench_model(name: str, steps: int = 200_000, repeats: int = 7) -> dict:
+    if steps < 1 or repeats < 1:
+        raise ValueError("steps and repeats must be >= 1")
     s = scenario_mod.load(BENCH_SCENARIOS[name])
     sim = Simulation(s)
-    buf = np.empty((sim.rows_for(steps) + 1, len(sim.columns)))
-    sim.advance(1000, buf)  # compile / load the cached loop
-    loop_best = float("inf")
+    sim.run[0]["end_step"] = np.iinfo(np.int64).max  # the bench runs past the scenario's duration
+    task = ScheduledTask(s, sim)
+    task.start(sim)
+    rows = np.empty((steps // s.record.every_n_steps + 2, len(sim.columns)))
+    _loop(sim, task, 1000, rows)  # compile / load the cached loop
+
+    m = sim.model
+    bare = mujoco.MjData(m)
+    loop_s, bare_s, ratios = [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        sim.advance(steps, buf)
-        loop_best = min(loop_best, time.perf_counter() - t0)
-
-    # The same model from the same start, parked: a constant force holds each axis
-    # against gravity, so the robot stays where the loop's run starts (otherwise Z
-    # would fall onto its end stop and the two timings would see different physics).
-    bare = mujoco.MjData(sim.model)
-    bare.qpos[:] = sim.model.qpos0
-    bare.qpos[sim.built.axes.qpos_adr] = [p.home for p in sim.built.plants]
-    mujoco.mj_forward(sim.model, bare)
-    bare.qfrc_applied[sim.built.axes.dof_adr] = bare.qfrc_bias[sim.built.axes.dof_adr]
-    mujoco.mj_step(sim.model, bare, nstep=1000)
-    bare_best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        mujoco.mj_step(sim.model, bare, nstep=steps)
-        bare_best = min(bare_best, time.perf_counter() - t0)
-
-    us_loop = loop_best / steps * 1e6
-    us_bare = bare_best / steps * 1e6
+        _loop(sim, task, steps, rows)
+        t1 = time.perf_counter()
+        mujoco.mj_copyData(bare, m, sim.data)  # where the loop is now, its forces held
+        t2 = time.perf_counter()
+        mujoco.mj_step(m, bare, nstep=steps)
+        t3 = time.perf_counter()
+        loop_s.append(t1 - t0)
+        bare_s.append(t3 - t2)
+        ratios.append((t1 - t0) / (t3 - t2))
+    us_loop = statistics.median(loop_s) / steps * 1e6
+    us_bare = statistics.median(bare_s) / steps * 1e6
     return {"model": name, "dt_s": s.dt_s, "steps": steps, "us_per_step": round(us_loop, 4),
-            "bare_mj_step_us": round(us_bare, 4), "ratio": round(us_loop / us_bare, 4),
+            "bare_mj_step_us": round(us_bare, 4), "ratio": round(statistics.median(ratios), 4),
             "real_time_factor": round(s.dt_s / (us_loop * 1e-6), 4)}

@@ -1,43 +1,67 @@
-"""Robot layouts as data: which stage carries which, masses, travel, motors, friction, geometry.
+"""The plant: one layout schema for every robot, from the single-stage bench to the Fig. 1 robots.
 
-A layout file (TOML, shipped ones in scenarios/layouts/) describes one robot
-built only from linear motor stages x, y, z, a direct-drive rotary stage theta
-and a two-finger microgripper grip, after the paper's Fig. 1. A scenario names
-its layout with `[layout] file = "gantry"` and may override any layout key
-under `[layout]` (or `--set layout.axes.z.carriage_mass_kg=1.2`).
+A layout file (TOML; shipped ones in scenarios/layouts/: single_stage, gantry,
+wafer_stage) describes
 
-Units: SI. Axis quantities are in m, m/s, N for the linear axes and grip, and
-in rad, rad/s, N*m for theta (its LuGre and ripple parameters are torques,
-its motor constant K_f is N*m/A, its ripple omega is cogging periods per radian).
+  [axes.A]    every stage: its kind (linear, rotary, gripper), direction,
+              carriage mass, end stops, home, trajectory limits, friction, ripple, motor;
+  [stack]     which stage carries which: `tool` from the base to the tool, `work`
+              from the base to the wafer chuck;
+  [tool]      what the tool chain ends in (a probe tip or a two-finger gripper),
+              the direction it approaches the wafer from, and its clearance;
+  [contact]   the tip-wafer contact's stiffness (the paper's Eq. 9);
+  [wafer], [parts]   the process wafer and the micro-parts tray.
+
+A scenario names its layout with `[layout] file = "gantry"` and may override
+any of its keys under `[layout]` (or `--set layout.axes.z.carriage_mass_kg=1.2`).
+
+Units: SI. An axis's quantities follow its kind: m, m/s, N on linear stages and
+the gripper; rad, rad/s, N*m on rotary stages (LuGre and ripple parameters are
+then torques, K_f is N*m/A, the ripple omega is cogging periods per radian).
 """
 from __future__ import annotations
 
 import dataclasses
+import re
 
 from microrobot.params import ScenarioError, param, section
+from microrobot.physics.contact import ContactParams
 from microrobot.physics.lugre import LuGreParams
 from microrobot.physics.motor import MotorParams
 from microrobot.physics.ripple import RippleParams
+from microrobot.stage_kinds import GRIPPER, KINDS, LINEAR
 
-ROBOT_AXES = ("x", "y", "z", "theta", "grip")
-STACKED_AXES = ("x", "y", "z", "theta")  # grip is always at the tool end
+DIRECTIONS = ("x", "y", "z")
+APPROACH_VECTORS = {"-z": (0.0, 0.0, -1.0), "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),
+                    "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0)}
+APPROACHES = tuple(APPROACH_VECTORS)
+MAX_PARTS = 10_000  # parts per layout: far more than a tray holds; keeps model building bounded
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*$")
+# Names the builder gives to its own bodies, geoms and sites: stage names must differ.
+RESERVED_NAMES = ("world", "base", "tool", "gripper", "tip", "wafer", "chuck", "fixture", "force_sensor",
+                  "parts_tray", "tool_mount", "work_mount")
 
 
 @dataclasses.dataclass(frozen=True)
 class StageParams:
-    """One stage of the robot (or the gripper's finger drive, for grip)."""
+    """One stage: a linear motor stage, a direct-drive rotary stage or the gripper's finger drive."""
 
+    kind: str = param("linear", "-", "stage kind: what joint, units, encoder and ripple it has",
+                      choices=tuple(KINDS))
+    direction: str = param("x", "-", "joint axis: travel direction (linear), rotation axis (rotary), finger "
+                           "opening direction (gripper)", choices=DIRECTIONS)
     carriage_mass_kg: float = param(1.0, "kg", "mass of this stage's own moving carriage (what it carries is "
-                                    "added from the layout); for grip, the mass of one finger", "positive")
-    carriage_inertia_kg_m2: float = param(1e-4, "kg*m^2", "rotor inertia about the axis (theta only)", "positive")
-    min_pos: float = param(-0.05, "m (rad for theta)", "lower end stop (joint range)")
-    max_pos: float = param(0.05, "m (rad for theta)", "upper end stop (joint range)")
-    home: float = param(0.0, "m (rad for theta)", "start position")
+                                    "added from the layout); for a gripper, the mass of one finger", "positive")
+    carriage_inertia_kg_m2: float = param(1e-4, "kg*m^2", "rotor inertia about the axis (rotary stages only)",
+                                          "positive")
+    min_pos: float = param(-0.05, "m (rad)", "lower end stop (joint range)")
+    max_pos: float = param(0.05, "m (rad)", "upper end stop (joint range)")
+    home: float = param(0.0, "m (rad)", "start position")
     max_vel: float = param(0.2, "m/s (rad/s)", "trajectory velocity limit", "positive")
     max_acc: float = param(2.0, "m/s^2 (rad/s^2)", "trajectory acceleration limit", "positive")
     max_jerk: float = param(100.0, "m/s^3 (rad/s^3)", "trajectory jerk limit", "positive")
-    friction: LuGreParams = section(LuGreParams, "LuGre friction (N, m; N*m, rad for theta)")
-    ripple: RippleParams = section(RippleParams, "force ripple / cogging torque")
+    friction: LuGreParams = section(LuGreParams, "LuGre friction of the guide (N, m; N*m, rad on a rotary stage)")
+    ripple: RippleParams = section(RippleParams, "force ripple (cogging) of the motor")
     motor: MotorParams = section(MotorParams, "motor and amplifier")
 
 
@@ -45,27 +69,38 @@ class StageParams:
 class StackParams:
     """Stacking order, from the base outwards."""
 
-    tool: list[str] = param(["x", "y", "z", "theta"], "-", "stages between the base and the gripper, base first")
+    tool: list[str] = param(["x", "y", "z", "theta", "grip"], "-", "stages between the base and the tool, base "
+                            "first (a gripper stage comes last)")
     work: list[str] = param([], "-", "stages between the base and the wafer chuck, base first")
 
 
 @dataclasses.dataclass(frozen=True)
-class GripperParams:
-    """Two-finger microgripper with a force sensor at its mount and a probe tip."""
+class ToolParams:
+    """What the tool chain ends in: a probe tip, or a two-finger microgripper with a probe tip."""
 
-    body_mass_kg: float = param(0.05, "kg", "gripper body (below the force sensor)", "positive")
-    finger_length_m: float = param(0.01, "m", "finger length below the gripper body", "positive")
+    kind: str = param("gripper", "-", "probe: a sphere tip on an arm; gripper: two fingers and a probe tip",
+                      choices=("probe", "gripper"))
+    approach: str = param("-z", "-", "direction the tip moves to touch the wafer: -z (down onto a wafer lying on "
+                          "its chuck) or horizontal (a wafer standing on a fixture)", choices=APPROACHES)
+    body_mass_kg: float = param(0.05, "kg", "tool body below the force sensor (the gripper body; 0 for a bare "
+                                "probe)", "nonnegative")
+    finger_length_m: float = param(0.01, "m", "gripper: finger length below the gripper body", "positive")
+    probe_length_m: float = param(0.0299, "m", "probe: from the tool body's origin to the tip sphere's centre",
+                                  "positive")
     tip_radius_m: float = param(50e-6, "m", "radius of the probe tip that touches the wafer", "positive")
-    clearance_m: float = param(5e-3, "m", "tip height above the process wafer at z = home", "positive")
+    clearance_m: float = param(5e-3, "m", "tip-to-wafer distance with every stage at 0", "positive")
+    force_sensor: str = param("site", "-", "site: a force sensor between the tool and the stage above it "
+                              "(it also feels the tool's weight and inertia); contact_spring: reads the tip "
+                              "contact's spring force (the paper's bench)", choices=("site", "contact_spring"))
 
 
 @dataclasses.dataclass(frozen=True)
 class WaferParams:
-    """The 75 mm process wafer on its chuck, with marked target sites on a grid."""
+    """The process wafer: on a chuck with a 3 x 3 grid of target sites (approach -z), or on a fixture."""
 
-    diameter_m: float = param(0.075, "m", "wafer diameter", "positive")
+    diameter_m: float = param(0.075, "m", "wafer diameter (side of the plate on a fixture)", "positive")
     thickness_m: float = param(5e-4, "m", "wafer thickness", "positive")
-    chuck_mass_kg: float = param(0.5, "kg", "chuck + wafer + parts tray (what theta carries in wafer_stage)",
+    chuck_mass_kg: float = param(0.5, "kg", "chuck + wafer + parts tray (what a work-chain stage carries)",
                                  "positive")
     target_pitch_m: float = param(0.01, "m", "pitch of the 3 x 3 grid of target sites around the centre",
                                   "positive")
@@ -75,8 +110,8 @@ class WaferParams:
 class PartsParams:
     """Micro-parts (cubes) on a grid in a tray beside the process wafer."""
 
-    rows: int = param(2, "-", "rows of parts", "nonnegative")
-    cols: int = param(3, "-", "columns of parts", "nonnegative")
+    rows: int = param(0, "-", f"rows of parts (rows * cols <= {MAX_PARTS})", "nonnegative")
+    cols: int = param(0, "-", "columns of parts", "nonnegative")
     size_m: float = param(300e-6, "m", "cube edge length (100-500 um)", "positive")
     pitch_m: float = param(1e-3, "m", "grid pitch", "positive")
     tray_y_m: float = param(0.046, "m", "tray centre, y, in the chuck frame (beside the wafer)")
@@ -87,36 +122,81 @@ class PartsParams:
 class LayoutParams:
     """A robot layout (see module doc)."""
 
-    file: str = param("gantry", "-", "layout name (scenarios/layouts/NAME.toml) or path")
+    file: str = param("single_stage", "-", "layout name (scenarios/layouts/NAME.toml) or path")
     name: str = param("", "-", "layout name")
     description: str = param("", "-", "one line about the layout")
     stack: StackParams = section(StackParams, "stacking order")
-    axes: dict[str, StageParams] = param({}, "-", "per-axis stage parameters [layout.axes.A]")
-    gripper: GripperParams = section(GripperParams, "microgripper")
+    axes: dict[str, StageParams] = param({}, "-", "per-stage parameters [layout.axes.A]")
+    tool: ToolParams = section(ToolParams, "the tool at the end of the tool chain")
+    contact: ContactParams = section(ContactParams, "tip-wafer contact (the paper's Eq. 9)")
     wafer: WaferParams = section(WaferParams, "process wafer")
     parts: PartsParams = section(PartsParams, "micro-parts")
 
+    def kind(self, axis: str):
+        """The StageKind of stage `axis`."""
+        return KINDS[self.axes[axis].kind]
+
+    @property
+    def gripper_axis(self) -> str | None:
+        """The name of the gripper stage, if the layout has one."""
+        return next((n for n, st in self.axes.items() if st.kind == GRIPPER), None)
+
+    def pressing_direction(self, axis: str) -> float:
+        """+1 if moving stage `axis` towards + presses the tip onto the wafer, -1 if towards -, 0 if it
+        cannot (a rotary stage, the gripper, or a linear stage across the approach)."""
+        st = self.axes[axis]
+        if st.kind != LINEAR:
+            return 0.0
+        along = APPROACH_VECTORS[self.tool.approach]["xyz".index(st.direction)]
+        sign = 1.0 if axis in self.stack.tool else -1.0  # a work-chain stage moves the wafer instead
+        return sign * along
+
+    def force_axis(self, requested: str = "") -> str | None:
+        """The stage that force control drives: `requested`, or else the one tool-chain linear
+        stage that moves along the approach (None if there is not exactly one)."""
+        if requested:
+            return requested
+        along = [n for n in self.stack.tool if self.pressing_direction(n) != 0.0]
+        return along[0] if len(along) == 1 else None
+
 
 def check(layout: LayoutParams, origin) -> LayoutParams:
-    """Checks across keys: a possible stacking, every axis present, travel inside the end stops."""
-    stack = list(layout.stack.tool) + list(layout.stack.work)
-    for where, names in (("layout.stack.tool", layout.stack.tool), ("layout.stack.work", layout.stack.work)):
+    """Checks across keys: a possible stacking, names, end stops, friction levels, part counts."""
+    tool, work = list(layout.stack.tool), list(layout.stack.work)
+    for name in layout.axes:
+        key = f"layout.axes.{name}"
+        if not _NAME.match(name) or name in RESERVED_NAMES or name.startswith("part_"):
+            raise ScenarioError(origin(key), key, "a stage name of letters, digits and _ (starting with a letter), "
+                                f"not one of {', '.join(RESERVED_NAMES)} or part_*")
+    for where, names in (("layout.stack.tool", tool), ("layout.stack.work", work)):
         for n in names:
-            if n not in STACKED_AXES:
-                raise ScenarioError(origin(where), where, f"stages from {', '.join(STACKED_AXES)}", n)
-    if sorted(stack) != sorted(STACKED_AXES):
-        raise ScenarioError(origin("layout.stack"), "layout.stack",
-                            "each of x, y, z, theta exactly once in tool + work", stack)
-    if "z" not in layout.stack.tool:
+            if n not in layout.axes:
+                raise ScenarioError(origin(where), where, f"stages declared in layout.axes "
+                                    f"({', '.join(layout.axes) or 'none'})", n)
+    stacked = tool + work
+    for n in layout.axes:
+        if stacked.count(n) == 0:
+            key = f"layout.axes.{n}"
+            raise ScenarioError(origin(key), key, "a stage listed in layout.stack.tool or layout.stack.work", n)
+        if stacked.count(n) > 1:
+            raise ScenarioError(origin("layout.stack"), "layout.stack",
+                                f"each stage exactly once in tool + work ({n!r} appears {stacked.count(n)} times)",
+                                stacked)
+    grippers = [n for n in stacked if layout.axes[n].kind == GRIPPER]
+    if len(grippers) > 1:
+        raise ScenarioError(origin("layout.stack"), "layout.stack", "at most one gripper stage", grippers)
+    if grippers and (grippers[0] not in tool or tool[-1] != grippers[0]):
         raise ScenarioError(origin("layout.stack.tool"), "layout.stack.tool",
-                            "z in the tool chain (the gripper is lowered onto the wafer)", layout.stack.tool)
-    for axis in layout.axes:
-        if axis not in ROBOT_AXES:
-            key = f"layout.axes.{axis}"
-            raise ScenarioError(origin(key), key, f"an axis of the robot ({', '.join(ROBOT_AXES)})")
-    missing = [a for a in ROBOT_AXES if a not in layout.axes]
-    if missing:
-        raise ScenarioError(origin("layout.axes"), "layout.axes", f"parameters for every axis, missing {missing}")
+                            f"the gripper stage {grippers[0]!r} last in the tool chain (it moves the fingers)", tool)
+    if (layout.tool.kind == "gripper") != bool(grippers):
+        key = "layout.tool.kind"
+        expected = ("a gripper stage at the end of layout.stack.tool for a gripper tool" if not grippers
+                    else '"gripper" for a layout with a gripper stage')
+        raise ScenarioError(origin(key), key, expected, layout.tool.kind)
+    if layout.tool.approach != "-z" and (layout.parts.rows * layout.parts.cols or work):
+        key = "layout.tool.approach"
+        raise ScenarioError(origin(key), key, "-z for a layout with a work chain or parts (a wafer on a chuck)",
+                            layout.tool.approach)
     for name, st in layout.axes.items():
         key = f"layout.axes.{name}"
         if not st.min_pos < st.max_pos:
@@ -127,4 +207,8 @@ def check(layout: LayoutParams, origin) -> LayoutParams:
         if st.friction.F_s < st.friction.F_c:
             raise ScenarioError(origin(key + ".friction.F_s"), key + ".friction.F_s", f">= F_c = {st.friction.F_c}",
                                 st.friction.F_s)
+    n_parts = layout.parts.rows * layout.parts.cols
+    if n_parts > MAX_PARTS:
+        raise ScenarioError(origin("layout.parts.rows"), "layout.parts.rows",
+                            f"rows * cols <= {MAX_PARTS} parts", n_parts)
     return layout

@@ -1,14 +1,25 @@
-"""Summary numbers of a run, computed from its recorded time series (SI units).
+"""Summary numbers of a run, accumulated online from its rows (SI units; memory flat in run length).
 
-Open-loop metrics (per axis A, over the drive's full cycles):
+The runner feeds every chunk of rows to the accumulator of the scenario's
+control mode as it comes out of the kernel; nothing of the time series is kept.
+
+Open loop (per axis A; units follow the stage kind, m or rad), over the drive's full cycles:
   A.peak_abs_pos_m            max |x - x(0)|
   A.max_abs_vel_m_per_s       max |v|
   A.loop_area_last_cycle_j    closed integral of f_motor dx over the last full cycle
                               (energy the motor put in = friction losses) [J]
   A.drift_per_cycle_m         (mean x over the last cycle - mean x over the first) / (cycles - 1)
-  A.stuck_fraction            fraction of samples with |v| < v_s (the axis's Stribeck velocity)
+  A.stuck_fraction            fraction of rows with |v| < v_s (the axis's Stribeck velocity)
   A.mean_half_cycle_stroke_m  mean over half cycles of (max x - min x) within the half cycle
-and for the contact: peak_contact_force_n.
+  peak_contact_force_n, drive_cycles
+Force control (tip-wafer contact force from MuJoCo):
+  first_contact_s, peak_force_n (largest within 50 ms of first contact), max_force_n,
+  contact_losses, max_current_a (full-rate, from the kernel's monitors);
+  settle_time_s (from then on within +-5 % of the desired force; None if never),
+  steady_force_mean_n, steady_force_std_n (over the last 0.2 s of the scenario's duration).
+Motion control (per axis, e1 = pos - pos_des):
+  A.max_abs_tracking_error_m, A.max_abs_tracking_error_late_m (second half of the
+  duration), A.rms_tracking_error_m; max_current_a, max_force_n.
 """
 from __future__ import annotations
 
@@ -18,112 +29,265 @@ import numpy as np
 
 from microrobot.scenario import Scenario
 
-
-def _closed_loop_integral(force: np.ndarray, pos: np.ndarray) -> float:
-    """Trapezoidal closed integral of force d(pos), closing the path back to its start."""
-    f = np.append(force, force[0])
-    x = np.append(pos, pos[0])
-    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(x)))
-
-
-def open_loop(scenario: Scenario, columns: list[str], rows: np.ndarray) -> dict[str, float | None]:
-    """Metrics of an open-loop sine-drive run (see module doc). None where undefined."""
-    col = {name: i for i, name in enumerate(columns)}
-    t = rows[:, col["t"]]
-    out: dict[str, float | None] = {}
-    period = 1.0 / scenario.drive.frequency_hz
-    # Cycle index of each sample; tiny tolerance so t = k*period lands in cycle k.
-    cycle = np.floor(t / period + 1e-9).astype(np.int64)
-    full_cycles = int(math.floor((t[-1] + scenario.dt_s * scenario.record.every_n_steps) / period + 1e-9)) if len(t) else 0
-    half = np.floor(2.0 * t / period + 1e-9).astype(np.int64)
-    for name, axis in scenario.axes.items():
-        x = rows[:, col[f"{name}.pos"]]
-        v = rows[:, col[f"{name}.vel"]]
-        f_motor = rows[:, col[f"{name}.f_motor"]]
-        out[f"{name}.peak_abs_pos_m"] = float(np.max(np.abs(x - x[0]))) if len(x) else None
-        out[f"{name}.max_abs_vel_m_per_s"] = float(np.max(np.abs(v))) if len(v) else None
-        out[f"{name}.stuck_fraction"] = float(np.mean(np.abs(v) < axis.friction.v_s)) if len(v) else None
-        if full_cycles >= 1:
-            last = cycle == full_cycles - 1
-            out[f"{name}.loop_area_last_cycle_j"] = _closed_loop_integral(f_motor[last], x[last])
-        else:
-            out[f"{name}.loop_area_last_cycle_j"] = None
-        if full_cycles >= 2:
-            first_mean = float(np.mean(x[cycle == 0]))
-            last_mean = float(np.mean(x[cycle == full_cycles - 1]))
-            out[f"{name}.drift_per_cycle_m"] = (last_mean - first_mean) / (full_cycles - 1)
-        else:
-            out[f"{name}.drift_per_cycle_m"] = None
-        n_half = 2 * full_cycles
-        if n_half >= 1:
-            strokes = [float(np.ptp(x[half == h])) for h in range(n_half) if np.any(half == h)]
-            out[f"{name}.mean_half_cycle_stroke_m"] = float(np.mean(strokes))
-        else:
-            out[f"{name}.mean_half_cycle_stroke_m"] = None
-    fc = rows[:, col["f_contact"]]
-    out["peak_contact_force_n"] = float(np.max(fc)) if len(fc) else None
-    out["drive_cycles"] = float(full_cycles)
-    return out
-
-
 SETTLE_BAND = 0.05  # settle_time_s: within +-5 % of the desired force from then on
 STEADY_WINDOW_S = 0.2  # steady_force_*: statistics over the last 0.2 s
 
 
-def force_control(scenario: Scenario, columns: list[str], rows: np.ndarray, stats: dict[str, float]) -> dict:
-    """Metrics of a force-control run (true contact force from MuJoCo, SI units).
-
-    first_contact_s, peak_force_n (largest force within 50 ms of first contact),
-    max_force_n (largest of the whole run), contact_losses and max_current_a come
-    from the loop's full-rate statistics;
-    settle_time_s (first time after which the force stays within +-5 % of the
-    desired force; None if it never does), steady_force_mean_n and
-    steady_force_std_n (last 0.2 s) from the recorded rows.
-    """
-    col = {name: i for i, name in enumerate(columns)}
-    t = rows[:, col["t"]]
-    fc = rows[:, col["f_contact"]]
-    f_d = scenario.force.desired_n
-    out: dict[str, float | None] = {
-        "first_contact_s": stats["first_contact_s"],
-        "peak_force_n": stats["peak_force_n"],
-        "contact_losses": stats["contact_losses"],
-        "max_current_a": stats["max_current_a"],
-        "max_force_n": stats["max_force_n"],
-    }
-    outside = np.abs(fc - f_d) > SETTLE_BAND * f_d
-    if len(fc) and not outside[-1]:
-        last_out = np.nonzero(outside)[0]
-        out["settle_time_s"] = float(t[last_out[-1] + 1]) if len(last_out) else float(t[0])
-    else:
-        out["settle_time_s"] = None
-    steady = t >= t[-1] - STEADY_WINDOW_S if len(t) else np.zeros(0, bool)
-    out["steady_force_mean_n"] = float(np.mean(fc[steady])) if np.any(steady) else None
-    out["steady_force_std_n"] = float(np.std(fc[steady])) if np.any(steady) else None
-    return out
+def _suffix(unit: str) -> tuple[str, str]:
+    """Metric-name suffixes of a position and a velocity in `unit` (m or rad)."""
+    return f"_{unit}", f"_{unit}_per_s"
 
 
-def motion_control(scenario: Scenario, columns: list[str], rows: np.ndarray, stats: dict[str, float]) -> dict:
-    """Metrics of a motion-control run: tracking error e1 = pos - pos_des per axis (m; rad for theta)."""
-    col = {name: i for i, name in enumerate(columns)}
-    t = rows[:, col["t"]]
-    # A motion run should not touch anything: any contact force is a crash into the wafer.
-    out: dict[str, float | None] = {"max_current_a": stats["max_current_a"], "max_force_n": stats["max_force_n"]}
-    for name in [c[: -len(".pos_des")] for c in columns if c.endswith(".pos_des")]:
-        e1 = rows[:, col[f"{name}.pos"]] - rows[:, col[f"{name}.pos_des"]]
-        late = t >= t[-1] / 2
-        out[f"{name}.max_abs_tracking_error_m"] = float(np.max(np.abs(e1))) if len(e1) else None
-        out[f"{name}.max_abs_tracking_error_late_m"] = float(np.max(np.abs(e1[late]))) if np.any(late) else None
-        out[f"{name}.rms_tracking_error_m"] = float(np.sqrt(np.mean(e1**2))) if len(e1) else None
-    return out
+def last_row_time(s: Scenario) -> float:
+    """Time of the last row a complete run writes [s] (the same arithmetic as the kernel's)."""
+    every = s.record.every_n_steps
+    return ((s.n_steps - 1) // every * every) * s.dt_s
 
 
-def summarize(scenario: Scenario, columns: list[str], rows: np.ndarray, stats: dict[str, float]) -> dict:
-    """The metrics that fit the scenario's control mode."""
-    if not len(rows):
-        return {}
-    if scenario.control.mode == "force":
-        return force_control(scenario, columns, rows, stats)
-    if scenario.control.mode == "motion":
-        return motion_control(scenario, columns, rows, stats)
-    return open_loop(scenario, columns, rows)
+class _Moments:
+    """Count, mean and sum of squared deviations, merged chunk by chunk (Chan et al.): exact
+    enough for a std 1e-4 of the mean, where a running sum of squares is not."""
+
+    def __init__(self):
+        self.n, self.mean, self.m2 = 0, 0.0, 0.0
+
+    def add(self, x: np.ndarray) -> None:
+        if not len(x):
+            return
+        n_b, mean_b = len(x), float(np.mean(x))
+        m2_b = float(np.sum((x - mean_b) ** 2))
+        n = self.n + n_b
+        delta = mean_b - self.mean
+        self.mean += delta * n_b / n
+        self.m2 += m2_b + delta * delta * self.n * n_b / n
+        self.n = n
+
+    @property
+    def std(self) -> float:
+        return math.sqrt(self.m2 / self.n)
+
+
+class OpenLoopMetrics:
+    """Open-loop drive metrics (module doc), per axis, over full drive cycles."""
+
+    def __init__(self, s: Scenario, columns: list[str], axes: list[tuple[str, str, float]]):
+        """axes: (name, unit m or rad, Stribeck velocity v_s) per axis."""
+        self.period = 1.0 / s.drive.frequency_hz
+        self.row_dt = s.dt_s * s.record.every_n_steps
+        col = {c: i for i, c in enumerate(columns)}
+        self.t_col, self.f_col = col["t"], col["f_contact"]
+        self.axes = [(name, unit, v_s, col[f"{name}.pos"], col[f"{name}.vel"], col[f"{name}.f_motor"])
+                     for name, unit, v_s in axes]
+        n = len(axes)
+        self.x0 = np.full(n, np.nan)
+        self.peak = np.zeros(n)
+        self.vmax = np.zeros(n)
+        self.stuck = np.zeros(n)
+        self.rows = 0
+        self.t_last = None
+        self.peak_contact = -np.inf
+        self.prev = None  # the previous row's (cycle, f, x) per axis, for pairs across chunks
+        # Per axis: {cycle: [sum x, n, integral, f_first, x_first, f_last, x_last]} for cycle 0 and the
+        # latest two; per half cycle: [min x, max x] of the latest two; the older halves' stroke sum.
+        self.cycles = [dict() for _ in axes]
+        self.halves = [dict() for _ in axes]
+        self.stroke_sum = np.zeros(n)
+        self.stroke_n = np.zeros(n, dtype=np.int64)
+
+    def add(self, rows: np.ndarray) -> None:
+        if not len(rows):
+            return
+        t = rows[:, self.t_col]
+        self.t_last = float(t[-1])
+        self.peak_contact = max(self.peak_contact, float(np.max(rows[:, self.f_col])))
+        cycle = np.floor(t / self.period + 1e-9).astype(np.int64)
+        half = np.floor(2.0 * t / self.period + 1e-9).astype(np.int64)
+        prev = []
+        for a, (_, _, v_s, ci, vi, fi) in enumerate(self.axes):
+            x, v, f = rows[:, ci], rows[:, vi], rows[:, fi]
+            if self.rows == 0:
+                self.x0[a] = x[0]
+            self.peak[a] = max(self.peak[a], float(np.max(np.abs(x - self.x0[a]))))
+            self.vmax[a] = max(self.vmax[a], float(np.max(np.abs(v))))
+            self.stuck[a] += float(np.count_nonzero(np.abs(v) < v_s))
+            self._cycles(a, cycle, x, f)
+            self._halves(a, half, x)
+            prev.append((int(cycle[-1]), float(f[-1]), float(x[-1])))
+        self.prev = prev
+        self.rows += len(rows)
+
+    def _cycles(self, a: int, cycle: np.ndarray, x: np.ndarray, f: np.ndarray) -> None:
+        stats = self.cycles[a]
+        if self.prev is not None:  # the pair across the chunk boundary
+            c0, f0, x0 = self.prev[a]
+            cc, ff, xx = np.r_[c0, cycle], np.r_[f0, f], np.r_[x0, x]
+        else:
+            cc, ff, xx = cycle, f, x
+        terms = 0.5 * (ff[1:] + ff[:-1]) * np.diff(xx)
+        pair_cycle = np.where(cc[1:] == cc[:-1], cc[1:], -1)
+        for c in np.unique(cycle):
+            sel = cycle == c
+            xs, fs = x[sel], f[sel]
+            st = stats.get(int(c))
+            if st is None:
+                st = stats[int(c)] = [0.0, 0, 0.0, float(fs[0]), float(xs[0]), 0.0, 0.0]
+            st[0] += float(np.sum(xs))
+            st[1] += len(xs)
+            st[2] += float(np.sum(terms[pair_cycle == c]))
+            st[5], st[6] = float(fs[-1]), float(xs[-1])
+        latest = sorted(stats)[-2:]
+        for c in list(stats):
+            if c != 0 and c not in latest:
+                del stats[c]
+
+    def _halves(self, a: int, half: np.ndarray, x: np.ndarray) -> None:
+        hs = self.halves[a]
+        for h in np.unique(half):
+            xs = x[half == h]
+            lo, hi = float(np.min(xs)), float(np.max(xs))
+            if int(h) in hs:
+                hs[int(h)] = [min(hs[int(h)][0], lo), max(hs[int(h)][1], hi)]
+            else:
+                hs[int(h)] = [lo, hi]
+        for h in sorted(hs)[:-2]:  # older halves are complete: their stroke goes to the sum
+            lo, hi = hs.pop(h)
+            self.stroke_sum[a] += hi - lo
+            self.stroke_n[a] += 1
+
+    def result(self) -> dict[str, float | None]:
+        out: dict[str, float | None] = {}
+        if not self.rows:
+            return out
+        full = int(math.floor((self.t_last + self.row_dt) / self.period + 1e-9))
+        for a, (name, unit, *_rest) in enumerate(self.axes):
+            pos, vel = _suffix(unit)
+            out[f"{name}.peak_abs_pos{pos}"] = float(self.peak[a])
+            out[f"{name}.max_abs_vel{vel}"] = float(self.vmax[a])
+            out[f"{name}.stuck_fraction"] = self.stuck[a] / self.rows
+            st = self.cycles[a]
+            last = st.get(full - 1)
+            if full >= 1 and last is not None:
+                _, _, integral, f_first, x_first, f_last, x_last = last
+                out[f"{name}.loop_area_last_cycle_j"] = integral + 0.5 * (f_first + f_last) * (x_first - x_last)
+            else:
+                out[f"{name}.loop_area_last_cycle_j"] = None
+            if full >= 2 and last is not None and 0 in st:
+                out[f"{name}.drift_per_cycle{pos}"] = (last[0] / last[1] - st[0][0] / st[0][1]) / (full - 1)
+            else:
+                out[f"{name}.drift_per_cycle{pos}"] = None
+            strokes, n = self.stroke_sum[a], int(self.stroke_n[a])
+            for h, (lo, hi) in self.halves[a].items():
+                if h < 2 * full:
+                    strokes, n = strokes + (hi - lo), n + 1
+            out[f"{name}.mean_half_cycle_stroke{pos}"] = float(strokes / n) if full >= 1 and n else None
+        out["peak_contact_force_n"] = float(self.peak_contact)
+        out["drive_cycles"] = float(full)
+        return out
+
+
+class ForceMetrics:
+    """Force-control metrics (module doc)."""
+
+    def __init__(self, s: Scenario, columns: list[str]):
+        col = {c: i for i, c in enumerate(columns)}
+        self.t_col, self.f_col = col["t"], col["f_contact"]
+        self.f_d = s.force.desired_n
+        self.window_start = last_row_time(s) - STEADY_WINDOW_S
+        self.steady = _Moments()
+        self.rows = 0
+        self.first_t = None
+        self.settle_t = None  # the row after the latest row outside the band (None: that row is still to come)
+        self.ever_outside = False
+        self.last_outside = False
+
+    def add(self, rows: np.ndarray) -> None:
+        if not len(rows):
+            return
+        t, fc = rows[:, self.t_col], rows[:, self.f_col]
+        if self.first_t is None:
+            self.first_t = float(t[0])
+        if self.last_outside:  # the previous chunk ended outside the band: its next row is this one
+            self.settle_t = float(t[0])
+        outside = np.nonzero(np.abs(fc - self.f_d) > SETTLE_BAND * self.f_d)[0]
+        if len(outside):
+            self.ever_outside = True
+            last = int(outside[-1])
+            self.last_outside = last == len(t) - 1
+            self.settle_t = float(t[last + 1]) if not self.last_outside else None
+        else:
+            self.last_outside = False
+        self.steady.add(fc[t >= self.window_start])
+        self.rows += len(rows)
+
+    def result(self, stats: dict) -> dict[str, float | None]:
+        out = {k: stats[k] for k in ("first_contact_s", "peak_force_n", "contact_losses", "max_current_a",
+                                     "max_force_n")}
+        if not self.rows or self.last_outside:
+            out["settle_time_s"] = None
+        else:
+            out["settle_time_s"] = self.settle_t if self.ever_outside else self.first_t
+        out["steady_force_mean_n"] = self.steady.mean if self.steady.n else None
+        out["steady_force_std_n"] = self.steady.std if self.steady.n else None
+        return out
+
+
+class MotionMetrics:
+    """Motion-control metrics (module doc): tracking error e1 = pos - pos_des per axis."""
+
+    def __init__(self, s: Scenario, columns: list[str], axes: list[tuple[str, str]]):
+        col = {c: i for i, c in enumerate(columns)}
+        self.t_col = col["t"]
+        self.late_start = last_row_time(s) / 2
+        self.axes = [(name, unit, col[f"{name}.pos"], col[f"{name}.pos_des"]) for name, unit in axes]
+        n = len(axes)
+        self.max_e = np.zeros(n)
+        self.max_late = np.full(n, np.nan)
+        self.sum_sq = np.zeros(n)
+        self.rows = 0
+
+    def add(self, rows: np.ndarray) -> None:
+        if not len(rows):
+            return
+        late = rows[:, self.t_col] >= self.late_start
+        for a, (_, _, pi, di) in enumerate(self.axes):
+            e = np.abs(rows[:, pi] - rows[:, di])
+            self.max_e[a] = max(self.max_e[a], float(np.max(e)))
+            if np.any(late):
+                m = float(np.max(e[late]))
+                self.max_late[a] = m if np.isnan(self.max_late[a]) else max(self.max_late[a], m)
+            self.sum_sq[a] += float(np.sum(e * e))
+        self.rows += len(rows)
+
+    def result(self, stats: dict) -> dict[str, float | None]:
+        # A motion run should not touch anything: any contact force is a crash into the wafer.
+        out: dict[str, float | None] = {"max_current_a": stats["max_current_a"], "max_force_n": stats["max_force_n"]}
+        if not self.rows:
+            return out
+        for a, (name, unit, *_rest) in enumerate(self.axes):
+            out[f"{name}.max_abs_tracking_error_{unit}"] = float(self.max_e[a])
+            late = self.max_late[a]
+            out[f"{name}.max_abs_tracking_error_late_{unit}"] = None if np.isnan(late) else float(late)
+            out[f"{name}.rms_tracking_error_{unit}"] = math.sqrt(self.sum_sq[a] / self.rows)
+        return out
+
+
+class RunMetrics:
+    """The accumulator that fits the scenario's control mode."""
+
+    def __init__(self, s: Scenario, columns: list[str], axes):
+        """axes: (name, unit, Stribeck velocity v_s) per axis."""
+        self.mode = s.control.mode
+        if self.mode == "force":
+            self.acc = ForceMetrics(s, columns)
+        elif self.mode == "motion":
+            self.acc = MotionMetrics(s, columns, [(n, u) for n, u, _ in axes])
+        else:
+            self.acc = OpenLoopMetrics(s, columns, axes)
+
+    def add(self, rows: np.ndarray) -> None:
+        self.acc.add(rows)
+
+    def result(self, stats: dict) -> dict:
+        if not self.acc.rows:
+            return {}
+        return self.acc.result() if self.mode == "open_loop" else self.acc.result(stats)

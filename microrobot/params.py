@@ -82,11 +82,29 @@ def _convert(tp: Any, check: str, value: Any, source: str, key: str) -> Any:
     return value
 
 
-def from_mapping(cls: type, data: Mapping[str, Any], origin: typing.Callable[[str], str], prefix: str = ""):
+class ReplacedKeyError(ScenarioError):
+    """A key that an earlier version had: the message names the key that replaces it."""
+
+    def __init__(self, source: str, key: str, new: str):
+        ValueError.__init__(self, f"{source}: {key}: this key was replaced by {new}")
+        self.source, self.key, self.expected = source, key, new
+
+
+def _first_leaf(key: str, value: Any) -> str:
+    """The dotted key of the first plain value under `value` (a table), or key itself."""
+    while isinstance(value, Mapping) and value:
+        name, value = next(iter(value.items()))
+        key = f"{key}.{name}"
+    return key
+
+
+def from_mapping(cls: type, data: Mapping[str, Any], origin: typing.Callable[[str], str], prefix: str = "",
+                 replaced: typing.Callable[[str], str | None] | None = None):
     """Build dataclass `cls` from a nested mapping, validating every value.
 
     origin(dotted_key) names where a value came from (a file path or "--set"),
-    so that an error points at the right place.
+    so that an error points at the right place. replaced(dotted_key) names what
+    replaced a key that is no longer part of the schema (None: never was).
     """
     if not isinstance(data, Mapping):
         raise ScenarioError(origin(prefix.rstrip(".")), prefix.rstrip(".") or "<top level>", "a table", data)
@@ -95,6 +113,10 @@ def from_mapping(cls: type, data: Mapping[str, Any], origin: typing.Callable[[st
     for name in data:
         if name not in fields:
             key = prefix + name
+            leaf = _first_leaf(key, data[name])
+            new = (replaced(leaf) or replaced(key)) if replaced else None
+            if new:
+                raise ReplacedKeyError(origin(leaf), leaf, new)
             known = ", ".join(sorted(fields))
             raise ScenarioError(origin(key), key, f"one of the known keys ({known})")
     kwargs = {}
@@ -103,11 +125,11 @@ def from_mapping(cls: type, data: Mapping[str, Any], origin: typing.Callable[[st
         f = fields[name]
         tp = hints[f.name]
         if dataclasses.is_dataclass(tp):
-            kwargs[f.name] = from_mapping(tp, value, origin, key + ".")
+            kwargs[f.name] = from_mapping(tp, value, origin, key + ".", replaced)
         elif typing.get_origin(tp) is dict:
-            kwargs[f.name] = _dict_of(tp, value, origin, key)
+            kwargs[f.name] = _dict_of(tp, value, origin, key, replaced)
         elif typing.get_origin(tp) is list:
-            kwargs[f.name] = _list_of(tp, value, origin, key, f.metadata.get("check", "any"))
+            kwargs[f.name] = _list_of(tp, value, origin, key, f.metadata.get("check", "any"), replaced)
         else:
             kwargs[f.name] = _convert(tp, f.metadata.get("check", "any"), value, origin(key), key)
             choices = f.metadata.get("choices")
@@ -121,25 +143,25 @@ def toml_key(f: dataclasses.Field) -> str:
     return f.metadata.get("key") or f.name
 
 
-def _dict_of(tp: Any, value: Any, origin, key: str) -> dict:
-    """A TOML table of named sub-tables ([axes.x] -> {"x": AxisParams}) or of named numbers."""
+def _dict_of(tp: Any, value: Any, origin, key: str, replaced=None) -> dict:
+    """A TOML table of named sub-tables ([axes.x] -> {"x": StageParams}) or of named numbers."""
     _, item_type = typing.get_args(tp)
     if not isinstance(value, Mapping):
         raise ScenarioError(origin(key), key, "a table", value)
     if dataclasses.is_dataclass(item_type):
-        return {name: from_mapping(item_type, sub, origin, f"{key}.{name}.") for name, sub in value.items()}
+        return {name: from_mapping(item_type, sub, origin, f"{key}.{name}.", replaced) for name, sub in value.items()}
     return {name: _convert(item_type, "any", sub, origin(f"{key}.{name}"), f"{key}.{name}")
             for name, sub in value.items()}
 
 
-def _list_of(tp: Any, value: Any, origin, key: str, check: str) -> list:
+def _list_of(tp: Any, value: Any, origin, key: str, check: str, replaced=None) -> list:
     """A TOML array: of tables ([[moves]]) or of plain values."""
     (item_type,) = typing.get_args(tp)
     if not isinstance(value, list):
         what = "an array of tables" if dataclasses.is_dataclass(item_type) else f"an array of {_describe(item_type, check)}"
         raise ScenarioError(origin(key), key, what, value)
     if dataclasses.is_dataclass(item_type):
-        return [from_mapping(item_type, item, origin, f"{key}[{i}].") for i, item in enumerate(value)]
+        return [from_mapping(item_type, item, origin, f"{key}[{i}].", replaced) for i, item in enumerate(value)]
     return [_convert(item_type, check, item, origin(key), f"{key}[{i}]") for i, item in enumerate(value)]
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from microrobot.output import read_csv
+from microrobot.output import read_timeseries
 
 UM, UN = 1e6, 1e6  # display scales: m -> um, N -> uN
 
@@ -26,7 +26,7 @@ def plot_run(run_dir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    columns, rows = read_csv(run_dir / "timeseries.csv")
+    columns, rows = read_timeseries(run_dir)
     scenario = json.loads((run_dir / "scenario.json").read_text())
     col = {c: rows[:, i] for i, c in enumerate(columns)}
     t = col["t"]
@@ -56,7 +56,7 @@ def plot_run(run_dir: Path) -> list[Path]:
         a1.plot(t, col["f_desired"] * UN, "--", lw=0.8, label="desired")
         a1.set(ylabel="force [uN]", title=f"{name}: force and position")
         a1.legend(loc="upper left")
-        gap = scenario["contact"]["initial_gap_m"]
+        gap = scenario["layout"]["tool"]["clearance_m"]
         a2.plot(t, col["x.pos"] * UM, lw=0.8, label="stage")
         a2.plot(t, col["x.pos_des"] * UM, lw=0.6, alpha=0.7, label="x_d")
         a2.axhline(gap * UM, color="k", lw=0.6, ls=":", label="wafer")

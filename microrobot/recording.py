@@ -232,8 +232,7 @@ class _Scene:
 
         # Axis positions -> qpos addresses (axes without a pos column keep qpos0).
         col = {c: i for i, c in enumerate(columns)}
-        pairs = [(col[f"{name}.pos"], int(adr)) for name, adr in zip(built.axes.names, built.axes.qpos_adr)
-                 if f"{name}.pos" in col]
+        pairs = [(col[f"{a.name}.pos"], a.qpos_adr) for a in built.axes if f"{a.name}.pos" in col]
         # Free bodies (micro-parts): their qpos come as extra columns after the named ones.
         free = np.asarray(free_qpos_adr if free_qpos_adr is not None else [], dtype=np.int64)
         pairs += [(len(columns) + k, int(adr)) for k, adr in enumerate(free)]
@@ -422,7 +421,8 @@ def _transform(pos, quat_wxyz) -> rr.Transform3D:
 class Recorder:
     """Streams time-series batches (and, with `built`, the 3D scene) to a .rrd file and/or a viewer.
 
-    columns/units: the rows' columns (column 0 is t [s]) and their SI units.
+    columns/units: the rows' columns (column 0 is t [s]) and their SI units; or the run's
+        column registry (a list of columns.Column) alone.
     path: the .rrd file (None: none). spawn: start a viewer and stream to it.
     connect_url: stream to a running viewer (gRPC URL, e.g. rerun+http://127.0.0.1:9876/proxy).
     recording_name: shown in the viewer. built: the compiled model (BuiltModel) for the 3D views.
@@ -433,11 +433,13 @@ class Recorder:
         live updates, and fewer, larger sends cost less: the cost is per series and send).
     """
 
-    def __init__(self, columns: list[str], units: list[str], *, path: Path | None = None,
+    def __init__(self, columns: list, units: list[str] | None = None, *, path: Path | None = None,
                  spawn: bool = False, connect_url: str | None = None, recording_name: str = "",
                  built: BuiltModel | None = None, display_rate_hz: float = DISPLAY_RATE_HZ,
                  contact_threshold_n: float = 0.0, send_interval_s: float | None = None,
                  free_qpos_adr: np.ndarray | None = None):
+        if units is None:  # the run's column registry (columns.Column): names and units from it
+            columns, units = [c.name for c in columns], [c.unit for c in columns]
         if columns[0] != "t":
             raise ValueError(f"column 0 must be t, got {columns[0]!r}")
         self.columns, self.units = list(columns), list(units)

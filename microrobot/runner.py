@@ -1,9 +1,9 @@
-"""Run one scenario end to end: simulate in chunks, write files, record, summarize.
+"""Run one scenario end to end: the task drives the kernel, rows go to files, metrics and the recorder.
 
-Outputs in the run directory (see README): timeseries.csv, metrics.json,
-scenario.json (the validated scenario, --set applied) and recording.rrd.
-Rows are written and flushed after every chunk, so a run that stops on an
-error keeps everything up to the failure.
+Outputs in the run directory (see README): timeseries.parquet (timeseries.csv
+with `record.csv`), metrics.json, scenario.json (the validated scenario, --set
+applied) and recording.rrd. Rows are written after every kernel call, so a
+run that stops on an error keeps everything up to the failure.
 """
 from __future__ import annotations
 
@@ -14,11 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from microrobot import metrics, output
+from microrobot import output
+from microrobot.metrics import RunMetrics
 from microrobot.scenario import Scenario
 from microrobot.sim import Simulation, SimulationError
+from microrobot.task import ScheduledTask, drive
 
-CHUNK_ROWS = 5000  # rows per chunk: the batch size for files and Rerun
+CHUNK_ROWS = 5000  # rows per kernel call at most: the batch size for files, metrics and Rerun
+CHUNK_STEPS = 200_000  # physics steps per kernel call at most, so that progress and signals are seen
 
 
 @dataclasses.dataclass
@@ -28,6 +31,7 @@ class RunResult:
     message: str
     metrics: dict
     wall_time_s: float
+    events: list = dataclasses.field(default_factory=list)
 
 
 class _Progress:
@@ -37,13 +41,12 @@ class _Progress:
         self.name, self.total_s, self.enabled = name, total_s, enabled
         self.start = time.perf_counter()
         self.last = self.start
-        self.shown = False
 
     def update(self, t_s: float) -> None:
         now = time.perf_counter()
         if not self.enabled or now - self.start < 2.0 or now - self.last < 1.0:
             return
-        self.last, self.shown = now, True
+        self.last = now
         print(f"[{self.name}] t = {t_s:.3f} / {self.total_s:.3f} s ({100 * t_s / self.total_s:.0f} %), "
               f"{now - self.start:.1f} s elapsed", file=sys.stderr, flush=True)
 
@@ -53,44 +56,45 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
     """Simulate `scenario`, writing outputs to out_dir. Never raises SimulationError:
     a failed run returns status "failed" with the message, its outputs kept."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    sim = Simulation(scenario)
-    columns = sim.columns
-    output.write_json(out_dir / "scenario.json", dataclasses.asdict(scenario))
-    writer = output.CsvWriter(out_dir / "timeseries.csv", columns)
+    s = scenario
+    setup_start = time.perf_counter()
+    sim = Simulation(s)
+    sim.load_kernel()
+    task = ScheduledTask(s, sim)
+    names, units = sim.columns, sim.units
+    output.write_json(out_dir / "scenario.json", dataclasses.asdict(s))
+    writer = output.TimeseriesWriter(out_dir, names, units, parquet=s.record.timeseries, csv=s.record.csv)
     recorder = None
     if record or spawn or connect_url:
         from microrobot.recording import Recorder  # the only place rerun is imported
 
-        # recorder call site: the model goes along for the 3D views (the recorder keeps its own MjData)
-        recorder = Recorder(columns, sim.units, path=(out_dir / "recording.rrd") if record else None,
-                            spawn=spawn, connect_url=connect_url, recording_name=scenario.name,
-                            built=sim.built, free_qpos_adr=sim.free_qpos_adr)
-    chunk_steps = CHUNK_ROWS * scenario.record.every_n_steps
-    buffer = np.empty((sim.rows_for(chunk_steps) + 1, len(columns)))
-    # The micro-parts' poses with each row, for the recording only (not in timeseries.csv).
-    free_buffer = np.empty((len(buffer), len(sim.free_qpos_adr))) if recorder is not None else None
-    kept: list[np.ndarray] = []
-    phases = list(sim.phases)
+        recorder = Recorder(sim.column_registry, path=(out_dir / "recording.rrd") if record else None, spawn=spawn,
+                            connect_url=connect_url, recording_name=s.name, built=sim.built,
+                            free_qpos_adr=sim.free_qpos_adr)
+    metrics = RunMetrics(s, names, [(a.name, a.kind.unit, s.layout.axes[a.name].friction.v_s)
+                                    for a in sim.built.axes])
+    rows = np.empty((CHUNK_ROWS, len(names)))
+    # The micro-parts' poses with each row, for the recording only (not in the time series).
+    free_rows = np.empty((CHUNK_ROWS, len(sim.free_qpos_adr))) if recorder is not None else None
+    logged = 0
+
+    def flush(done: np.ndarray) -> None:
+        nonlocal logged
+        writer.append(done)
+        metrics.add(done)
+        if recorder is not None:
+            recorder.log_rows(done, free_rows[: len(done)])
+            for event in task.events[logged:]:
+                recorder.log_event(event.time_s, event.phase)
+        logged = len(task.events)
+        bar.update(sim.time_s)
+
     status, message = "ok", ""
-    bar = _Progress(scenario.name, scenario.duration_s, progress)
+    bar = _Progress(s.name, s.duration_s, progress)
     start = time.perf_counter()
+    setup = start - setup_start
     try:
-        remaining = scenario.n_steps
-        while remaining > 0:
-            n = min(chunk_steps, remaining)
-            try:
-                result = sim.advance(n, buffer, free_buffer)
-            finally:
-                done = buffer[: sim.last_result.rows].copy()
-                writer.append(done)
-                if recorder is not None:
-                    recorder.log_rows(done, free_buffer[: len(done)])
-                    # Scenario phases the simulation has now passed, as events at their sim times.
-                    while phases and phases[0][0] <= sim.time_s:
-                        recorder.log_event(*phases.pop(0))
-                kept.append(done)
-            remaining -= result.steps
-            bar.update(sim.time_s)
+        drive(sim, task, rows, free_rows, on_rows=flush, max_steps_per_call=CHUNK_STEPS)
     except SimulationError as exc:
         status, message = "failed", str(exc)
         if recorder is not None:
@@ -100,15 +104,19 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
         if recorder is not None:
             recorder.close()
     wall = time.perf_counter() - start
-    rows = np.concatenate(kept) if kept else np.empty((0, len(columns)))
-    summary = metrics.summarize(scenario, columns, rows, sim.stats_dict())
+    summary = metrics.result(sim.contact_stats())
+    events = [e.as_dict() for e in task.events]
     output.write_json(out_dir / "metrics.json", {
-        "scenario": scenario.name,
+        "scenario": s.name,
         "status": status,
         "message": message,
         "t_end_s": sim.time_s,
         "steps": sim.step_index,
+        "setup_s": setup,
         "wall_time_s": wall,
         "metrics": summary,
+        "contacts": sim.monitor_stats(),
+        "events": events,
     })
-    return RunResult(out_dir=out_dir, status=status, message=message, metrics=summary, wall_time_s=wall)
+    return RunResult(out_dir=out_dir, status=status, message=message, metrics=summary, wall_time_s=wall,
+                     events=events)

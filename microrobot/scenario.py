@@ -2,9 +2,12 @@
 
 A scenario is a TOML file whose keys map one to one onto the dataclasses
 below (units in each field's metadata, listed by `microrobot keys` and in
-README). Missing keys take their defaults; unknown keys, wrong types,
-non-finite numbers and out-of-range values are errors that name the file
-(or `--set`), the dotted key and what was expected.
+docs/keys.md). It names its plant, a layout file (`[layout] file = ...`, the
+single-stage bench by default), and may override any layout key under
+`[layout]`. Missing keys take their defaults; unknown keys, wrong types,
+non-finite numbers and out-of-range values are errors that name the file (or
+`--set`), the dotted key and what was expected; a key that a redesign replaced
+names the key that replaces it.
 """
 from __future__ import annotations
 
@@ -15,35 +18,39 @@ from pathlib import Path
 from typing import Any
 
 from microrobot.control.config import ControlParams, ForceParams, UncertaintyParams
-from microrobot.control.open_loop import SineDriveParams
-from microrobot.control.trajectory import TrajectoryParams
-from microrobot.layout import ROBOT_AXES, LayoutParams
+from microrobot.control.open_loop import DriveParams
+from microrobot.layout import LayoutParams
 from microrobot.layout import check as check_layout
 from microrobot.params import ScenarioError, from_mapping, param, section
-from microrobot.physics.contact import ContactParams
-from microrobot.physics.lugre import LuGreParams
-from microrobot.physics.motor import MotorParams
-from microrobot.physics.ripple import RippleParams
 from microrobot.physics.sensors import SensorParams
 from microrobot.resources import scenarios_dir, shipped_scenarios
 
 DEFAULT_SCENARIO = "openloop_stickslip"
+DEFAULT_LAYOUT = "single_stage"
 MAX_STEPS = 1e12  # physics steps in one run: far beyond any useful run, well inside int64
 MAX_SAMPLES_PER_TAU = 200.0  # sample_period_s / estimator tau beyond which the estimator is meaningless
+MOVE_KINDS = ("point_to_point", "sine")
 
-# The axes each model has, in DOF order.
-MODEL_AXES = {"single_stage": ("x",), "robot": ROBOT_AXES}
-
-
-@dataclasses.dataclass(frozen=True)
-class AxisParams:
-    """One linear motor stage: moving mass, travel, friction, ripple, motor."""
-
-    mass_kg: float = param(2.0, "kg", "moving mass carried by this motor", "positive")
-    travel_m: float = param(0.1, "m", "joint travel, centred on the start position (end stops)", "positive")
-    friction: LuGreParams = section(LuGreParams, "LuGre friction of the guide")
-    ripple: RippleParams = section(RippleParams, "force ripple (cogging) of the motor")
-    motor: MotorParams = section(MotorParams, "motor and amplifier")
+# Keys the plant-schema redesign replaced: (pattern on the dotted key, what replaces it).
+REPLACED_KEYS = (
+    (r"model", 'layout.file ("single_stage": the bench; "gantry", "wafer_stage": the robot)'),
+    (r"axes\.(\w+)\.mass_kg", r"layout.axes.\1.carriage_mass_kg"),
+    (r"axes\.(\w+)\.travel_m", r"layout.axes.\1.min_pos and layout.axes.\1.max_pos (the end stops)"),
+    (r"axes\.(\w+)\.(.+)", r"layout.axes.\1.\2"),
+    (r"axes", "layout.axes"),
+    (r"contact\.initial_gap_m", "layout.tool.clearance_m"),
+    (r"contact\.(\w+)", r"layout.contact.\1"),
+    (r"contact", "layout.contact"),
+    (r"trajectory\.start_m", "layout.axes.A.home"),
+    (r"trajectory\.target_m", "[[moves]] to = {A = TARGET}"),
+    (r"trajectory\.max_vel_m_per_s", "layout.axes.A.max_vel"),
+    (r"trajectory\.max_acc_m_per_s2", "layout.axes.A.max_acc"),
+    (r"trajectory\.max_jerk_m_per_s3", "layout.axes.A.max_jerk"),
+    (r"trajectory\.(kind|amplitude_m|frequency_hz)", '[[moves]] kind = "sine" with axis, amplitude, frequency_hz'),
+    (r"trajectory", "[[moves]]"),
+    (r"layout\.gripper\.(\w+)", r"layout.tool.\1"),
+    (r"layout\.gripper", "layout.tool"),
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,15 +58,23 @@ class RecordParams:
     """What is kept of a run."""
 
     every_n_steps: int = param(10, "-", "write one time-series row every N physics steps", "positive")
+    timeseries: bool = param(True, "-", "write timeseries.parquet (metrics are computed either way)")
+    csv: bool = param(False, "-", "also write timeseries.csv")
 
 
 @dataclasses.dataclass(frozen=True)
 class MoveParams:
-    """One synchronized point-to-point move of the robot (a [[moves]] entry)."""
+    """One phase of motion ([[moves]] entry): a synchronized point-to-point move, or a sine on one axis."""
 
-    to: dict[str, float] = param({}, "m (rad for theta)", "target per axis, e.g. {x = 0.05, z = -0.01}; "
+    kind: str = param("point_to_point", "-", "point_to_point: all named axes to their targets together; "
+                      "sine: one axis oscillates about where it is", choices=MOVE_KINDS)
+    to: dict[str, float] = param({}, "m (rad)", "point_to_point: target per axis, e.g. {x = 0.05, z = -0.01}; "
                                  "axes not named stay where they are")
-    dwell_s: float = param(0.0, "s", "wait after the move", "nonnegative")
+    dwell_s: float = param(0.0, "s", "wait after the move (sine: how long it runs; 0: to the end of the run)",
+                           "nonnegative")
+    axis: str = param("", "-", "sine: the axis")
+    amplitude: float = param(0.0, "m (rad)", "sine: amplitude")
+    frequency_hz: float = param(1.0, "Hz", "sine: frequency", "positive")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,20 +83,16 @@ class Scenario:
 
     name: str = param("", "-", "scenario name (default: the file name without .toml)")
     description: str = param("", "-", "one line shown by `microrobot list`")
-    model: str = param("single_stage", "-", "which model to build", choices=tuple(MODEL_AXES))
     duration_s: float = param(5.0, "s", "simulated time", "positive")
     dt_s: float = param(1e-5, "s", "physics time step", "positive")
-    drive: SineDriveParams = section(SineDriveParams, "open-loop sinusoidal drive")
-    axes: dict[str, AxisParams] = param({}, "-", "per-axis parameters, [axes.A] for axis A")
-    contact: ContactParams = section(ContactParams, "gripper-wafer contact")
+    layout: LayoutParams = section(LayoutParams, "the plant: the layout file, and overrides of its keys")
+    drive: DriveParams = section(DriveParams, "open-loop drive")
     control: ControlParams = section(ControlParams, "controller")
     force: ForceParams = section(ForceParams, "force-control task")
-    trajectory: TrajectoryParams = section(TrajectoryParams, "motion-control reference")
-    sensors: SensorParams = section(SensorParams, "encoder and force sensor")
+    moves: list[MoveParams] = param([], "-", "moves, in order ([[moves]])")
+    sensors: SensorParams = section(SensorParams, "encoders and force sensor")
     uncertainty: UncertaintyParams = section(UncertaintyParams, "plant-model mismatch")
-    layout: LayoutParams = section(LayoutParams, "robot layout (model = robot): the file, and overrides of its keys")
-    moves: list[MoveParams] = param([], "-", "robot moves, in order ([[moves]])")
-    record: RecordParams = section(RecordParams, "recording")
+    record: RecordParams = section(RecordParams, "what is written")
 
     @property
     def steps_per_sample(self) -> int:
@@ -93,15 +104,28 @@ class Scenario:
         """Number of physics steps: duration_s/dt_s rounded to the nearest integer."""
         return int(round(self.duration_s / self.dt_s))
 
+    @property
+    def force_axis(self) -> str | None:
+        """The force-controlled axis (force mode), else None."""
+        return self.layout.force_axis(self.force.axis) if self.control.mode == "force" else None
 
-def parse_set(items: list[str]) -> dict[str, Any]:
+
+def replaced_key(key: str) -> str | None:
+    """What replaces a removed scenario key, or None if the key was never part of the schema."""
+    for pattern, new in REPLACED_KEYS:
+        if re.fullmatch(pattern, key):
+            return re.sub(pattern, new, key) if "\\" in new else new
+    return None
+
+
+def parse_set(items: list[str], source: str = "--set") -> dict[str, Any]:
     """`key=value` strings -> {dotted key: value}; values are TOML literals, else plain strings."""
     out: dict[str, Any] = {}
     for item in items:
         key, sep, text = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ScenarioError("--set", item, "KEY=VALUE with a dotted key, e.g. axes.x.friction.F_s=1.5")
+            raise ScenarioError(source, item, "KEY=VALUE with a dotted key, e.g. layout.axes.x.friction.F_s=1.5")
         try:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
@@ -139,7 +163,7 @@ def resolve_path(name_or_path: str | None) -> Path:
 def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = None) -> Scenario:
     """Read, override and validate a scenario. Raises ScenarioError on any bad input."""
     path = resolve_path(name_or_path)
-    raw = _read_toml(path)
+    raw = read_toml(path)
     overrides = overrides or {}
     for key, value in overrides.items():
         _apply_override(raw, key, value)
@@ -147,7 +171,7 @@ def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = Non
     return from_raw(raw, str(path), set(overrides), base_dir=path.parent)
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def read_toml(path: Path) -> dict[str, Any]:
     """A TOML file's contents; a ScenarioError naming the file when it cannot be read or parsed."""
     try:
         return tomllib.loads(path.read_text())
@@ -194,24 +218,6 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
 
     base_dir: where relative paths in the scenario (layout.file) are looked up first.
     """
-    layout_source, scenario_layout_keys = None, set()
-    if raw.get("model") == "robot":
-        # The layout file underneath, the scenario's [layout] table and --set on top of it.
-        table = raw.get("layout", {})
-        if not isinstance(table, dict):
-            raise ScenarioError("--set" if "layout" in set_keys else source, "layout",
-                                "a table with file = \"NAME\" and layout overrides", table)
-        scenario_layout_keys = {"layout." + k for k in _flat_keys(table, "")}
-        name = table.get("file", "gantry")
-        try:
-            layout_path = resolve_layout(str(name), base_dir)
-        except FileNotFoundError as exc:
-            key = "layout.file"
-            raise ScenarioError("--set" if key in set_keys else source, key, str(exc), name) from None
-        layout_raw = _read_toml(layout_path)
-        layout_source = str(layout_path)
-        raw = {**raw, "layout": _deep_merge(layout_raw, table)}
-
     def origin(key: str) -> str:
         key = re.sub(r"\[\d+\]", "", key)  # moves[2].to.x comes from whoever set "moves"
         parts = key.split(".")
@@ -219,46 +225,72 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
                       or any(k.startswith(key + ".") for k in set_keys))
         if overridden:
             return "--set"
-        if layout_source and key.startswith("layout.") and key not in scenario_layout_keys:
+        if key.startswith("layout.") and key not in scenario_layout_keys:
             return layout_source
         return source
 
-    scenario = from_mapping(Scenario, raw, origin)
+    # The layout file underneath, the scenario's [layout] table and --set on top of it.
+    table = raw.get("layout", {})
+    if not isinstance(table, dict):
+        raise ScenarioError("--set" if "layout" in set_keys else source, "layout",
+                            "a table with file = \"NAME\" and layout overrides", table)
+    scenario_layout_keys = {"layout." + k for k in _flat_keys(table, "")}
+    name = table.get("file", DEFAULT_LAYOUT)
+    try:
+        layout_path = resolve_layout(str(name), base_dir)
+    except FileNotFoundError as exc:
+        key = "layout.file"
+        raise ScenarioError("--set" if key in set_keys else source, key, str(exc), name) from None
+    layout_source = str(layout_path)
+    raw = {**raw, "layout": _deep_merge(read_toml(layout_path), table)}
+    raw = _merge_axis_gains(raw, origin)
+
+    scenario = from_mapping(Scenario, raw, origin, replaced=replaced_key)
     return _check_consistency(scenario, origin)
 
 
+def _merge_axis_gains(raw: dict, origin) -> dict:
+    """[control.axes.A.gains] on top of [control.gains], so a per-axis table overrides only what it names."""
+    control = raw.get("control")
+    if not isinstance(control, dict) or not isinstance(control.get("axes"), dict):
+        return raw
+    base = control.get("gains", {})
+    axes = {}
+    for axis, table in control["axes"].items():
+        if isinstance(table, dict) and isinstance(table.get("gains", {}), dict) and isinstance(base, dict):
+            table = {**table, "gains": _deep_merge(base, table.get("gains", {}))}
+        axes[axis] = table
+    return {**raw, "control": {**control, "axes": axes}}
+
+
 def _check_consistency(s: Scenario, origin) -> Scenario:
-    """Checks that involve more than one value; fills in the model's default axes."""
-    if s.model not in MODEL_AXES:
-        raise ScenarioError(origin("model"), "model", f"one of {', '.join(MODEL_AXES)}", s.model)
-    names = MODEL_AXES[s.model]
-    if s.model == "robot":
-        if s.axes:
-            raise ScenarioError(origin("axes"), "axes", "no [axes] for the robot: its axes are in the layout "
-                                "([layout.axes.A])")
-        check_layout(s.layout, origin)
-        axes = {}
-        for i, move in enumerate(s.moves):
-            for axis, target in move.to.items():
-                key = f"moves[{i}].to.{axis}"
-                if axis not in names:
-                    raise ScenarioError(origin(key), key, f"an axis of the robot ({', '.join(names)})")
-                st = s.layout.axes[axis]
-                if not st.min_pos < target < st.max_pos:
-                    raise ScenarioError(origin(key), key, f"a target strictly within the end stops ({st.min_pos}, "
-                                        f"{st.max_pos}) of layout.axes.{axis}", target)
-    else:
-        for axis in s.axes:
+    """Checks that involve more than one value."""
+    layout = check_layout(s.layout, origin)
+    names = tuple(layout.axes)
+    if not names:
+        raise ScenarioError(origin("layout.axes"), "layout.axes", "at least one stage")
+    for i, move in enumerate(s.moves):
+        if move.kind == "sine":
+            key = f"moves[{i}].axis"
+            if move.axis not in names:
+                raise ScenarioError(origin(key), key, f"a stage of the layout ({', '.join(names)})", move.axis)
+            st = layout.axes[move.axis]
+            if not (st.min_pos < st.home - abs(move.amplitude) and st.home + abs(move.amplitude) < st.max_pos):
+                key = f"moves[{i}].amplitude"
+                raise ScenarioError(origin(key), key, f"a sine about home within the end stops ({st.min_pos}, "
+                                    f"{st.max_pos}) of layout.axes.{move.axis}", move.amplitude)
+        for axis, target in move.to.items():
+            key = f"moves[{i}].to.{axis}"
             if axis not in names:
-                key = f"axes.{axis}"
-                raise ScenarioError(origin(key), key, f"an axis of model {s.model} ({', '.join(names)})")
-        if s.moves:
-            raise ScenarioError(origin("moves"), "moves", "no [[moves]] on the single-stage bench (use [trajectory])")
-        axes = {name: s.axes.get(name, AxisParams()) for name in names}
-    for name, axis in axes.items():
-        if axis.friction.F_s < axis.friction.F_c:
-            key = f"axes.{name}.friction.F_s"
-            raise ScenarioError(origin(key), key, f"F_s >= F_c = {axis.friction.F_c}", axis.friction.F_s)
+                raise ScenarioError(origin(key), key, f"a stage of the layout ({', '.join(names)})")
+            st = layout.axes[axis]
+            if not st.min_pos < target < st.max_pos:
+                raise ScenarioError(origin(key), key, f"a target strictly within the end stops ({st.min_pos}, "
+                                    f"{st.max_pos}) of layout.axes.{axis}", target)
+    for axis in s.control.axes:
+        if axis not in names:
+            key = f"control.axes.{axis}"
+            raise ScenarioError(origin(key), key, f"a stage of the layout ({', '.join(names)})")
     if s.duration_s / s.dt_s > MAX_STEPS:
         raise ScenarioError(origin("dt_s"), "dt_s", f"at most {MAX_STEPS:.0e} steps in duration_s = {s.duration_s:g} s",
                             s.dt_s)
@@ -268,25 +300,29 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
     if s.dt_s > s.duration_s:
         raise ScenarioError(origin("dt_s"), "dt_s", f"a time step <= duration_s = {s.duration_s}", s.dt_s)
     ratio = s.control.sample_period_s / s.dt_s
-    if s.control.mode != "open_loop" and (abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1):
+    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
         key = "control.sample_period_s"
         raise ScenarioError(origin(key), key, f"a whole multiple (>= 1) of dt_s = {s.dt_s:g} s",
                             s.control.sample_period_s)
     if s.control.mode == "open_loop" and s.drive.axis not in names:
-        raise ScenarioError(origin("drive.axis"), "drive.axis", f"an axis of model {s.model} ({', '.join(names)})",
+        raise ScenarioError(origin("drive.axis"), "drive.axis", f"a stage of the layout ({', '.join(names)})",
                             s.drive.axis)
-    force_axes = ("z",) if s.model == "robot" else ("x",)
-    if s.control.mode == "force" and s.force.axis not in force_axes:
-        raise ScenarioError(origin("force.axis"), "force.axis", f"one of {', '.join(force_axes)} for model {s.model}",
-                            s.force.axis)
-    if s.control.mode != "open_loop" and s.control.sample_period_s / s.control.estimator.tau > MAX_SAMPLES_PER_TAU:
-        key = "control.estimator.tau"
-        raise ScenarioError(origin(key), key, f"tau >= sample_period_s/{MAX_SAMPLES_PER_TAU:g} = "
-                            f"{s.control.sample_period_s / MAX_SAMPLES_PER_TAU:g} s (a faster estimator has "
-                            f"settled within one sample; its discretization is then only rounding)",
-                            s.control.estimator.tau)
-    if s.control.mode != "open_loop" and s.control.gains.eta <= 1.0:
-        key = "control.gains.eta"
-        raise ScenarioError(origin(key), key, "eta > 1 (the boundary-layer bound needs eta^2 - 1 > 0)",
-                            s.control.gains.eta)
-    return dataclasses.replace(s, axes=axes)
+    if s.control.mode == "force":
+        axis = s.force_axis
+        pressing = [n for n in names if layout.pressing_direction(n) != 0.0]
+        if axis is None or axis not in names or layout.pressing_direction(axis) == 0.0:
+            raise ScenarioError(origin("force.axis"), "force.axis", "a linear stage that moves the tip along the "
+                                f"tool's approach ({', '.join(pressing) or 'none in this layout'})", s.force.axis)
+    if s.control.mode != "open_loop":
+        if s.control.sample_period_s / s.control.estimator.tau > MAX_SAMPLES_PER_TAU:
+            key = "control.estimator.tau"
+            raise ScenarioError(origin(key), key, f"tau >= sample_period_s/{MAX_SAMPLES_PER_TAU:g} = "
+                                f"{s.control.sample_period_s / MAX_SAMPLES_PER_TAU:g} s (a faster estimator has "
+                                f"settled within one sample; its discretization is then only rounding)",
+                                s.control.estimator.tau)
+        for axis in names:
+            if s.control.gains_of(axis).eta <= 1.0:
+                key = "control.gains.eta" if axis not in s.control.axes else f"control.axes.{axis}.gains.eta"
+                raise ScenarioError(origin(key), key, "eta > 1 (the boundary-layer bound needs eta^2 - 1 > 0)",
+                                    s.control.gains_of(axis).eta)
+    return s

@@ -5,21 +5,29 @@ import numpy as np
 import pytest
 
 from conftest import REPO, cli
-from microrobot.output import read_csv
+from microrobot.output import read_timeseries
 
 BAD_INPUT = [
     # (arguments, words the one-line message must contain)
     (["run", "no_such_dir/missing.toml"], ["missing.toml", "existing scenario file"]),
     (["run", "no_such_scenario"], ["no_such_scenario", "shipped scenarios"]),
-    (["run", "openloop_stickslip", "--set", "axes.x.friction.bogus=1"], ["--set", "axes.x.friction.bogus",
-                                                                        "known keys"]),
+    (["run", "openloop_stickslip", "--set", "layout.axes.x.friction.bogus=1"], ["--set", "layout.axes.x.friction.bogus",
+                                                                               "known keys"]),
+    (["run", "openloop_stickslip", "--set", "axes.x.mass_kg=1"], ["--set", "axes.x.mass_kg",
+                                                                 "replaced by layout.axes.x.carriage_mass_kg"]),
+    (["run", "openloop_stickslip", "--set", "contact.initial_gap_m=1e-3"], ["--set", "contact.initial_gap_m",
+                                                                           "replaced by layout.tool.clearance_m"]),
+    (["run", "openloop_stickslip", "--set", "model=\"robot\""], ["--set", "model", "replaced by layout.file"]),
     (["run", "openloop_stickslip", "--set", "duration_s=\"long\""], ["--set", "duration_s", "finite number"]),
     (["run", "openloop_stickslip", "--set", "dt_s=nan"], ["--set", "dt_s", "finite number"]),
-    (["run", "openloop_stickslip", "--set", "contact.k_e=inf"], ["--set", "contact.k_e", "finite number"]),
-    (["run", "openloop_stickslip", "--set", "axes.x.mass_kg=0"], ["--set", "axes.x.mass_kg", "> 0"]),
-    (["run", "openloop_stickslip", "--set", "contact.k_s=-1e7"], ["--set", "contact.k_s", "> 0"]),
+    (["run", "openloop_stickslip", "--set", "layout.contact.k_e=inf"], ["--set", "layout.contact.k_e",
+                                                                        "finite number"]),
+    (["run", "openloop_stickslip", "--set", "layout.axes.x.carriage_mass_kg=0"],
+     ["--set", "layout.axes.x.carriage_mass_kg", "> 0"]),
+    (["run", "openloop_stickslip", "--set", "layout.contact.k_s=-1e7"], ["--set", "layout.contact.k_s", "> 0"]),
     (["run", "openloop_stickslip", "--set", "dt_s=-1e-5"], ["--set", "dt_s", "> 0"]),
-    (["run", "openloop_stickslip", "--set", "axes.y.mass_kg=1"], ["--set", "axes.y", "axis"]),
+    (["run", "openloop_stickslip", "--set", "layout.axes.y.carriage_mass_kg=1"], ["--set", "layout.axes.y",
+                                                                                  "layout.stack"]),
     (["run", "openloop_stickslip", "--set", "novalue"], ["--set", "KEY=VALUE"]),
 ]
 
@@ -38,10 +46,12 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, args, words):
 
 
 @pytest.mark.parametrize("content, words", [
-    ("duration_s = 1.0\n[axes.x]\nmass_kg = -2.0\n", ["bad.toml", "axes.x.mass_kg", "> 0"]),
+    ("duration_s = 1.0\n[layout.axes.x]\ncarriage_mass_kg = -2.0\n", ["bad.toml", "layout.axes.x.carriage_mass_kg",
+                                                                      "> 0"]),
+    ("duration_s = 1.0\n[axes.x]\nmass_kg = -2.0\n", ["bad.toml", "axes.x.mass_kg", "replaced by"]),
     ("duration_s = 1.0\nbogus_key = 3\n", ["bad.toml", "bogus_key", "known keys"]),
     ("duration_s = [1, 2]\n", ["bad.toml", "duration_s", "finite number"]),
-    ("[contact]\nk_e = nan\n", ["bad.toml", "contact.k_e", "finite number"]),
+    ("[layout.contact]\nk_e = nan\n", ["bad.toml", "layout.contact.k_e", "finite number"]),
     ("dt_s = 0.0\n", ["bad.toml", "dt_s", "> 0"]),
     ("[record]\nevery_n_steps = 2.5\n", ["bad.toml", "record.every_n_steps", "integer"]),
     ("duration_s = \n", ["bad.toml", "valid TOML"]),
@@ -61,10 +71,11 @@ def test_bad_scenario_file(tmp_path, content, words):
 
 def test_joint_limit_stops_with_time_axis_value_and_keeps_outputs(tmp_path):
     out = tmp_path / "out"
-    r = cli("run", "openloop_stickslip", "--set", "axes.x.travel_m=0.004", "--out", str(out), cwd=tmp_path)
+    r = cli("run", "openloop_stickslip", "--set", "layout.axes.x.min_pos=-0.002", "--set",
+            "layout.axes.x.max_pos=0.002", "--out", str(out), cwd=tmp_path)
     assert r.returncode == 1
     assert "joint limit" in r.stderr and "axis x" in r.stderr and "t = 0.3" in r.stderr
-    cols, rows = read_csv(out / "timeseries.csv")
+    cols, rows = read_timeseries(out)
     assert 1000 < len(rows) < 5000  # everything up to the hit, nothing after it
     assert abs(rows[-1, cols.index("x.pos")]) > 0.0019
     metrics = json.loads((out / "metrics.json").read_text())
@@ -75,11 +86,11 @@ def test_joint_limit_stops_with_time_axis_value_and_keeps_outputs(tmp_path):
 def test_divergence_stops_with_time_and_keeps_outputs(tmp_path):
     # An absurdly stiff contact (1e25 N/m at a 1e-5 s step) blows up on first touch.
     out = tmp_path / "out"
-    r = cli("run", "openloop_stickslip", "--no-record", "--set", "contact.k_e=1e25", "--set", "contact.k_s=1e25",
-            "--set", "contact.initial_gap_m=1e-6", "--out", str(out), cwd=tmp_path)
+    r = cli("run", "openloop_stickslip", "--no-record", "--set", "layout.contact.k_e=1e25", "--set",
+            "layout.contact.k_s=1e25", "--set", "layout.tool.clearance_m=1e-6", "--out", str(out), cwd=tmp_path)
     assert r.returncode == 1
     assert "at t = 0.01" in r.stderr
-    cols, rows = read_csv(out / "timeseries.csv")
+    cols, rows = read_timeseries(out)
     assert len(rows) > 100 and np.all(np.isfinite(rows))
     assert json.loads((out / "metrics.json").read_text())["status"] == "failed"
 
@@ -90,7 +101,7 @@ def test_runs_are_byte_identical(tmp_path):
         out = tmp_path / f"run{i}"
         r = cli("run", "openloop_ripple", "--no-record", "--set", "duration_s=1.0", "--out", str(out), cwd=tmp_path)
         assert r.returncode == 0, r.stderr
-        outs.append((out / "timeseries.csv").read_bytes())
+        outs.append((out / "timeseries.parquet").read_bytes())
     assert outs[0] == outs[1]
     assert len(outs[0]) > 100_000
 
@@ -99,7 +110,7 @@ def test_default_run_from_any_directory(tmp_path):
     r = cli("run", "--set", "duration_s=0.5", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     run_dir = tmp_path / "runs" / "openloop_stickslip"
-    for name in ("timeseries.csv", "metrics.json", "recording.rrd", "scenario.json"):
+    for name in ("timeseries.parquet", "metrics.json", "recording.rrd", "scenario.json"):
         assert (run_dir / name).is_file(), name
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["status"] == "ok" and metrics["t_end_s"] == pytest.approx(0.5)
@@ -164,7 +175,7 @@ def test_layout_file_next_to_the_scenario_and_unreadable_layouts(tmp_path):
     folder = tmp_path / "project"
     folder.mkdir()
     (folder / "mylayout.toml").write_text((scenarios_dir() / "layouts" / "gantry.toml").read_text())
-    (folder / "s.toml").write_text('model = "robot"\nduration_s = 0.01\n[control]\nmode = "motion"\n'
+    (folder / "s.toml").write_text('duration_s = 0.01\n[control]\nmode = "motion"\n'
                                    '[layout]\nfile = "mylayout.toml"\n[layout.parts]\nrows = 0\n')
     r = cli("run", str(folder / "s.toml"), "--no-record", "--out", str(tmp_path / "o"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr

@@ -10,16 +10,16 @@ from microrobot.physics import contact
 def _static_contact(load_n: float, damping: float, steps: int) -> tuple[float, float]:
     """Press the stage into the wafer with a constant load; return (force, penetration)."""
     gap = 1e-3
-    s = scenario.from_raw({"contact": {"initial_gap_m": gap, "damping": damping}})
-    built = model.build(s)
+    s = scenario.from_raw({"layout": {"tool": {"clearance_m": gap}, "contact": {"damping": damping}}})
+    built = model.build(s.layout, s.dt_s)
     m = built.model
     d = mujoco.MjData(m)
-    k = s.contact.stiffness_n_per_m
+    k = s.layout.contact.stiffness_n_per_m
     d.qpos[0] = gap + load_n / k  # start near the equilibrium penetration
     d.qfrc_applied[0] = load_n
     mujoco.mj_step(m, d, nstep=steps)
     mujoco.mj_forward(m, d)
-    adr = built.axes.contact_adr
+    adr = built.tip_contact_adr
     force = float(d.sensordata[adr + contact.SENSOR_NORMAL_FORCE])  # normal contact force
     penetration = float(d.qpos[0] - gap)  # tip beyond the wafer face, from the joint position
     assert d.ncon == 1, "a sphere tip must make a single contact point"
@@ -54,9 +54,9 @@ def test_solref_mapping_round_trips():
 
 
 def test_no_contact_before_the_gap_closes():
-    s = scenario.from_raw({"contact": {"initial_gap_m": 1e-6}})
-    built = model.build(s)
+    s = scenario.from_raw({"layout": {"tool": {"clearance_m": 1e-6}}})
+    built = model.build(s.layout, s.dt_s)
     d = mujoco.MjData(built.model)
     d.qpos[0] = 0.999e-6
     mujoco.mj_forward(built.model, d)
-    assert d.ncon == 0 or float(d.sensordata[built.axes.contact_adr + contact.SENSOR_NORMAL_FORCE]) == 0.0
+    assert d.ncon == 0 or float(d.sensordata[built.tip_contact_adr + contact.SENSOR_NORMAL_FORCE]) == 0.0

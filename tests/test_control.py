@@ -7,7 +7,7 @@ from conftest import cli
 from microrobot import scenario as scenario_mod
 from microrobot.control.analysis import analyze
 from microrobot.control.sliding_mode import boundary_layer_bound
-from microrobot.output import read_csv
+from microrobot.output import read_timeseries
 
 F_D = 50e-6
 PAPER = ["force_presliding_plus5", "force_presliding_minus5", "force_sliding_plus5", "force_sliding_minus5"]
@@ -18,7 +18,7 @@ SETTLE_BY_S = {"force_presliding_plus5": 2.0, "force_presliding_minus5": 2.0,
 
 
 def _series(result, *names):
-    cols, rows = read_csv(result.out_dir / "timeseries.csv")
+    cols, rows = read_timeseries(result.out_dir)
     return rows[:, 0], [rows[:, cols.index(n)] for n in names]
 
 
@@ -59,7 +59,7 @@ def test_from_100_um_contact_comes_later_and_after_sliding(run_scenario, sign):
     assert far.metrics["first_contact_s"] > near.metrics["first_contact_s"] + 5.0
     s = scenario_mod.load(f"force_sliding_{sign}")
     # Steady bristle deflection at creeping speed: g(v -> 0) = F_s/sigma_0 (scale cancels).
-    bristle_range = s.axes["x"].friction.F_s / s.axes["x"].friction.sigma_0
+    bristle_range = s.layout.axes["x"].friction.F_s / s.layout.axes["x"].friction.sigma_0
     for result, saturated in ((far, True), (near, False)):
         t, (z,) = _series(result, "x.z")
         i = np.searchsorted(t, result.metrics["first_contact_s"]) - 1
@@ -109,7 +109,7 @@ def test_convergence_halving_dt(run_scenario):
 
 
 def test_paper_outputs_have_control_columns(run_scenario):
-    cols, _ = read_csv(run_scenario("force_presliding_plus5").out_dir / "timeseries.csv")
+    cols, _ = read_timeseries(run_scenario("force_presliding_plus5").out_dir)
     for c in ("x.pos_des", "x.vel_des", "x.acc_des", "x.s", "x.f_friction_est", "f_measured", "f_desired"):
         assert c in cols
     m = run_scenario("force_presliding_plus5").metrics

@@ -3,14 +3,19 @@ import numpy as np
 import pytest
 
 from microrobot.physics.lugre import LuGreParams, friction_step, steady_state_friction
+from microrobot.records import array_of
 
 P = LuGreParams()  # the paper's parameters
+
+
+def _records(n: int, p: LuGreParams = P) -> np.ndarray:
+    return array_of(LuGreParams, [p] * n)
 
 
 def _slide(v: float, duration_s: float, dt: float, p: LuGreParams = P) -> float:
     """Friction after sliding at constant v for duration_s, from z = 0."""
     z, v_arr, force = np.zeros(1), np.full(1, v), np.zeros(1)
-    params = p.packed()[None, :]
+    params = _records(1, p)
     for _ in range(int(duration_s / dt)):
         friction_step(z, v_arr, dt, params, force)
     return float(force[0])
@@ -34,7 +39,7 @@ def test_presliding_slope_is_sigma_0():
     # the bristle range F_s/sigma_0 = 16 um, where f = sigma_0 * x to first order.
     v, dt = 1e-7, 1e-4
     z, v_arr, force = np.zeros(1), np.full(1, v), np.zeros(1)
-    params = P.packed()[None, :]
+    params = _records(1)
     xs, fs = [], []
     for i in range(10_000):
         friction_step(z, v_arr, dt, params, force)
@@ -50,7 +55,7 @@ def test_bristle_state_stays_inside_lugre_bound(dt):
     bound = P.F_s / P.sigma_0
     n_axes = 64
     z = rng.uniform(-bound, bound, n_axes)  # start inside the bound
-    params = np.tile(P.packed(), (n_axes, 1))
+    params = _records(n_axes)
     force = np.zeros(n_axes)
     worst = 0.0
     for _ in range(2000):

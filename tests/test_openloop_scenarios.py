@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from microrobot.output import read_csv
+from microrobot.output import read_timeseries
 
 FINE = {"dt_s": 1e-6, "record.every_n_steps": 100}  # 10x smaller step, same sample times
 
@@ -28,7 +28,7 @@ def test_metrics_converged_in_time_step(run_scenario, name):
 def test_fig2_presliding_never_slides(run_scenario):
     r = run_scenario("openloop_presliding")
     m = r.metrics
-    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    cols, rows = read_timeseries(r.out_dir)
     v = rows[:, cols.index("x.vel")]
     assert np.max(np.abs(v)) < 1e-3  # |v| < v_s throughout
     assert m["x.stuck_fraction"] == 1.0
@@ -48,7 +48,7 @@ def test_fig4_stick_slip(run_scenario):
     m = r.metrics
     assert 0.25 <= m["x.stuck_fraction"] <= 0.45
     assert m["x.mean_half_cycle_stroke_m"] > 1e-3  # slips millimetres each half cycle
-    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    cols, rows = read_timeseries(r.out_dir)
     t, x = rows[:, 0], rows[:, cols.index("x.pos")]
     # Every half cycle after the first moves the stage by millimetres.
     for h in range(1, 10):
@@ -60,7 +60,7 @@ def test_presliding_stiffness_in_the_full_simulation(run_scenario):
     # A very slow drive (0.001 Hz) in MuJoCo: quasi-static, the virgin
     # force-displacement slope near rest is the bristle stiffness sigma_0.
     r = run_scenario("openloop_presliding", **{"drive.frequency_hz": 1e-3, "duration_s": 0.5})
-    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    cols, rows = read_timeseries(r.out_dir)
     t = rows[:, 0]
     sel = t > 0.25
     x, f = rows[sel, cols.index("x.pos")], rows[sel, cols.index("x.f_motor")]
@@ -70,7 +70,7 @@ def test_presliding_stiffness_in_the_full_simulation(run_scenario):
 
 def test_outputs_have_the_documented_columns(run_scenario):
     r = run_scenario("openloop_presliding")
-    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    cols, rows = read_timeseries(r.out_dir)
     assert cols == ["t", "x.pos", "x.vel", "x.z", "x.f_friction", "x.f_ripple", "x.current", "x.f_motor",
                     "f_contact"]
     assert rows.shape == (50_000, len(cols))  # 5 s / (10 * 1e-5 s)

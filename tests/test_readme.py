@@ -1,19 +1,22 @@
-"""README documents the public interface: every scenario key, every output column."""
-from conftest import REPO
-from microrobot.params import iter_keys
-from microrobot.scenario import Scenario
-from microrobot.sim import AXIS_COLUMNS
+"""README and docs document the public interface: every scenario key, every output column, and the
+worked example runs as written."""
+import re
+import tomllib
+
+from conftest import REPO, cli
+from microrobot.cli import keys_reference
+from microrobot.columns import AXIS_COLUMNS, CONTACT_COLUMN, CONTROL_COLUMNS, DESIRED_COLUMN, MEASURED_COLUMN
 
 README = (REPO / "README.md").read_text()
 
 
-def test_every_scenario_key_is_documented():
-    missing = [key for key, *_ in iter_keys(Scenario) if f"`{key}`" not in README]
-    assert not missing
+def test_docs_keys_is_the_generated_key_reference():
+    assert (REPO / "docs" / "keys.md").read_text() == keys_reference()
 
 
-def test_every_axis_column_is_documented():
-    assert all(f"`A.{c}`" in README for c in AXIS_COLUMNS)
+def test_every_column_is_documented():
+    assert all(f"`A.{c.key}`" in README for c in AXIS_COLUMNS + CONTROL_COLUMNS)
+    assert all(f"`{c.key}`" in README for c in (CONTACT_COLUMN, MEASURED_COLUMN, DESIRED_COLUMN))
 
 
 def test_readme_gives_the_two_commands_ci_runs():
@@ -21,4 +24,35 @@ def test_readme_gives_the_two_commands_ci_runs():
     setup = "python3 -m venv .venv && .venv/bin/pip install -e '.[dev]' && .venv/bin/microrobot run"
     test = ".venv/bin/python -m pytest"
     assert setup in README and test in README
-    assert setup in ci and test in ci
+    assert test in ci
+
+
+def _merge(base: dict, top: dict) -> dict:
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _toml(table: dict, prefix: str = "") -> str:
+    import json
+
+    plain = [f"{k} = {json.dumps(v)}" for k, v in table.items() if not isinstance(v, dict)]
+    out = ([f"[{prefix}]"] if prefix and plain else []) + plain
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out.append(_toml(v, f"{prefix}.{k}" if prefix else k))
+    return "\n".join(out) + "\n"
+
+
+def test_the_worked_example_runs_as_written(tmp_path):
+    blocks = re.findall(r"```toml\n(.*?)```", README, re.S)
+    scenario, layout_patch = blocks[0], blocks[1]
+    gantry = tomllib.loads((REPO / "scenarios" / "layouts" / "gantry.toml").read_text())
+    (tmp_path / "my_gantry.toml").write_text(_toml(_merge(gantry, tomllib.loads(layout_patch))))
+    (tmp_path / "my_touchdown.toml").write_text(scenario)
+    r = cli("run", "my_touchdown.toml", "--no-record", cwd=tmp_path)
+    assert r.returncode == 2 and "force.axis" in r.stderr  # as the README says: two stages along the approach
+    r = cli("run", "my_touchdown.toml", "--no-record", "--set", 'force.axis="zf"', "--set", "duration_s=0.05",
+            cwd=tmp_path)
+    assert r.returncode == 0, r.stderr

@@ -1,7 +1,7 @@
 """The Rerun recording, read back with Rerun's own reader (rr.chunk.RrdReader).
 
 Shipped scenarios are run through the CLI into tmp directories; the recording is
-compared with timeseries.csv and with the exact rows the recorder was handed
+compared with the time series and with the exact rows the recorder was handed
 (captured by wrapping Recorder.log_rows), against a deliberately simple,
 loop-based statement of the decimation rule written here, not imported.
 """
@@ -33,9 +33,9 @@ RATE_HZ = rec_mod.DISPLAY_RATE_HZ
 
 # Presliding against the wafer. Rows every 7 steps (7e-5 s): display bins of 14 or 15 rows
 # (uneven) and runner chunks (5000 rows) that end in the middle of a bin.
-CONTACT_SETS = ["contact.initial_gap_m=2e-6", "duration_s=0.5", "record.every_n_steps=7"]
-IMPACT_SETS = ["contact.initial_gap_m=1e-3", "duration_s=0.4"]  # stick-slip: impact, bounce, re-contact
-LIMIT_SETS = ["axes.x.travel_m=0.004"]  # slips into the +-2 mm end stop
+CONTACT_SETS = ["layout.tool.clearance_m=2e-6", "duration_s=0.5", "record.every_n_steps=7"]
+IMPACT_SETS = ["layout.tool.clearance_m=1e-3", "duration_s=0.4"]  # stick-slip: impact, bounce, re-contact
+LIMIT_SETS = ["layout.axes.x.min_pos=-0.002", "layout.axes.x.max_pos=0.002"]  # slips into the +-2 mm end stop
 
 
 # --- reading a recording back --------------------------------------------------------------
@@ -141,7 +141,7 @@ def _run(tmp: Path, name: str, sets: list[str]) -> Run:
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(rec_mod.Recorder, "log_rows", spy)
         code = cli.main(argv)
-    columns, csv = output.read_csv(out / "timeseries.csv")
+    columns, csv = output.read_timeseries(out)
     scenario = scenario_mod.load(name, scenario_mod.parse_set(sets))
     sim = Simulation(scenario)
     assert sim.columns == columns
@@ -180,7 +180,7 @@ def limit(tmp_path_factory) -> Run:
 # --- 3D ------------------------------------------------------------------------------------
 
 def test_every_visible_geom_is_static_geometry_under_its_body(contact):
-    m = build(contact.scenario).model
+    m = build(contact.scenario.layout, contact.scenario.dt_s).model
     assert m.ngeom == 5
     shape_component = {int(mujoco.mjtGeom.mjGEOM_BOX): "Boxes3D:half_sizes",
                        int(mujoco.mjtGeom.mjGEOM_SPHERE): "Ellipsoids3D:half_sizes"}
@@ -200,10 +200,10 @@ def test_every_visible_geom_is_static_geometry_under_its_body(contact):
 def test_body_poses_follow_the_recorded_axis_position(contact):
     """The stage's pose over sim_time is its rest pose shifted by x.pos (slide along world x),
     one pose per display bin, at the bin's first row; the wafer and the world are static."""
-    assert "/scene/wafer" in contact.rrd.static and "/scene/wafer" not in contact.rrd.temporal
+    assert "/scene/fixture" in contact.rrd.static and "/scene/fixture" not in contact.rrd.temporal
     assert "/scene/world" in contact.rrd.static
-    t_ns, translation = contact.rrd.column("/scene/stage", "Transform3D:translation")
-    _, quaternion = contact.rrd.column("/scene/stage", "Transform3D:quaternion")
+    t_ns, translation = contact.rrd.column("/scene/x_stage", "Transform3D:translation")
+    _, quaternion = contact.rrd.column("/scene/x_stage", "Transform3D:quaternion")
     rows = contact.rows
     bins = np.floor(rows[:, 0] * RATE_HZ + 1e-6).astype(np.int64)
     first = np.r_[0, np.flatnonzero(np.diff(bins)) + 1]
@@ -216,7 +216,7 @@ def test_body_poses_follow_the_recorded_axis_position(contact):
 
 
 def test_closeup_frame_follows_the_tip_in_millimetres(contact):
-    scale = contact.rrd.static_value("/scene/stage/geoms/tip/closeup", "Transform3D:scale")
+    scale = contact.rrd.static_value("/scene/x_stage/geoms/tip/closeup", "Transform3D:scale")
     np.testing.assert_allclose(scale, [[1e-3] * 3], rtol=F32)
 
 
@@ -247,8 +247,8 @@ def test_series_follow_the_decimation_rule_exactly(contact):
     assert total <= 2 * n_bins * (len(contact.columns) - 1) < len(rows) * (len(contact.columns) - 1)
 
 
-def test_logged_values_equal_timeseries_csv(contact):
-    """Every logged sample is a timeseries.csv row's value (SI after undoing the uN scaling)."""
+def test_logged_values_equal_the_timeseries(contact):
+    """Every logged sample is a time-series row's value (SI after undoing the uN scaling)."""
     np.testing.assert_array_equal(ns(contact.csv[:, 0]), ns(contact.rows[:, 0]))
     csv_row = {t: i for i, t in enumerate(ns(contact.csv[:, 0]))}
     for k, column in enumerate(contact.columns[1:], start=1):
@@ -317,7 +317,7 @@ def test_run_stopped_by_an_error_leaves_a_readable_recording(limit):
 def test_no_record_writes_no_recording(tmp_path):
     code = cli.main(["run", "openloop_presliding", "--out", str(tmp_path), "--no-record", "--set", "duration_s=0.01"])
     assert code == 0
-    assert (tmp_path / "timeseries.csv").exists() and not (tmp_path / "recording.rrd").exists()
+    assert (tmp_path / "timeseries.parquet").exists() and not (tmp_path / "recording.rrd").exists()
 
 
 # --- the recorder on its own ----------------------------------------------------------------
@@ -372,7 +372,7 @@ def test_every_geom_type_is_mapped(tmp_path):
       <asset><mesh name="tet" vertex="0 0 0  0.01 0 0  0 0.01 0  0 0 0.01"/></asset>
     </mujoco>"""
     m = mujoco.MjModel.from_xml_string(xml)
-    axes = types.SimpleNamespace(names=("j",), qpos_adr=np.array([m.jnt_qposadr[0]]))
+    axes = [types.SimpleNamespace(name="j", qpos_adr=int(m.jnt_qposadr[0]))]
     built = types.SimpleNamespace(model=m, axes=axes)
     path = tmp_path / "all.rrd"
     r = rec_mod.Recorder(["t", "j.pos"], ["s", "rad"], path=path, built=built, send_interval_s=0.0)
@@ -454,7 +454,7 @@ def test_micro_parts_ride_the_chuck_in_the_recording(tmp_path):
     # On the wafer stage the chuck carries the tray; the parts' recorded poses must follow it.
     run = _run(tmp_path, "robot_corners_wafer_stage", ["duration_s=0.5", "moves=[{to = {x = 0.01}}]"])
     assert run.code == 0
-    _, part = run.rrd.column("/scene/part_00", "Transform3D:translation")
+    _, part = run.rrd.column("/scene/part_0_0", "Transform3D:translation")
     _, chuck = run.rrd.column("/scene/chuck", "Transform3D:translation")
     part, chuck = (np.array([v[0] for v in a]) for a in (part, chuck))
     assert chuck[-1, 0] - chuck[0, 0] == pytest.approx(0.01, rel=1e-4)

@@ -7,17 +7,27 @@ import pytest
 
 from conftest import cli
 from microrobot import model, scenario
-from microrobot.output import read_csv
+from microrobot.output import read_timeseries
 from microrobot.sim import Simulation, SimulationError
+from microrobot.task import ScheduledTask, drive
 
 LAYOUTS = ["gantry", "wafer_stage"]
 AXES = ["x", "y", "z", "theta", "grip"]
 
 
 def _robot(layout: str, **over):
-    raw = {"model": "robot", "control": {"mode": "motion"}, "layout": {"file": layout}, "duration_s": 0.1}
+    raw = {"control": {"mode": "motion"}, "layout": {"file": layout}, "duration_s": 0.1}
     s = scenario.from_raw(raw, "<test>")
     return scenario.load("robot_corners_" + layout, over) if over else s
+
+
+def _simulate(s, sim=None):
+    """Run scenario s to its end under its scheduled task; returns (sim, all rows)."""
+    sim = sim or Simulation(s)
+    rows = np.empty((sim.rows_for(s.n_steps) + 1, len(sim.columns)))
+    kept = []
+    drive(sim, ScheduledTask(s, sim), rows, on_rows=lambda done: kept.append(done.copy()))
+    return sim, np.concatenate(kept)
 
 
 def _frame(d, body):
@@ -28,7 +38,7 @@ def _frame(d, body):
 @pytest.mark.parametrize("axis", ["x", "y", "z", "theta"])
 def test_each_joint_moves_tool_relative_to_wafer_along_its_axis_only(layout, axis):
     s = _robot(layout)
-    built = model.build(s)
+    built = model.build(s.layout, s.dt_s)
     m = built.model
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
@@ -60,7 +70,7 @@ def test_all_eight_workspace_corners_are_reached(run_scenario, layout):
     # Parts are not needed to check the stages' reach (and cost 4x on the moving chuck).
     r = run_scenario(f"robot_corners_{layout}", **{"layout.parts.rows": 0})
     assert r.status == "ok", r.message
-    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    cols, rows = read_timeseries(r.out_dir)
     pos = np.stack([rows[:, cols.index(f"{a}.pos")] for a in "xyz"], axis=1)
     reached = set()
     for cx in (-0.05, 0.05):
@@ -71,7 +81,8 @@ def test_all_eight_workspace_corners_are_reached(run_scenario, layout):
                     reached.add((cx, cy, cz))
     assert len(reached) == 8
     for a in AXES:  # on the way too (and back home, around the wafer, not through it)
-        assert r.metrics[f"{a}.max_abs_tracking_error_m"] < 5e-6, a
+        unit = "rad" if a == "theta" else "m"
+        assert r.metrics[f"{a}.max_abs_tracking_error_{unit}"] < 5e-6, a
     assert r.metrics["max_force_n"] == 0.0
     home = [0.0, 0.0, 0.0]
     assert np.max(np.abs(pos[-1] - home)) < 1e-6
@@ -87,12 +98,13 @@ def _breakaway(layout: str, axis: str, ripple: bool):
         over[f"layout.axes.{axis}.ripple.enabled"] = False
     s = scenario.load(f"robot_corners_{layout}", over)
     sim = Simulation(s)
-    buf = np.empty((sim.rows_for(s.n_steps) + 1, len(sim.columns)))
+    kept = []
     try:
-        sim.advance(s.n_steps, buf)
+        drive(sim, ScheduledTask(s, sim), np.empty((50_000, len(sim.columns))),
+              on_rows=lambda done: kept.append(done.copy()))
     except SimulationError:  # once it slides it may run into its end stop: fine, we have the rows
         pass
-    rows = buf[: sim.last_result.rows]
+    rows = np.concatenate(kept)
     v = rows[:, sim.columns.index(f"{axis}.vel")]
     moving = np.nonzero(np.abs(v) > st.friction.v_s)[0]
     assert len(moving), f"{axis} never broke away"
@@ -121,7 +133,7 @@ def test_gripper_closes_and_opens_over_its_whole_stroke(run_scenario):
                                                           {"to": {"grip": 0.0005}, "dwell_s": 0.05}],
                                                 "duration_s": 0.7, "layout.parts.rows": 0})
     assert r.status == "ok", r.message
-    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    cols, rows = read_timeseries(r.out_dir)
     g = rows[:, cols.index("grip.pos")]
     assert abs(g.min()) < 1e-6 and abs(g.max() - 0.0005) < 1e-6
 
@@ -143,22 +155,22 @@ def test_random_moves_raise_no_mujoco_warning(layout):
                 to[a] = float(rng.uniform(-0.01, 0.01))  # short moves: five of them in 1 s
         moves.append({"to": to, "dwell_s": 0.0})
     s = scenario.load(f"robot_corners_{layout}", {"moves": moves, "duration_s": 1.0})
-    sim = Simulation(s)
-    buf = np.empty((sim.rows_for(s.n_steps) + 1, len(sim.columns)))
-    sim.advance(s.n_steps, buf)
+    sim, _ = _simulate(s)
     assert [w.number for w in sim.data.warning] == [0] * len(sim.data.warning)
     assert sim.step_index == s.n_steps
+    x = sim.data.qpos[sim.built.axis("x").qpos_adr]
+    assert abs(x) > 1e-3  # the moves ran (they take longer than the run)
 
 
 @pytest.mark.parametrize("layout", LAYOUTS)
 def test_z_holds_against_gravity_only_with_the_feed_forward(run_scenario, layout):
     hold = {"moves": [], "duration_s": 0.5, "layout.parts.rows": 0}
     r = run_scenario(f"robot_corners_{layout}", **hold)
-    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    cols, rows = read_timeseries(r.out_dir)
     z = rows[:, cols.index("z.pos")]
     assert np.max(np.abs(z[rows[:, 0] > 0.1])) < 1e-7  # holds to 0.1 um
     sag = run_scenario(f"robot_corners_{layout}", **hold, **{"control.gravity_feedforward": False})
-    cols, rows = read_csv(sag.out_dir / "timeseries.csv")
+    cols, rows = read_timeseries(sag.out_dir)
     assert np.max(np.abs(rows[:, cols.index("z.pos")])) > 10e-6  # without it the sliding mode sags
 
 
@@ -170,7 +182,7 @@ def test_touchdown_settles_at_50_uN(run_scenario, layout):
     assert m["steady_force_mean_n"] == pytest.approx(50e-6, rel=0.01)
     assert m["settle_time_s"] is not None and m["settle_time_s"] < 3.0
     assert m["first_contact_s"] > 0.4  # after force control took over from the approach move
-    cols, rows = read_csv(r.out_dir / "timeseries.csv")
+    cols, rows = read_timeseries(r.out_dir)
     late = rows[:, 0] > 3.5
     # The tared site sensor reads what the wafer pushes (plus the gripper's inertia).
     f_meas = rows[late, cols.index("f_measured")]
@@ -184,18 +196,17 @@ def test_micro_parts_ride_the_moving_chuck():
 
     def parts_in_chuck():
         c, R = _frame(d, "chuck")
-        return np.array([R.T @ (d.body(f"part_{i}{j}").xpos - c) for i in range(2) for j in range(3)])
+        return np.array([R.T @ (d.body(f"part_{i}_{j}").xpos - c) for i in range(2) for j in range(3)])
 
     before = parts_in_chuck()
-    buf = np.empty((sim.rows_for(s.n_steps) + 1, len(sim.columns)))
-    sim.advance(s.n_steps, buf)
+    _simulate(s, sim)
     after = parts_in_chuck()
     assert np.max(np.abs(after - before)) < 2e-6  # resting on the tray within 2 um over a 22 mm move
-    assert abs(d.qpos[sim.built.axes.qpos_adr[0]] - 0.02) < 1e-6
+    assert abs(d.qpos[sim.built.axes[0].qpos_adr] - 0.02) < 1e-6
     assert [w.number for w in d.warning] == [0] * len(d.warning)
     # Parts weigh what a 300 um silicon cube weighs.
     m = sim.model
-    assert m.body_mass[m.body("part_00").id] == pytest.approx(2330 * (300e-6) ** 3, rel=1e-6)
+    assert m.body_mass[m.body("part_0_0").id] == pytest.approx(2330 * (300e-6) ** 3, rel=1e-6)
 
 
 def test_robot_runs_are_byte_identical(tmp_path):
@@ -205,14 +216,16 @@ def test_robot_runs_are_byte_identical(tmp_path):
         r = cli("run", "robot_touchdown_gantry", "--no-record", "--set", "duration_s=0.3", "--out", str(out),
                 cwd=tmp_path)
         assert r.returncode == 0, r.stderr
-        outs.append((out / "timeseries.csv").read_bytes())
+        outs.append((out / "timeseries.parquet").read_bytes())
     assert outs[0] == outs[1]
 
 
 BAD_LAYOUTS = [
     ("[axes.z]\nbogus = 1\n", ["layout.axes.z.bogus", "known keys"]),
     ("[stack]\ntool = [\"x\", \"x\", \"z\", \"theta\"]\n", ["layout.stack", "exactly once"]),
-    ("[stack]\ntool = [\"x\", \"y\", \"theta\"]\nwork = [\"z\"]\n", ["layout.stack.tool", "z in the tool chain"]),
+    ("[stack]\ntool = [\"x\", \"y\", \"grip\", \"z\", \"theta\"]\n", ["layout.stack.tool", "last in the tool chain"]),
+    ("[stack]\ntool = [\"x\", \"y\", \"z\", \"grip\"]\n", ["layout.axes.theta", "layout.stack"]),
+    ("[axes.theta]\nkind = \"screw\"\n", ["layout.axes.theta.kind", "linear"]),
     ("[axes.y]\ncarriage_mass_kg = -1.6\n", ["layout.axes.y.carriage_mass_kg", "> 0"]),
     ("[axes.x]\nhome = 0.08\n", ["layout.axes.x.home", "inside the end stops"]),
     ("[axes.x]\nmin_pos = 0.06\n", ["layout.axes.x.max_pos", "> min_pos"]),
@@ -228,7 +241,7 @@ def test_bad_layout_files(tmp_path, patch, words):
     layout = tmp_path / "bad_layout.toml"
     layout.write_text(_patched(base, patch))
     scen = tmp_path / "s.toml"
-    scen.write_text(f'model = "robot"\n[control]\nmode = "motion"\n[layout]\nfile = "{layout}"\n')
+    scen.write_text(f'[control]\nmode = "motion"\n[layout]\nfile = "{layout}"\n')
     r = cli("run", str(scen), "--out", str(tmp_path / "o"), cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     line = r.stderr.strip()
@@ -257,18 +270,19 @@ def test_set_reaches_layout_values(tmp_path):
 
 
 def test_moving_masses_are_what_each_motor_carries():
-    g = model.build(_robot("gantry"))
-    w = model.build(_robot("wafer_stage"))
-    mass = {b.plants[i].name: b.plants[i].moving_mass for b in (g,) for i in range(5)}
-    lay = _robot("gantry").layout
-    tool = lay.gripper.body_mass_kg + 2 * lay.axes["grip"].carriage_mass_kg
+    sg, sw = _robot("gantry"), _robot("wafer_stage")
+    g = model.build(sg.layout, sg.dt_s)
+    w = model.build(sw.layout, sw.dt_s)
+    mass = {a.name: a.moving_mass for a in g.axes}
+    lay = sg.layout
+    tool = lay.tool.body_mass_kg + 2 * lay.axes["grip"].carriage_mass_kg
     assert mass["z"] == pytest.approx(lay.axes["z"].carriage_mass_kg + lay.axes["theta"].carriage_mass_kg + tool)
     assert mass["x"] > mass["y"] > mass["z"]
-    zw = {p.name: p for p in w.plants}["z"]
+    zw = w.axis("z")
     layw = _robot("wafer_stage").layout
     assert zw.moving_mass == pytest.approx(layw.axes["z"].carriage_mass_kg + tool)
     assert zw.load == pytest.approx(zw.moving_mass * 9.81)  # gravity on z only
-    assert {p.name: p for p in w.plants}["x"].load == 0.0
+    assert w.axis("x").load == 0.0
 
 
 def _patched(base: str, patch: str) -> str:
@@ -304,7 +318,7 @@ def test_force_control_from_t0_tares_the_gripper_weight(run_scenario):
     # Force control from the first sample, the tip 2 um above the wafer: the tare must remove
     # the 0.51 N the gripper weighs on the sensor, or the loop presses with half a newton.
     r = run_scenario("robot_touchdown_gantry", **{"moves": [], "force.start_s": 0.0, "duration_s": 3.0,
-                                                  "layout.gripper.clearance_m": 2e-6, "layout.parts.rows": 0})
+                                                  "layout.tool.clearance_m": 2e-6, "layout.parts.rows": 0})
     assert r.status == "ok", r.message
     assert r.metrics["steady_force_mean_n"] == pytest.approx(50e-6, rel=0.01)
     assert r.metrics["max_force_n"] < 1e-3

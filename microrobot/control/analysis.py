@@ -40,7 +40,6 @@ import math
 import numpy as np
 
 from microrobot.control.estimator import discretize
-from microrobot.physics.lugre import SIGMA_0, SIGMA_1, SIGMA_2
 from microrobot.scenario import Scenario
 
 # State of the sampled closed loop.
@@ -68,28 +67,29 @@ def _unit(i: int) -> np.ndarray:
 def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axis=None) -> np.ndarray:
     """M: the linearized closed loop over one controller sample (see module doc).
 
-    plant_axis: (the force axis's AxisPlant, the mass below the force sensor [kg]), built from
-    the scenario when not given."""
+    plant_axis: (the force axis's moving mass [kg], the mass below the force sensor [kg]), from the
+    built model when not given."""
     T = s.control.sample_period_s if sample_period_s is None else sample_period_s
     dt = s.dt_s
     steps = int(round(T / dt))
-    axis, sensor_mass = plant_axis if plant_axis is not None else _force_axis_plant(s)
+    m, sensor_mass = plant_axis if plant_axis is not None else _force_axis_plant(s)
+    axis = s.force_axis
+    st = s.layout.axes[axis]
     scale = s.uncertainty.scale
-    m, K_f = axis.moving_mass, axis.K_f
-    nominal = axis.friction.packed()
-    plant = axis.friction.scaled(scale).packed()
-    rp = axis.ripple
+    K_f = st.motor.K_f
+    nominal = st.friction
+    plant = st.friction.scaled(scale)
+    rp = st.ripple
     on = 1.0 if rp.enabled else 0.0
-    # The contact point: on the bench the wafer's distance; on the robot the tip meets
-    # the wafer at z = -clearance.
-    x0 = s.contact.initial_gap_m if s.model != "robot" else -s.layout.gripper.clearance_m
+    # The contact point: the force axis at the clearance, towards the wafer.
+    x0 = s.layout.pressing_direction(axis) * s.layout.tool.clearance_m
     slope = on * rp.omega * (rp.A_r1 * math.cos(rp.omega * x0) - rp.A_r2 * math.sin(rp.omega * x0))
     k_r_plant, k_r_nominal = scale * slope, slope
-    K, B = s.contact.stiffness_n_per_m, s.contact.damping
-    g = s.control.gains
+    K, B = s.layout.contact.stiffness_n_per_m, s.layout.contact.damping
+    g = s.control.gains_of(axis)
     lam, phi, eps, eta = g.lambda_, g.phi, g.eps, g.eta
     bound = 1.0 + s.control.parameter_bound
-    rho = eta * (bound * axis.friction.F_s + 2 * bound * on * abs(rp.A_r1) + 2 * bound * on * abs(rp.A_r2)) / m
+    rho = eta * (bound * nominal.F_s + 2 * bound * on * abs(rp.A_r1) + 2 * bound * on * abs(rp.A_r2)) / m
     ff = 1.0 if s.control.estimator.feedforward else 0.0
     Ad, Bd = discretize(s.control.estimator, T)
 
@@ -105,7 +105,7 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
     e1 = _unit(X) - x_d
     e2 = v_m - xd_dot
     drive = v_m - g.k * e1
-    f_hat = (nominal[SIGMA_0] * _unit(ZH) + nominal[SIGMA_1] * drive + nominal[SIGMA_2] * v_m
+    f_hat = (nominal.sigma_0 * _unit(ZH) + nominal.sigma_1 * drive + nominal.sigma_2 * v_m
              + k_r_nominal * _unit(X))
     sl = e2 + lam * e1
     u = (m / K_f) * (f_hat / m + xd_ddot - lam * e2 - phi * sl - (rho / eps) * sl)
@@ -117,7 +117,7 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
 
     # One physics step with the current held.
     P = np.eye(N)
-    acc = (K_f * _unit(U) - plant[SIGMA_0] * _unit(Z) - (plant[SIGMA_1] + plant[SIGMA_2]) * _unit(V)
+    acc = (K_f * _unit(U) - plant.sigma_0 * _unit(Z) - (plant.sigma_1 + plant.sigma_2) * _unit(V)
            - k_r_plant * _unit(X) - K * _unit(X) - B * _unit(V)) / m
     P[V] = _unit(V) + dt * acc
     P[X] = _unit(X) + dt * P[V]
@@ -129,11 +129,12 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
 
 
 def _force_axis_plant(s: Scenario):
-    """(The force-controlled axis as the controller sees it, the mass its force sensor carries)."""
+    """(The force-controlled axis's moving mass as the controller sees it, the mass its force sensor
+    carries: none for the bench's spring sensor)."""
     from microrobot.model import build
 
-    built = build(s)
-    return built.plants[built.axes.names.index(s.force.axis)], built.force_sensor_mass_kg
+    built = build(s.layout, s.dt_s)
+    return built.axis(s.force_axis).moving_mass, built.force_sensor_mass_kg
 
 
 def analyze(s: Scenario, sample_period_s: float | None = None, plant_axis=None) -> Analysis:
@@ -171,8 +172,8 @@ def report(s: Scenario, max_period_s: float = 2e-3) -> str:
     """Human-readable analysis: poles, verdict, and the largest stable sample period."""
     plant = _force_axis_plant(s)
     a = analyze(s, plant_axis=plant)
-    g = s.control.gains
-    K = s.contact.stiffness_n_per_m
+    g = s.control.gains_of(s.force_axis)
+    K = s.layout.contact.stiffness_n_per_m
     lines = [
         f"scenario {s.name}: in-contact force loop, linearized (see microrobot/control/analysis.py)",
         f"  dt = {s.dt_s:g} s, sample period = {a.sample_period_s:g} s, contact stiffness = {K:.4g} N/m",

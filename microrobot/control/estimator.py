@@ -83,7 +83,7 @@ def discretize(p: EstimatorParams, period_s: float) -> tuple[np.ndarray, np.ndar
 
 @numba.njit(cache=True, inline="always")
 def estimator_update(y: np.ndarray, x_d: float, Ad: np.ndarray, Bd: np.ndarray) -> None:
-    """y <- Ad y + Bd x_d, in place (y is a length-3 view)."""
+    """y <- Ad y + Bd x_d, in place (y: the estimator state, length 3)."""
     y0 = Ad[0, 0] * y[0] + Ad[0, 1] * y[1] + Ad[0, 2] * y[2] + Bd[0] * x_d
     y1 = Ad[1, 0] * y[0] + Ad[1, 1] * y[1] + Ad[1, 2] * y[2] + Bd[1] * x_d
     y2 = Ad[2, 0] * y[0] + Ad[2, 1] * y[1] + Ad[2, 2] * y[2] + Bd[2] * x_d

@@ -1,20 +1,72 @@
-"""PI direct force control producing the position command, the paper's Eq. 28.
+"""PI direct force control producing the position command, the paper's Eq. 28,
+followed by the high-gain trajectory estimator (Eq. 29) that gives the servo
+its xdot_d and xddot_d.
 
-    x_d = (K_p * ft + K_i * integral(ft dt)) / (phi * lambda),   ft = f_cd - f_measured
+    x_d = x_0 + direction * (K_p * ft + K_i * integral(ft dt)) / (phi * lambda),
+    ft  = f_cd - f_measured
 
 Dividing by phi*lambda decouples the force gains from the motion gains
-(Siciliano-Villani). Sampled: the integral is accumulated by the rectangle
-rule including the current sample's error.
+(Siciliano-Villani). x_0 is the encoder reading when force control takes over,
+direction is +1 when pressing moves the axis towards + (-1 towards -). Sampled:
+the integral is accumulated by the rectangle rule including the current
+sample's error; the estimator is advanced after its estimates are read (they
+carry inputs up to the previous sample).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numba
+import numpy as np
+
+from microrobot.control.estimator import estimator_update
+from microrobot.records import array_field
+
+
+@dataclasses.dataclass
+class ForceLawRecord:
+    """The force law of one axis and its estimator (kernel record)."""
+
+    sensor: int = 0  # index of the force sensor it regulates
+    direction: float = 1.0  # +1: pressing moves the axis towards +
+    desired_n: float = 0.0  # f_cd [N]
+    K_p: float = 0.0
+    K_i: float = 0.0  # 1/s
+    feedforward: int = 1  # use the estimates xdot_d, xddot_d
+    Ad: np.ndarray = array_field((3, 3), "estimator: y[k+1] = Ad y[k] + Bd x_d[k]")
+    Bd: np.ndarray = array_field((3,))
+    started: int = 0  # force control has taken over (x_0 and the estimator are set)
+    x0: float = 0.0  # encoder reading at the take-over
+    integral: float = 0.0  # of the force error [N*s]
+    y: np.ndarray = array_field((3,), "estimator state: x_d, xdot_d, xddot_d estimates")
 
 
 @numba.njit(cache=True, inline="always")
 def force_pi(f_desired: float, f_measured: float, integral: float, period_s: float, K_p: float, K_i: float,
              phi: float, lam: float) -> tuple[float, float]:
-    """(x_d [m], integral of the force error one sample later [N*s])."""
+    """(x_d displacement [m], integral of the force error one sample later [N*s])."""
     ft = f_desired - f_measured
     integral = integral + ft * period_s
     return (K_p * ft + K_i * integral) / (phi * lam), integral
+
+
+@numba.njit(cache=True, inline="always")
+def force_reference(fl, x_m: float, f_measured: float, period_s: float, phi: float,
+                    lam: float) -> tuple[float, float, float]:
+    """(x_d, xdot_d, xddot_d) from the force law at one sample; updates fl's state."""
+    if fl.started == 0:
+        # Take-over: x_d is a displacement from here; the estimator starts at rest at the first command.
+        fl.started = 1
+        fl.x0 = x_m
+        fl.integral = 0.0
+        fl.y[0] = x_m + fl.direction * (fl.K_p * (fl.desired_n - f_measured)) / (phi * lam)
+        fl.y[1] = 0.0
+        fl.y[2] = 0.0
+    dx_d, fl.integral = force_pi(fl.desired_n, f_measured, fl.integral, period_s, fl.K_p, fl.K_i, phi, lam)
+    x_d = fl.x0 + fl.direction * dx_d
+    if fl.feedforward != 0:
+        xd_dot, xd_ddot = fl.y[1], fl.y[2]
+    else:
+        xd_dot, xd_ddot = 0.0, 0.0
+    estimator_update(fl.y, x_d, fl.Ad, fl.Bd)
+    return x_d, xd_dot, xd_ddot

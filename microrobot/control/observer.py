@@ -13,21 +13,19 @@ from __future__ import annotations
 import math
 
 import numba
-import numpy as np
 
-from microrobot.physics.lugre import F_C, F_S, SIGMA_0, SIGMA_1, SIGMA_2, V_S, stribeck_level
+from microrobot.physics.lugre import stribeck_level
 
 
 @numba.njit(cache=True, inline="always")
-def observer_update(zhat: float, v: float, e1: float, k: float, period_s: float,
-                    p: np.ndarray) -> tuple[float, float]:
-    """(fhat_f at the current state [N], zhat one sample later [m]) for nominal row p."""
-    sigma_0 = p[SIGMA_0]
-    g = stribeck_level(v, p[F_C], p[F_S], p[V_S]) / sigma_0
+def observer_update(zhat: float, v: float, e1: float, k: float, period_s: float, p) -> tuple[float, float]:
+    """(fhat_f at the current state [N], zhat one sample later [m]) for nominal LuGre record p."""
+    sigma_0 = p.sigma_0
+    g = stribeck_level(v, p.F_c, p.F_s, p.v_s) / sigma_0
     a = abs(v) / g
     drive = v - k * e1  # zhat' = drive - a*zhat
     zhat_dot = drive - a * zhat
-    fhat = sigma_0 * zhat + p[SIGMA_1] * zhat_dot + p[SIGMA_2] * v
+    fhat = sigma_0 * zhat + p.sigma_1 * zhat_dot + p.sigma_2 * v
     if a > 0.0:
         z_ss = drive / a
         z_next = z_ss + (zhat - z_ss) * math.exp(-a * period_s)

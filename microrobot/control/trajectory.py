@@ -1,9 +1,9 @@
 """Reference trajectories for motion control: (x_d, xdot_d, xddot_d) at time t, per axis.
 
-Every axis's reference is a table of segments, evaluated in the compiled loop:
+An axis's reference (its ReferenceRecord, set by the task at phase boundaries) is:
   hold            x_d = start
-  sine            x_d = start + amplitude * sin(2*pi*frequency*t)   (bench)
-  point-to-point  rest-to-rest moves along the quintic
+  sine            x_d = start + amplitude * sin(2*pi*frequency*(t - t_start))
+  point-to-point  one rest-to-rest move along the quintic
                       x = x0 + (x1 - x0) * (10 r^3 - 15 r^4 + 6 r^5),  r = (t - t0)/T
                   whose duration T is the shortest that keeps |v| <= v_max,
                   |a| <= a_max and |jerk| <= j_max (peaks 1.875 D/T, 5.7735 D/T^2,
@@ -19,32 +19,35 @@ import math
 import numba
 import numpy as np
 
-from microrobot.params import param
-
-KINDS = ("hold", "sine", "point_to_point")
-KIND_HOLD, KIND_SINE, KIND_SEGMENTS = range(3)
-# Per-axis reference row: kind, start, sine amplitude, sine frequency, number of segments.
-TP_KIND, TP_START, TP_AMPLITUDE, TP_FREQUENCY, TP_NSEG = range(5)
-N_PARAMS = 5
-# Segment columns: start time [s], duration [s], from, to.
-SEG_T0, SEG_T, SEG_X0, SEG_X1 = range(4)
+HOLD, SINE, SEGMENT = range(3)
 
 # Peak |v|, |a|, |jerk| of the quintic for unit distance and unit duration.
 _PEAK_V, _PEAK_A, _PEAK_J = 1.875, 5.773502691896258, 60.0
 
 
-@dataclasses.dataclass(frozen=True)
-class TrajectoryParams:
-    """Desired motion of a motion-controlled bench axis."""
+@dataclasses.dataclass
+class ReferenceRecord:
+    """One axis's motion reference (kernel record; units of the axis: m or rad)."""
 
-    kind: str = param("hold", "-", "reference kind", choices=KINDS)
-    start_m: float = param(0.0, "m", "start (and hold) position")
-    amplitude_m: float = param(0.0, "m", "sine amplitude")
-    frequency_hz: float = param(1.0, "Hz", "sine frequency", "positive")
-    target_m: float = param(0.0, "m", "point-to-point target position")
-    max_vel_m_per_s: float = param(0.1, "m/s", "point-to-point velocity limit", "positive")
-    max_acc_m_per_s2: float = param(1.0, "m/s^2", "point-to-point acceleration limit", "positive")
-    max_jerk_m_per_s3: float = param(100.0, "m/s^3", "point-to-point jerk limit", "positive")
+    kind: int = HOLD
+    start: float = 0.0  # hold position / sine centre
+    amplitude: float = 0.0  # sine amplitude
+    frequency_hz: float = 0.0  # sine frequency [Hz]
+    t_start: float = 0.0  # sine phase origin [s]
+    t0: float = 0.0  # segment start time [s]
+    T: float = 0.0  # segment duration [s]
+    x0: float = 0.0  # segment from
+    x1: float = 0.0  # segment to
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """A planned point-to-point move of one axis."""
+
+    t0: float  # s
+    T: float  # s
+    x0: float
+    x1: float
 
 
 def move_duration(distance: float, v_max: float, a_max: float, j_max: float) -> float:
@@ -55,71 +58,40 @@ def move_duration(distance: float, v_max: float, a_max: float, j_max: float) -> 
     return max(_PEAK_V * d / v_max, math.sqrt(_PEAK_A * d / a_max), (_PEAK_J * d / j_max) ** (1.0 / 3.0))
 
 
-def plan_moves(start: np.ndarray, targets: list[np.ndarray], dwells: list[float], limits: np.ndarray,
-               t_start: float = 0.0) -> tuple[np.ndarray, float]:
-    """Synchronized rest-to-rest moves through `targets` (one array per move, NaN = stay).
+def plan_move(t0: float, here: np.ndarray, target: np.ndarray, limits: np.ndarray) -> list[Segment]:
+    """One synchronized rest-to-rest move from `here` to `target` (NaN = stay) starting at t0.
 
-    limits: (n_axes, 3) of v_max, a_max, j_max. Returns (segments (n_axes, n_moves, 4), end time [s]).
+    limits: (n_axes, 3) of v_max, a_max, j_max. Every axis gets the slowest axis's duration.
     """
-    n_axes = len(start)
-    segs = np.zeros((n_axes, max(1, len(targets)), 4))
-    here = np.array(start, dtype=float)
-    t = t_start
-    for k, (target, dwell) in enumerate(zip(targets, dwells)):
-        goal = np.where(np.isnan(target), here, target)
-        T = max(move_duration(g - h, *lim) for g, h, lim in zip(goal, here, limits))
-        segs[:, k, SEG_T0] = t
-        segs[:, k, SEG_T] = T
-        segs[:, k, SEG_X0] = here
-        segs[:, k, SEG_X1] = goal
-        here = goal
-        t += T + dwell
-    if not targets:
-        segs[:, 0, SEG_T0], segs[:, 0, SEG_X0], segs[:, 0, SEG_X1] = t_start, here, here
-    return segs, t
+    goal = np.where(np.isnan(target), here, target)
+    T = max(move_duration(g - h, *lim) for g, h, lim in zip(goal, here, limits))
+    return [Segment(t0=t0, T=T, x0=float(h), x1=float(g)) for h, g in zip(here, goal)]
 
 
-def bench_reference(p: TrajectoryParams) -> tuple[np.ndarray, np.ndarray]:
-    """(reference row, segments (1, 4)) of one bench axis."""
-    row = np.zeros(N_PARAMS)
-    row[TP_START], row[TP_AMPLITUDE], row[TP_FREQUENCY] = p.start_m, p.amplitude_m, p.frequency_hz
-    if p.kind == "sine":
-        row[TP_KIND] = KIND_SINE
-        segs = np.zeros((1, 4))
-    elif p.kind == "point_to_point":
-        row[TP_KIND], row[TP_NSEG] = KIND_SEGMENTS, 1
-        limits = np.array([[p.max_vel_m_per_s, p.max_acc_m_per_s2, p.max_jerk_m_per_s3]])
-        segs = plan_moves(np.array([p.start_m]), [np.array([p.target_m])], [0.0], limits)[0][0]
-    else:
-        row[TP_KIND] = KIND_HOLD
-        segs = np.zeros((1, 4))
-    return row, segs
+def set_segment(r, seg: Segment) -> None:
+    """Make reference record r follow a planned segment."""
+    r["kind"], r["t0"], r["T"], r["x0"], r["x1"] = SEGMENT, seg.t0, seg.T, seg.x0, seg.x1
 
 
 @numba.njit(cache=True)
-def reference(t: float, p: np.ndarray, segs: np.ndarray) -> tuple[float, float, float]:
-    """(position, velocity, acceleration) of the reference at time t (SI, per axis units)."""
-    kind = int(p[TP_KIND])
-    if kind == KIND_SINE:
-        w = 2.0 * math.pi * p[TP_FREQUENCY]
-        a = p[TP_AMPLITUDE]
-        return p[TP_START] + a * math.sin(w * t), a * w * math.cos(w * t), -a * w * w * math.sin(w * t)
-    if kind == KIND_SEGMENTS:
-        n = int(p[TP_NSEG])
-        # The last segment that has started; before the first, its start point.
-        k = 0
-        while k + 1 < n and t >= segs[k + 1, SEG_T0]:
-            k += 1
-        t0, T, x0, x1 = segs[k, SEG_T0], segs[k, SEG_T], segs[k, SEG_X0], segs[k, SEG_X1]
+def reference(t: float, r) -> tuple[float, float, float]:
+    """(position, velocity, acceleration) of reference record r at time t."""
+    if r.kind == SINE:
+        w = 2.0 * math.pi * r.frequency_hz
+        a = r.amplitude
+        tt = t - r.t_start
+        return r.start + a * math.sin(w * tt), a * w * math.cos(w * tt), -a * w * w * math.sin(w * tt)
+    if r.kind == SEGMENT:
+        t0, T, x0, x1 = r.t0, r.T, r.x0, r.x1
         if t <= t0 or T <= 0.0:
             return (x0 if t <= t0 else x1), 0.0, 0.0
         if t >= t0 + T:
             return x1, 0.0, 0.0
-        r = (t - t0) / T
+        s = (t - t0) / T
         d = x1 - x0
-        r2 = r * r
-        pos = x0 + d * r2 * r * (10.0 - 15.0 * r + 6.0 * r2)
-        vel = d / T * 30.0 * r2 * (1.0 - 2.0 * r + r2)
-        acc = d / (T * T) * 60.0 * r * (1.0 - 3.0 * r + 2.0 * r2)
+        s2 = s * s
+        pos = x0 + d * s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
+        vel = d / T * 30.0 * s2 * (1.0 - 2.0 * s + s2)
+        acc = d / (T * T) * 60.0 * s * (1.0 - 3.0 * s + 2.0 * s2)
         return pos, vel, acc
-    return p[TP_START], 0.0, 0.0
+    return r.start, 0.0, 0.0

@@ -48,12 +48,11 @@ IMPEDANCE = 1e-4
 
 @dataclasses.dataclass(frozen=True)
 class ContactParams:
-    """The gripper-wafer contact (the paper's Eq. 9) and where the wafer is."""
+    """The tip-wafer contact (the paper's Eq. 9): layout keys `layout.contact.*`."""
 
     k_e: float = param(1e5, "N/m", "stiffness of gripper + micro-part", "positive")
     k_s: float = param(1e7, "N/m", "stiffness of the wafer surface", "positive")
     damping: float = param(0.0, "N*s/m", "contact damping (the paper's Eq. 9 has none)", "nonnegative")
-    initial_gap_m: float = param(0.02, "m", "distance from the gripper tip to the wafer at t = 0", "nonnegative")
 
     @property
     def stiffness_n_per_m(self) -> float:
@@ -61,7 +60,7 @@ class ContactParams:
         return self.k_e * self.k_s / (self.k_e + self.k_s)
 
 
-# Offsets in the tip contact sensor (data="found force dist linvel", one contact).
+# Offsets in one slot of a contact sensor (data="found force dist linvel"; see monitors.py).
 SENSOR_FOUND, SENSOR_NORMAL_FORCE, SENSOR_DIST, SENSOR_NORMAL_VEL = 0, 1, 4, 5
 
 

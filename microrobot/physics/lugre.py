@@ -32,10 +32,6 @@ import numpy as np
 
 from microrobot.params import param
 
-# Column order of the packed per-axis parameter array used by the compiled loop.
-SIGMA_0, SIGMA_1, SIGMA_2, F_C, F_S, V_S = range(6)
-N_PARAMS = 6
-
 
 @dataclasses.dataclass(frozen=True)
 class LuGreParams:
@@ -47,10 +43,6 @@ class LuGreParams:
     F_c: float = param(1.2, "N", "Coulomb friction level", "nonnegative")
     F_s: float = param(1.6, "N", "static (Stribeck peak) friction level, F_s >= F_c", "positive")
     v_s: float = param(1e-3, "m/s", "Stribeck velocity (the paper's x_2s)", "positive")
-
-    def packed(self) -> np.ndarray:
-        """The parameters as a float64 row in the order SIGMA_0..V_S."""
-        return np.array([self.sigma_0, self.sigma_1, self.sigma_2, self.F_c, self.F_s, self.v_s])
 
     def scaled(self, factor: float) -> "LuGreParams":
         """All parameters multiplied by `factor` (the paper's +-5 % plant)."""
@@ -65,18 +57,18 @@ def stribeck_level(v: float, F_c: float, F_s: float, v_s: float) -> float:
 
 
 @numba.njit(cache=True, inline="always")
-def lugre_force_and_update(z: float, v: float, dt: float, p: np.ndarray) -> tuple[float, float]:
+def lugre_force_and_update(z: float, v: float, dt: float, p) -> tuple[float, float]:
     """Friction force at state (z, v) and the bristle state one step dt later.
 
-    p is a packed parameter row (see LuGreParams.packed). The force is
+    p is a LuGreParams record (records.py). The force is
     computed from the state at the start of the step, so the force MuJoCo is
     given and the state it is computed from belong together.
     """
-    sigma_0 = p[SIGMA_0]
-    g = stribeck_level(v, p[F_C], p[F_S], p[V_S]) / sigma_0  # g(v) [m]
+    sigma_0 = p.sigma_0
+    g = stribeck_level(v, p.F_c, p.F_s, p.v_s) / sigma_0  # g(v) [m]
     a = abs(v) / g  # relaxation rate [1/s]
     zdot = v - a * z
-    force = sigma_0 * z + p[SIGMA_1] * zdot + p[SIGMA_2] * v
+    force = sigma_0 * z + p.sigma_1 * zdot + p.sigma_2 * v
     if a > 0.0:
         z_ss = g if v > 0.0 else -g
         z_next = z_ss + (z - z_ss) * math.exp(-a * dt)
@@ -87,7 +79,8 @@ def lugre_force_and_update(z: float, v: float, dt: float, p: np.ndarray) -> tupl
 
 @numba.njit(cache=True)
 def friction_step(z: np.ndarray, v: np.ndarray, dt: float, params: np.ndarray, force_out: np.ndarray) -> None:
-    """Vectorized over axes: force_out[i] = f_f(z[i], v[i]); z advanced in place by dt."""
+    """Vectorized over axes: force_out[i] = f_f(z[i], v[i]) for LuGreParams records params[i];
+    z advanced in place by dt."""
     for i in range(z.shape[0]):
         f, zn = lugre_force_and_update(z[i], v[i], dt, params[i])
         force_out[i] = f

@@ -12,13 +12,8 @@ import dataclasses
 import math
 
 import numba
-import numpy as np
 
 from microrobot.params import param
-
-A_R1, A_R2, OMEGA = range(3)
-N_PARAMS = 3
-
 
 @dataclasses.dataclass(frozen=True)
 class RippleParams:
@@ -29,14 +24,23 @@ class RippleParams:
     A_r2: float = param(0.078, "N", "cosine amplitude of the ripple")
     omega: float = param(314.0, "rad/m", "spatial frequency of the ripple", "nonnegative")
 
-    def packed(self) -> np.ndarray:
-        """[A_r1, A_r2, omega]; amplitudes are zero when the ripple is disabled."""
-        on = 1.0 if self.enabled else 0.0
-        return np.array([on * self.A_r1, on * self.A_r2, self.omega])
+    def record(self, scale: float = 1.0) -> "RippleRecord":
+        """The ripple as the kernel applies it: amplitudes times `scale`, zero when disabled."""
+        on = scale if self.enabled else 0.0
+        return RippleRecord(A_r1=on * self.A_r1, A_r2=on * self.A_r2, omega=self.omega)
+
+
+@dataclasses.dataclass
+class RippleRecord:
+    """Kernel record of the ripple in effect (records.py)."""
+
+    A_r1: float = 0.0  # N (N*m on a rotary stage)
+    A_r2: float = 0.0  # N (N*m)
+    omega: float = 0.0  # rad/m (rad/rad)
 
 
 @numba.njit(cache=True, inline="always")
-def ripple_force(x: float, p: np.ndarray) -> float:
-    """f_r at position x for a packed parameter row [A_r1, A_r2, omega]."""
-    wx = p[OMEGA] * x
-    return p[A_R1] * math.sin(wx) + p[A_R2] * math.cos(wx)
+def ripple_force(x: float, p) -> float:
+    """f_r at position x for a RippleRecord p."""
+    wx = p.omega * x
+    return p.A_r1 * math.sin(wx) + p.A_r2 * math.cos(wx)

@@ -1,0 +1,256 @@
+"""The compiled step loop: every component's record in, physics steps out, until something happens.
+
+`run_until` advances the simulation one physics step at a time until one of
+the current phase's stop conditions holds, the row buffer is full, the step
+budget of the call is spent, or the state goes bad. It returns at the exact
+step where that happens (before taking it), so the Python task layer can change
+modes, references, gains or switches and call it again.
+
+Each physics step k (time t = k*dt), in this fixed order:
+  0. stop conditions: if one holds, return EVENT (the step is not taken);
+  1. sensors, at control samples (k a multiple of steps_per_sample): each force
+     sensor's measured value (tare, noise, resolution) from its register;
+  2. per axis, from the same state (x, v, z): the encoder (at samples), the
+     controller (control/registry.py: the open-loop drive every step, the
+     closed-loop ones at samples, their current held in between), plant friction
+     (LuGre) and ripple; qfrc_applied[dof] = -(f_f + f_r), ctrl = current;
+     the bristle state z advanced by dt;
+  3. mj_step; MuJoCo's instability warnings checked;
+  4. sensors: every force sensor's register from the step just taken;
+  5. contact monitors: forces and full-rate statistics (monitors.py);
+  6. every `every_n` steps, one row: each column gathered from the records
+     (columns.py), into a preallocated buffer.
+Between events nothing Python runs, nothing is allocated, nothing is looked up by name.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numba
+import numpy as np
+
+from microrobot._mujoco_c import mj_step
+from microrobot.control.registry import AxisControlRecord, control_step
+from microrobot.monitors import update as update_monitor
+from microrobot.physics.lugre import LuGreParams, lugre_force_and_update
+from microrobot.physics.ripple import RippleRecord, ripple_force
+from microrobot.physics.sensors import EncoderRecord, encoder_sample, read_force, sample_force
+from microrobot.records import array_field
+
+# What run_until returns (RunRecord.status).
+RUNNING, EVENT, ROWS_FULL, BUDGET_SPENT, END, NON_FINITE, JOINT_LIMIT, MUJOCO_WARNING = range(8)
+# Which quantity was bad, for NON_FINITE (RunRecord.fail_what).
+WHAT = ("position", "velocity", "friction force", "contact force", "motor current")
+
+# Stop-condition kinds (StopRecord.kind); each names what its index and value mean.
+STOP_TIME = 0  # t >= value [s]
+STOP_AXIS_NEAR = 1  # |position of axis `index` - value| <= tol
+STOP_SENSOR_ABOVE = 2  # measured value of force sensor `index` >= value [N]
+STOP_SENSOR_BELOW = 3  # measured value of force sensor `index` <= value [N]
+STOP_CONTACT = 4  # contact monitor `index` force > value [N]
+STOP_NO_CONTACT = 5  # contact monitor `index` force <= value [N]
+STOP_BODY_OUTSIDE = 6  # free body with qpos address `index` outside the run's workspace box
+STOP_CONTACT_ABOVE = 7  # contact monitor `index` force > value [N] (a collision limit)
+MAX_STOPS = 16
+
+# MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets
+# the data on a bad acceleration and carries on, so they must be checked).
+FATAL_WARNINGS = np.array([int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                                              mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADCTRL)],
+                          dtype=np.int64)
+
+
+@dataclasses.dataclass
+class AxisOutputs:
+    """What one axis did in the latest step (kernel record; the columns `A.pos` ... `A.f_motor`)."""
+
+    pos: float = 0.0  # m (rad)
+    vel: float = 0.0  # m/s (rad/s)
+    z: float = 0.0  # bristle deflection used in the step [m (rad)]
+    f_friction: float = 0.0  # N (N*m)
+    f_ripple: float = 0.0  # N (N*m)
+    current: float = 0.0  # A
+    f_motor: float = 0.0  # K_f * current, N (N*m)
+
+
+@dataclasses.dataclass
+class AxisRecord:
+    """One axis: its joint in MuJoCo, plant physics, encoder, controller and outputs (kernel record)."""
+
+    qpos_adr: int = 0
+    dof_adr: int = 0
+    actuator: int = 0
+    range_lo: float = 0.0  # end stops (joint range)
+    range_hi: float = 0.0
+    friction: LuGreParams = dataclasses.field(default_factory=LuGreParams)  # the plant's (uncertainty applied)
+    ripple: RippleRecord = dataclasses.field(default_factory=RippleRecord)  # the plant's
+    K_f: float = 0.0  # motor constant N/A (N*m/A)
+    z: float = 0.0  # plant bristle state
+    encoder: EncoderRecord = dataclasses.field(default_factory=EncoderRecord)
+    control: AxisControlRecord = dataclasses.field(default_factory=AxisControlRecord)
+    out: AxisOutputs = dataclasses.field(default_factory=AxisOutputs)
+
+
+@dataclasses.dataclass
+class StopRecord:
+    """One stop condition of the current phase (kernel record; kinds above)."""
+
+    kind: int = STOP_TIME
+    index: int = 0
+    value: float = 0.0
+    tol: float = 0.0
+
+
+@dataclasses.dataclass
+class RunRecord:
+    """The loop's own state, settings and full-rate statistics (kernel record)."""
+
+    step: int = 0  # physics steps taken so far
+    end_step: int = 0  # the run ends before this step
+    dt: float = 0.0  # s
+    every_n: int = 1  # a row every every_n steps
+    steps_per_sample: int = 1  # control sample period / dt
+    n_stops: int = 0  # stop conditions in use
+    status: int = RUNNING
+    event: int = -1  # EVENT: the stop condition that held
+    rows: int = 0  # rows written by the latest call
+    fail_index: int = 0  # NON_FINITE / JOINT_LIMIT: the axis (-1: a contact monitor, -2: a free body)
+    fail_what: int = 0  # which quantity (WHAT), or the MuJoCo warning
+    fail_value: float = 0.0
+    max_abs_current_a: float = 0.0
+    workspace_lo: np.ndarray = array_field((3,), "STOP_BODY_OUTSIDE box, world frame [m]")
+    workspace_hi: np.ndarray = array_field((3,))
+
+
+@numba.njit(cache=True, inline="always")
+def _stop_holds(c, t, qpos, axes, sensors, contacts, run) -> bool:
+    k = c.kind
+    if k == STOP_TIME:
+        return t >= c.value
+    if k == STOP_AXIS_NEAR:
+        return abs(qpos[axes[c.index].qpos_adr] - c.value) <= c.tol
+    if k == STOP_SENSOR_ABOVE:
+        return sensors[c.index].measured >= c.value
+    if k == STOP_SENSOR_BELOW:
+        return sensors[c.index].measured <= c.value
+    if k == STOP_CONTACT or k == STOP_CONTACT_ABOVE:
+        return contacts[c.index].force_n > c.value
+    if k == STOP_NO_CONTACT:
+        return contacts[c.index].force_n <= c.value
+    if k == STOP_BODY_OUTSIDE:
+        for i in range(3):
+            p = qpos[c.index + i]
+            if p < run.workspace_lo[i] or p > run.workspace_hi[i] or not math.isfinite(p):
+                return True
+        return False
+    return False
+
+
+@numba.njit(cache=True)
+def run_until(m_addr, d_addr, mj, records, recording, max_steps):
+    """Advance until a stop condition, a full row buffer, max_steps steps, the end or a failure.
+
+    m_addr, d_addr: MjModel/MjData addresses. mj = (qpos, qvel, ctrl, qfrc_applied, sensordata,
+    warning counts). records = (axes, force sensors, contact monitors, stop conditions, run: the
+    RunRecord, a length-1 array). recording = (rows, column sources (n, 2): which flat record
+    array and where, the flat record arrays, free-body qpos addresses, their rows).
+    Returns the status (also in run.status); run.rows rows were written from rows[0].
+    """
+    qpos, qvel, ctrl, qfrc, sensordata, warnings = mj
+    axes, sensors, contacts, stops, runs = records
+    rows, col_src, flats, free_adr, free_rows = recording
+    run = runs[0]
+    n_fatal = FATAL_WARNINGS.shape[0]
+    warnings_before = np.empty(n_fatal, dtype=np.int64)
+    for w in range(n_fatal):
+        warnings_before[w] = warnings[FATAL_WARNINGS[w]]
+    n_axes, n_sensors, n_contacts = axes.shape[0], sensors.shape[0], contacts.shape[0]
+    n_cols, capacity = col_src.shape[0], rows.shape[0]
+    dt, every_n, sps = run.dt, run.every_n, run.steps_per_sample
+    row = 0
+    run.rows = 0
+    for i in range(max_steps + 1):
+        k = run.step
+        t = k * dt
+        if k >= run.end_step:
+            run.status = END
+            return END
+        for c in range(run.n_stops):
+            if _stop_holds(stops[c], t, qpos, axes, sensors, contacts, run):
+                run.event = c
+                run.status = EVENT
+                return EVENT
+        record = (k % every_n) == 0
+        if record and row >= capacity:
+            run.status = ROWS_FULL
+            return ROWS_FULL
+        if i == max_steps:
+            run.status = BUDGET_SPENT
+            return BUDGET_SPENT
+        sample = (k % sps) == 0
+        if sample:
+            for s in range(n_sensors):
+                sample_force(sensors[s])
+        for j in range(n_axes):
+            a = axes[j]
+            x = qpos[a.qpos_adr]
+            v = qvel[a.dof_adr]
+            if not (math.isfinite(x) and math.isfinite(v)):
+                run.fail_index, run.fail_what = j, (0 if not math.isfinite(x) else 1)
+                run.fail_value = x if not math.isfinite(x) else v
+                run.status = NON_FINITE
+                return NON_FINITE
+            if x <= a.range_lo or x >= a.range_hi:
+                run.fail_index, run.fail_what, run.fail_value = j, 0, x
+                run.status = JOINT_LIMIT
+                return JOINT_LIMIT
+            if sample:
+                encoder_sample(a.encoder, x, a.control.servo.period_s)
+            u = control_step(t, sample, a, sensors)
+            f_fric, z_next = lugre_force_and_update(a.z, v, dt, a.friction)
+            if not (math.isfinite(f_fric) and math.isfinite(u)):
+                run.fail_index, run.fail_what = j, (2 if not math.isfinite(f_fric) else 4)
+                run.fail_value = f_fric if not math.isfinite(f_fric) else u
+                run.status = NON_FINITE
+                return NON_FINITE
+            f_rip = ripple_force(x, a.ripple)
+            qfrc[a.dof_adr] = -(f_fric + f_rip)
+            ctrl[a.actuator] = u
+            au = abs(u)
+            if au > run.max_abs_current_a:
+                run.max_abs_current_a = au
+            if record:
+                o = a.out
+                o.pos, o.vel, o.z, o.f_friction, o.f_ripple, o.current, o.f_motor = \
+                    x, v, a.z, f_fric, f_rip, u, a.K_f * u
+            a.z = z_next
+        if record:
+            rows[row, 0] = t
+            for q in range(free_adr.shape[0]):
+                free_rows[row, q] = qpos[free_adr[q]]
+        mj_step(m_addr, d_addr)
+        for w in range(n_fatal):
+            if warnings[FATAL_WARNINGS[w]] != warnings_before[w]:
+                # MuJoCo has reset the state: stop before anything of it is recorded.
+                run.fail_index, run.fail_what = -1, FATAL_WARNINGS[w]
+                run.fail_value = warnings[FATAL_WARNINGS[w]]
+                run.status = MUJOCO_WARNING
+                return MUJOCO_WARNING
+        run.step = k + 1
+        for s in range(n_sensors):
+            read_force(sensors[s], sensordata, contacts)
+        for c in range(n_contacts):
+            f = update_monitor(contacts[c], sensordata, t)
+            if not math.isfinite(f):
+                run.fail_index, run.fail_what, run.fail_value = -1 - c, 3, f
+                run.status = NON_FINITE
+                return NON_FINITE
+        if record:
+            for col in range(1, n_cols):
+                rows[row, col] = flats[col_src[col, 0]][col_src[col, 1]]
+            row += 1
+            run.rows = row
+    run.status = BUDGET_SPENT
+    return BUDGET_SPENT

@@ -1,0 +1,87 @@
+"""Contact monitors: named geom or body pairs, each with its own full-rate statistics.
+
+A monitor reads one MuJoCo contact sensor (data = "found force dist linvel",
+reduce = "mindist", `num` slots: the deepest contacts first) after every
+physics step and keeps, at the physics rate rather than the row rate:
+
+  force_n             sum of the normal forces of the reported contacts [N]
+  penetration_m       depth of the deepest contact (>= 0) [m]
+  first_contact_s     the first step with force > 0 (-1: none yet)
+  peak_after_contact  the largest force within peak_window_s after first contact [N]
+  losses              how often the force dropped back to 0 after a contact
+  max_force_n         the largest force of the run [N]
+  max_penetration_m   the deepest penetration of the run [m]
+
+The statistic rules are the ones the bench always had; every contact pair of a
+layout (tip-wafer, finger-part, part-wafer, part-tray) is one more monitor.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numba
+
+from microrobot.physics.contact import SENSOR_DIST as SLOT_DIST
+from microrobot.physics.contact import SENSOR_FOUND as SLOT_FOUND
+from microrobot.physics.contact import SENSOR_NORMAL_FORCE as SLOT_NORMAL_FORCE
+
+SLOT_SIZE = 8  # one slot of the contact sensor: found, force (3, contact frame: normal first), dist, linvel (3)
+PEAK_WINDOW_S = 0.05  # peak_force_n: the largest force within this time after first contact
+
+
+@dataclasses.dataclass
+class ContactMonitorRecord:
+    """Kernel record of one contact monitor (see module doc)."""
+
+    adr: int = 0  # sensordata address of the contact sensor
+    num: int = 1  # slots
+    peak_window_s: float = PEAK_WINDOW_S
+    force_n: float = 0.0
+    penetration_m: float = 0.0
+    first_contact_s: float = -1.0
+    peak_after_contact_n: float = 0.0
+    losses: float = 0.0
+    in_contact: float = 0.0
+    max_force_n: float = 0.0
+    max_penetration_m: float = 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def update(c, sensordata, t: float) -> float:
+    """Read monitor c after the physics step that started at time t; returns its force [N]."""
+    f = 0.0
+    pen = 0.0
+    for k in range(c.num):
+        a = c.adr + k * SLOT_SIZE
+        if sensordata[a + SLOT_FOUND] > 0.0:
+            f += sensordata[a + SLOT_NORMAL_FORCE]
+            if -sensordata[a + SLOT_DIST] > pen:
+                pen = -sensordata[a + SLOT_DIST]
+    c.force_n = f
+    c.penetration_m = pen
+    if pen > c.max_penetration_m:
+        c.max_penetration_m = pen
+    if f > 0.0:
+        if c.first_contact_s < 0.0:
+            c.first_contact_s = t
+        if t - c.first_contact_s <= c.peak_window_s and f > c.peak_after_contact_n:
+            c.peak_after_contact_n = f
+        if f > c.max_force_n:
+            c.max_force_n = f
+        c.in_contact = 1.0
+    elif c.in_contact != 0.0:
+        c.losses += 1.0
+        c.in_contact = 0.0
+    return f
+
+
+def summary(c) -> dict[str, float | None]:
+    """A monitor's statistics for metrics.json (SI; None where there was no contact)."""
+    contact = c["first_contact_s"] >= 0.0
+    return {
+        "first_contact_s": float(c["first_contact_s"]) if contact else None,
+        "peak_force_n": float(c["peak_after_contact_n"]) if contact else None,
+        "contact_losses": float(c["losses"]),
+        "max_force_n": float(c["max_force_n"]),
+        "max_penetration_m": float(c["max_penetration_m"]),
+    }

@@ -1,0 +1,147 @@
+"""The task layer: what happens at phase boundaries, in Python, while the kernel runs the steps between.
+
+A task starts phases. A phase sets modes, references, gains or switches on the
+simulation and names the conditions that end it (sim.Stop: a time, an axis
+within a tolerance of a position, a force or contact threshold, a body leaving
+the workspace). The kernel runs until one of them holds and returns at that
+exact step; the task then records an Event (time, phase, what ended it) and
+starts the next phase. Between events nothing of this module runs.
+
+ScheduledTask is the task of the shipped scenarios: the `[[moves]]` and the
+switch to force control at `force.start_s`, on one timeline planned up front
+(each move starts where and when the one before it ends, dwell included), so
+that a move's reference is exactly the one a precomputed schedule gives.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from microrobot.control.trajectory import SINE, plan_move, set_segment
+from microrobot.kernel import END, EVENT, STOP_TIME
+from microrobot.scenario import Scenario
+from microrobot.sim import FORCE_SENSOR, SITE, Simulation, Stop
+
+
+@dataclasses.dataclass(frozen=True)
+class Event:
+    """A phase boundary: when, which phase begins, and what ended the one before it."""
+
+    time_s: float
+    phase: str
+    reason: str
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Action:
+    time_s: float  # planned start [s]
+    name: str
+    apply: object  # (sim) -> None
+
+
+class ScheduledTask:
+    """[[moves]] and force.start_s as timed phases (see module doc)."""
+
+    def __init__(self, scenario: Scenario, sim: Simulation):
+        self.scenario = scenario
+        self.events: list[Event] = []
+        self._actions = self._plan(scenario, sim)
+        self._next = 0
+        self._phase = "start"
+
+    def _plan(self, s: Scenario, sim: Simulation) -> list[_Action]:
+        names = sim.axis_names
+        limits = np.array([[s.layout.axes[n].max_vel, s.layout.axes[n].max_acc, s.layout.axes[n].max_jerk]
+                           for n in names])
+        here = np.array([s.layout.axes[n].home for n in names])
+        actions, t = [], 0.0
+        for k, move in enumerate(s.moves):
+            label = f"move {k + 1}/{len(s.moves)}"
+            if move.kind == "sine":
+                j = names.index(move.axis)
+                actions.append(_Action(t, f"{label}: sine on {move.axis}, {move.amplitude:g} at "
+                                          f"{move.frequency_hz:g} Hz",
+                                       _sine(j, here[j], move.amplitude, move.frequency_hz, t)))
+                t += move.dwell_s if move.dwell_s > 0 else np.inf
+                continue
+            target = np.array([move.to.get(n, np.nan) for n in names])
+            segments = plan_move(t, here, target, limits)
+            text = ", ".join(f"{a} -> {v:g}" for a, v in move.to.items())
+            actions.append(_Action(t, f"{label}: {text}", _segments(segments)))
+            here = np.array([seg.x1 for seg in segments])
+            t += segments[0].T + move.dwell_s
+        if s.control.mode == "force":
+            axis = s.force_axis
+            actions.append(_Action(s.force.start_s, f"force control on {axis}: {s.force.desired_n:g} N desired",
+                                   _force_on(axis)))
+        # Stable by time: at equal times moves come before the switch to force control.
+        return sorted(actions, key=lambda a: a.time_s)
+
+    def start(self, sim: Simulation) -> None:
+        """Begin: apply what starts at t = 0 and arm the stop for the next phase."""
+        self._advance(sim, "start")
+
+    def on_event(self, sim: Simulation) -> None:
+        """The kernel stopped on this task's condition: start the phases that are due."""
+        self._advance(sim, sim.fired_stop.reason)
+
+    def _advance(self, sim: Simulation, reason: str) -> None:
+        t = sim.time_s
+        while self._next < len(self._actions) and t >= self._actions[self._next].time_s:
+            action = self._actions[self._next]
+            action.apply(sim)
+            self.events.append(Event(time_s=t, phase=action.name, reason=reason))
+            self._phase = action.name
+            self._next += 1
+        if self._next < len(self._actions):
+            due = self._actions[self._next].time_s
+            sim.set_stops([Stop(kind=STOP_TIME, value=due, reason=f"time {due:g} s")])
+        else:
+            sim.set_stops([])
+
+
+def drive(sim: Simulation, task, rows: np.ndarray, free_rows: np.ndarray | None = None, on_rows=None,
+          max_steps_per_call: int = 200_000) -> None:
+    """Run `sim` to the end of its run under `task`: the kernel between events, the task at them.
+
+    After every kernel call, on_rows(rows written) if given (the rows buffer is then reused).
+    Raises SimulationError as Simulation.run_until does, after on_rows has seen the rows before it.
+    """
+    task.start(sim)
+    while True:
+        try:
+            status = sim.run_until(rows, free_rows, max_steps_per_call)
+        finally:
+            if on_rows is not None:
+                on_rows(rows[: sim.rows_written])
+        if status == EVENT:
+            task.on_event(sim)
+        elif status == END:
+            return
+
+
+def _segments(segments):
+    def apply(sim: Simulation) -> None:
+        for j, seg in enumerate(segments):
+            set_segment(sim.axes[j]["control"]["reference"], seg)
+    return apply
+
+
+def _sine(j: int, centre: float, amplitude: float, frequency_hz: float, t0: float):
+    def apply(sim: Simulation) -> None:
+        r = sim.axes[j]["control"]["reference"]
+        r["kind"], r["start"], r["amplitude"], r["frequency_hz"], r["t_start"] = \
+            SINE, centre, amplitude, frequency_hz, t0
+    return apply
+
+
+def _force_on(axis: str):
+    def apply(sim: Simulation) -> None:
+        sim.set_mode(axis, "force")
+        if int(sim.sensors[FORCE_SENSOR]["source"]) == SITE:
+            sim.request_tare(FORCE_SENSOR)  # zero the weight below the sensor before touch-down
+    return apply
