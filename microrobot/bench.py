@@ -27,14 +27,14 @@ import numpy as np
 from microrobot import scenario as scenario_mod
 from microrobot.kernel import EVENT
 from microrobot.sim import Simulation
-from microrobot.task import ScheduledTask
+from microrobot.task import make_task
 
 # Model name -> the shipped scenario whose set-up is benchmarked.
 BENCH_SCENARIOS = {"single_stage": "openloop_ripple", "robot": "robot_touchdown_gantry",
                    "robot_wafer_stage": "robot_touchdown_wafer_stage"}
 
 
-def _loop(sim: Simulation, task: ScheduledTask, steps: int, rows: np.ndarray) -> None:
+def _loop(sim: Simulation, task, steps: int, rows: np.ndarray) -> None:
     """Take `steps` steps through the kernel, the task handling its events, rows reused."""
     end = sim.step_index + steps
     while sim.step_index < end:
@@ -42,13 +42,19 @@ def _loop(sim: Simulation, task: ScheduledTask, steps: int, rows: np.ndarray) ->
             task.on_event(sim)
 
 
-def bench_model(name: str, steps: int = 200_000, repeats: int = 7) -> dict:
+def parts_grid(n: int) -> dict:
+    """--set overrides for n parts on the tray: the squarest grid of rows x cols = n."""
+    rows = max(r for r in range(1, int(n ** 0.5) + 1) if n % r == 0) if n else 0
+    return {"layout.parts.rows": rows, "layout.parts.cols": n // rows if n else 0}
+
+
+def bench_model(name: str, steps: int = 200_000, repeats: int = 7, parts: int | None = None) -> dict:
     if steps < 1 or repeats < 1:
         raise ValueError("steps and repeats must be >= 1")
-    s = scenario_mod.load(BENCH_SCENARIOS[name])
+    s = scenario_mod.load(BENCH_SCENARIOS[name], parts_grid(parts) if parts is not None else None)
     sim = Simulation(s)
     sim.run[0]["end_step"] = np.iinfo(np.int64).max  # the bench runs past the scenario's duration
-    task = ScheduledTask(s, sim)
+    task = make_task(s, sim)
     task.start(sim)
     rows = np.empty((steps // s.record.every_n_steps + 2, len(sim.columns)))
     _loop(sim, task, 1000, rows)  # compile / load the cached loop
@@ -69,6 +75,7 @@ def bench_model(name: str, steps: int = 200_000, repeats: int = 7) -> dict:
         ratios.append((t1 - t0) / (t3 - t2))
     us_loop = statistics.median(loop_s) / steps * 1e6
     us_bare = statistics.median(bare_s) / steps * 1e6
-    return {"model": name, "dt_s": s.dt_s, "steps": steps, "us_per_step": round(us_loop, 4),
+    n_parts = s.layout.parts.rows * s.layout.parts.cols
+    return {"model": name, "parts": n_parts, "dt_s": s.dt_s, "steps": steps, "us_per_step": round(us_loop, 4),
             "bare_mj_step_us": round(us_bare, 4), "ratio": round(statistics.median(ratios), 4),
             "real_time_factor": round(s.dt_s / (us_loop * 1e-6), 4)}

@@ -37,7 +37,8 @@ def _cmd_run(args) -> int:
         print(f"error: {scenario.name}: {result.message}", file=sys.stderr)
         print(f"outputs so far kept in {out_dir}", file=sys.stderr)
         return 1
-    print(f"{scenario.name}: {scenario.duration_s:g} s simulated in {result.wall_time_s:.2f} s -> {out_dir}")
+    t_end = json.loads((out_dir / "metrics.json").read_text())["t_end_s"]
+    print(f"{scenario.name}: {t_end:g} s simulated in {result.wall_time_s:.2f} s -> {out_dir}")
     for key, value in result.metrics.items():
         print(f"  {key} = {value:.6g}" if isinstance(value, float) else f"  {key} = {value}")
     return 0
@@ -69,7 +70,7 @@ def _cmd_bench(args) -> int:
         if name not in BENCH_SCENARIOS:
             print(f"error: --model: expected one of {', '.join(BENCH_SCENARIOS)}, got {name!r}", file=sys.stderr)
             return 2
-        print(json.dumps(bench_model(name, steps=args.steps)), flush=True)
+        print(json.dumps(bench_model(name, steps=args.steps, parts=args.parts)), flush=True)
     return 0
 
 
@@ -187,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("bench", help="per-step cost of the full loop against bare mj_step (JSON lines)")
     p.add_argument("--model", help="benchmark one model only")
     p.add_argument("--steps", type=int, default=200_000, help="physics steps per timing (default 200000)")
+    p.add_argument("--parts", type=int, help="micro-parts on the tray (default: the scenario's)")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("analyze", help="linearized in-contact closed-loop poles and stability of a force scenario")

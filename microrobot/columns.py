@@ -61,6 +61,11 @@ CONTACT_COLUMN = ColumnSpec("f_contact", "N", "force_n", "tip-wafer contact forc
 MEASURED_COLUMN = ColumnSpec("f_measured", "N", "measured", "force-sensor reading the controller used (tared "
                              "once force control starts)")
 DESIRED_COLUMN = ColumnSpec("f_desired", "N", "control.force.desired_n", "desired contact force")
+GRIP_COLUMN = ColumnSpec("f_grip", "N", "measured", "grip-force sensor reading (a gripper; tared before each grasp)")
+# A pick-and-place run's handled part: the true contact forces on it (contact monitors).
+PART_COLUMNS = (ColumnSpec("f_part_wafer", "N", "force_n", "part-wafer contact force (MuJoCo's, true)"),
+                ColumnSpec("f_part_finger", "N", "force_n", "part-left finger contact force (true)"))
+PART_MONITORS = {"f_part_wafer": "part_wafer", "f_part_finger": "part_finger_left"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,9 +85,12 @@ def _unit(spec: ColumnSpec, kind_unit: str) -> str:
     return UNITS[spec.quantity][kind_unit] if spec.quantity in UNITS else spec.quantity
 
 
-def for_run(axes, closed_loop: bool, force_axis: int | None, force_sensor: int | None) -> list[Column]:
+def for_run(axes, closed_loop: bool, force_axis: int | None, force_sensor: int | None,
+            grip_sensor: int | None = None, monitors: list[str] | None = None) -> list[Column]:
     """The columns of a run. axes: (name, kind unit 'm' or 'rad') in axis order; closed_loop: any
-    axis under motion or force control; force_axis/force_sensor: indices under force control."""
+    axis under motion or force control; force_axis/force_sensor: indices under force control;
+    grip_sensor: index of the grip-force sensor; monitors: the contact monitors' names, in order
+    (a handled part's monitors add its contact forces)."""
     from microrobot.kernel import AxisRecord
     from microrobot.monitors import ContactMonitorRecord
     from microrobot.physics.sensors import ForceSensorRecord
@@ -103,6 +111,13 @@ def for_run(axes, closed_loop: bool, force_axis: int | None, force_sensor: int |
                            index(ForceSensorRecord, force_sensor, MEASURED_COLUMN.field)))
         cols.append(Column(DESIRED_COLUMN.key, "N", DESIRED_COLUMN.doc, "force", "", FLAT_AXES,
                            index(AxisRecord, force_axis, DESIRED_COLUMN.field)))
+    if grip_sensor is not None:
+        cols.append(Column(GRIP_COLUMN.key, "N", GRIP_COLUMN.doc, "force", "", FLAT_SENSORS,
+                           index(ForceSensorRecord, grip_sensor, GRIP_COLUMN.field)))
+    for c in PART_COLUMNS:
+        if monitors and PART_MONITORS[c.key] in monitors:
+            cols.append(Column(c.key, "N", c.doc, "force", "", FLAT_CONTACTS,
+                               index(ContactMonitorRecord, monitors.index(PART_MONITORS[c.key]), c.field)))
     return cols
 
 
@@ -119,7 +134,7 @@ def reference_table() -> str:
         units = " / ".join(dict.fromkeys(UNITS[c.quantity].values()))
         scope = "" if c in AXIS_COLUMNS else " (closed loop)"
         lines.append(f"| `A.{c.key}` | {units} | {c.doc}{scope} |")
-    for c in (CONTACT_COLUMN, MEASURED_COLUMN, DESIRED_COLUMN):
-        scope = "" if c is CONTACT_COLUMN else " (force control)"
+    for c, scope in ((CONTACT_COLUMN, ""), (MEASURED_COLUMN, " (force control)"), (DESIRED_COLUMN, " (force control)"),
+                     (GRIP_COLUMN, " (pick-and-place)")) + tuple((c, " (pick-and-place)") for c in PART_COLUMNS):
         lines.append(f"| `{c.key}` | {c.quantity} | {c.doc}{scope} |")
     return "\n".join(lines)

@@ -38,8 +38,9 @@ APPROACHES = tuple(APPROACH_VECTORS)
 MAX_PARTS = 10_000  # parts per layout: far more than a tray holds; keeps model building bounded
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*$")
 # Names the builder gives to its own bodies, geoms and sites: stage names must differ.
-RESERVED_NAMES = ("world", "base", "tool", "gripper", "tip", "wafer", "chuck", "fixture", "force_sensor",
-                  "parts_tray", "tool_mount", "work_mount")
+RESERVED_NAMES = ("world", "base", "tool", "gripper", "tip", "wafer", "wafer_surface", "chuck", "fixture",
+                  "force_sensor", "flexure", "finger_left", "finger_right", "fingertip_left", "fingertip_right",
+                  "part", "parts_tray", "tool_mount", "work_mount")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,10 +89,26 @@ class ToolParams:
     probe_length_m: float = param(0.0299, "m", "probe: from the tool body's origin to the tip sphere's centre",
                                   "positive")
     tip_radius_m: float = param(50e-6, "m", "radius of the probe tip that touches the wafer", "positive")
+    tip_below_fingers_m: float = param(2e-4, "m", "gripper: how far the tip's lowest point is below the finger "
+                                       "ends (negative: a backstop between the fingers that a gripped part's top "
+                                       "rests against)")
     clearance_m: float = param(5e-3, "m", "tip-to-wafer distance with every stage at 0", "positive")
+    stiffness_n_per_m: float = param(0.0, "N/m", "gripper: stiffness of the flexure that carries the fingers and "
+                                     "the tip along the approach (0: rigid); a compliant gripper", "nonnegative")
+    damping_ns_per_m: float = param(0.0, "N*s/m", "gripper: damping of that flexure", "nonnegative")
+    flexure_mass_kg: float = param(2e-5, "kg", "gripper: mass moving on the flexure besides the fingers",
+                                   "positive")
+    finger_stiffness_n_per_m: float = param(0.0, "N/m", "gripper: stiffness of each fingertip's flexure along the "
+                                            "opening direction (0: rigid fingers); the grip-force sensor reads its "
+                                            "deflection", "nonnegative")
+    finger_damping_ns_per_m: float = param(0.0, "N*s/m", "gripper: damping of each fingertip's flexure",
+                                           "nonnegative")
+    fingertip_mass_kg: float = param(1e-6, "kg", "gripper: mass of each compliant fingertip", "positive")
     force_sensor: str = param("site", "-", "site: a force sensor between the tool and the stage above it "
-                              "(it also feels the tool's weight and inertia); contact_spring: reads the tip "
-                              "contact's spring force (the paper's bench)", choices=("site", "contact_spring"))
+                              "(it also feels the tool's weight and inertia); flexure: reads the compliant "
+                              "gripper's flexure deflection times its stiffness (a capacitive microforce sensor); "
+                              "contact_spring: reads the tip contact's spring force (the paper's bench)",
+                              choices=("site", "flexure", "contact_spring"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,8 +124,17 @@ class WaferParams:
 
 
 @dataclasses.dataclass(frozen=True)
+class PullOffParams:
+    """Adhesion of the handled part to each surface: the force that pulls a resting face off [N]."""
+
+    finger: float = param(0.0, "N", "part-finger pull-off force (per finger)", "nonnegative")
+    wafer: float = param(0.0, "N", "part-process wafer pull-off force", "nonnegative")
+    tray: float = param(0.0, "N", "part-tray pull-off force", "nonnegative")
+
+
+@dataclasses.dataclass(frozen=True)
 class PartsParams:
-    """Micro-parts (cubes) on a grid in a tray beside the process wafer."""
+    """Micro-parts (cubes) on a grid in a tray beside the process wafer, and their contacts."""
 
     rows: int = param(0, "-", f"rows of parts (rows * cols <= {MAX_PARTS})", "nonnegative")
     cols: int = param(0, "-", "columns of parts", "nonnegative")
@@ -116,6 +142,17 @@ class PartsParams:
     pitch_m: float = param(1e-3, "m", "grid pitch", "positive")
     tray_y_m: float = param(0.046, "m", "tray centre, y, in the chuck frame (beside the wafer)")
     density_kg_per_m3: float = param(2330.0, "kg/m^3", "part material density (silicon)", "positive")
+    friction: float = param(0.5, "-", "friction coefficient of every part, finger, tray and wafer-surface contact",
+                            "positive")
+    contact_timeconst_s: float = param(2e-5, "s", "MuJoCo contact time constant of those contacts (solref; needs "
+                                       "dt_s <= contact_timeconst_s / 2)", "positive")
+    min_inertia_kg_m2: float = param(2e-14, "kg*m^2", "floor on the handled part's rotational inertia: MuJoCo resolves "
+                                     "a free part rocking on its corner contacts at dt = 2e-5 s only above ~1e-14 "
+                                     "(a 300 um cube has 9.4e-16, so its rotations run ~20x slow; its translation, "
+                                     "weight and grip are exact)", "positive")
+    pull_off_n: PullOffParams = section(PullOffParams, "adhesion (van der Waals, electrostatic, capillary)")
+    adhesion_range_m: float = param(1e-6, "m", "separation up to which adhesion still pulls (the contact gap)",
+                                    "positive")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -207,6 +244,15 @@ def check(layout: LayoutParams, origin) -> LayoutParams:
         if st.friction.F_s < st.friction.F_c:
             raise ScenarioError(origin(key + ".friction.F_s"), key + ".friction.F_s", f">= F_c = {st.friction.F_c}",
                                 st.friction.F_s)
+    t = layout.tool
+    if t.force_sensor == "flexure" and not (t.kind == "gripper" and t.stiffness_n_per_m > 0):
+        key = "layout.tool.force_sensor"
+        raise ScenarioError(origin(key), key, '"site" or "contact_spring" unless the tool is a gripper with a '
+                            'flexure (layout.tool.stiffness_n_per_m > 0)', t.force_sensor)
+    if t.kind == "gripper" and t.tip_below_fingers_m < -t.finger_length_m / 2:
+        key = "layout.tool.tip_below_fingers_m"
+        raise ScenarioError(origin(key), key, f">= -finger_length_m/2 = {-t.finger_length_m / 2} (a backstop "
+                            "between the fingers)", t.tip_below_fingers_m)
     n_parts = layout.parts.rows * layout.parts.cols
     if n_parts > MAX_PARTS:
         raise ScenarioError(origin("layout.parts.rows"), "layout.parts.rows",

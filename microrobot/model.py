@@ -35,12 +35,13 @@ import numpy as np
 from microrobot.layout import APPROACH_VECTORS, LayoutParams
 from microrobot.physics import contact
 from microrobot.resources import mjcf_dir
-from microrobot.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, StageKind, box_inertia
+from microrobot.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, StageKind, box_inertia, set_inertial
 
 CHUCK_TOP_Z = 0.01  # m, chuck surface above the base
 GRIPPER_BODY_HALF = (0.004, 0.004, 0.0025)  # m
-TIP_BELOW_FINGERS_M = 2e-4  # the gripper's probe tip protrudes this far below the fingers
-MICRO_SOLIMP = (0.99, 0.999, 1e-6, 0.5, 2)  # the `micro` default class's solimp (mjcf/robot.xml)
+PARK_POS_M = (0.0, 0.0, -0.1)
+PART_RGBA = (0.85, 0.8, 0.3, 1.0)  # where the handled part waits, under the base, while no part is in play
+MICRO_SOLIMP = (0.9, 0.999, 1e-6, 0.5, 2)  # the `micro` default class's solimp (mjcf/robot.xml)
 TIP_CONTACT_SENSOR = "tip_wafer_contact"
 FINGER_SLOTS = 4  # contacts a finger monitor reports (a box face on a box gives up to 4)
 
@@ -78,7 +79,14 @@ class BuiltModel:
     force_site_axis: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     force_sensor_static_n: float = 0.0
     force_sensor_mass_kg: float = 0.0
-    part_bodies: list[int] = dataclasses.field(default_factory=list)
+    handled_part: int = -1  # body id of the physical part that is picked (-1: no parts)
+    handled_part_qpos_adr: int = -1  # its free joint's qpos address (position, then quaternion wxyz)
+    # The compliant gripper's flexure: its jointpos sensor's sensordata address and stiffness [N/m].
+    flexure_sensor_adr: int = -1
+    flexure_stiffness_n_per_m: float = 0.0
+    # The compliant fingers' grip-force sensor: the left fingertip flexure's jointpos sensor.
+    fingertip_sensor_adr: int = -1
+    finger_stiffness_n_per_m: float = 0.0
     # Contact monitors (monitors.py): (name, sensordata address, slots), the tip-wafer pair first.
     monitors: list[tuple[str, int, int]] = dataclasses.field(default_factory=list)
 
@@ -94,44 +102,64 @@ class BuiltModel:
 def tip_reach(layout: LayoutParams) -> float:
     """Distance from the tool body's origin to the tip sphere's centre, along the approach [m]."""
     if layout.tool.kind == "gripper":
-        return 2 * GRIPPER_BODY_HALF[2] + layout.tool.finger_length_m + TIP_BELOW_FINGERS_M
+        return 2 * GRIPPER_BODY_HALF[2] + layout.tool.finger_length_m + layout.tool.tip_below_fingers_m
     return layout.tool.probe_length_m
 
 
+def finger_reach(layout: LayoutParams) -> float:
+    """Distance from the tool body's origin to the finger ends, along the approach [m]."""
+    return 2 * GRIPPER_BODY_HALF[2] + layout.tool.finger_length_m
+
+
 def _add_tool(spec, parent, layout: LayoutParams, approach: np.ndarray):
-    """The tool with its force-sensor site and tip; for a gripper, its body and fingers.
+    """The tool with its force-sensor site and tip; for a gripper, its body, flexure and fingers.
 
     A massless probe is part of the last stage's body (a child body of its own would
-    change how MuJoCo weighs the stage in its contact model: body_invweight0)."""
+    change how MuJoCo weighs the stage in its contact model: body_invweight0). A compliant
+    gripper hangs its fingers and tip from a flexure along the approach; the flexure's spring
+    is preloaded so that gravity leaves it at 0."""
     t = layout.tool
     if t.kind == "probe" and t.body_mass_kg == 0:
         body = parent
     else:
         body = parent.add_body(name="gripper" if t.kind == "gripper" else "tool")
-        body.mass, body.inertia = t.body_mass_kg, box_inertia(t.body_mass_kg, GRIPPER_BODY_HALF)
-        body.explicitinertial = True
+        set_inertial(body, t.body_mass_kg, box_inertia(t.body_mass_kg, GRIPPER_BODY_HALF))
     visual = spec.find_default("visual")
     body.add_site(name="force_sensor", pos=[0, 0, 0], size=[0.002, 0, 0])
     reach = tip_reach(layout)
+    carrier = body
     if t.kind == "gripper":
         body.add_geom(default=visual, name="gripper_body", type=GEOM.mjGEOM_BOX, size=list(GRIPPER_BODY_HALF),
                       pos=[0, 0, -GRIPPER_BODY_HALF[2]], rgba=(0.75, 0.75, 0.78, 1))
-        _add_fingers(spec, body, layout)
+        if t.stiffness_n_per_m > 0:
+            carrier = body.add_body(name="flexure")
+            grip = layout.axes[layout.gripper_axis]
+            tips = 2 * t.fingertip_mass_kg if t.finger_stiffness_n_per_m > 0 else 0.0
+            carried = t.flexure_mass_kg + 2 * grip.carriage_mass_kg + tips
+            sag = carried * 9.81 / t.stiffness_n_per_m  # along the approach, under gravity (approach -z)
+            carrier.add_joint(name="flexure", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(approach),
+                              stiffness=t.stiffness_n_per_m, damping=t.damping_ns_per_m,
+                              springref=-sag if layout.tool.approach == "-z" else 0.0, range=[-1e-3, 1e-3])
+            set_inertial(carrier, t.flexure_mass_kg, box_inertia(t.flexure_mass_kg, (5e-4, 5e-4, 5e-4)))
+        _add_fingers(spec, carrier, layout)
     else:
         arm_half = (reach / 2 - 1e-4) * np.abs(approach) + 5e-4 * (1 - np.abs(approach))
         body.add_geom(default=visual, name="arm", type=GEOM.mjGEOM_BOX, size=list(arm_half),
                       pos=list(approach * (reach / 2)), rgba=(0.7, 0.7, 0.7, 1))
-    body.add_geom(name="tip", type=GEOM.mjGEOM_SPHERE, size=[t.tip_radius_m, 0, 0], pos=list(approach * reach),
-                  rgba=(0.95, 0.6, 0.1, 1), contype=0, conaffinity=0, density=0)
-    body.add_site(name="tip", pos=list(approach * (reach + t.tip_radius_m)), size=[t.tip_radius_m / 2, 0, 0])
+    carrier.add_geom(name="tip", type=GEOM.mjGEOM_SPHERE, size=[t.tip_radius_m, 0, 0], pos=list(approach * reach),
+                     rgba=(0.95, 0.6, 0.1, 1), contype=0, conaffinity=0, density=0)
+    carrier.add_site(name="tip", pos=list(approach * (reach + t.tip_radius_m)), size=[t.tip_radius_m / 2, 0, 0])
     return body
 
 
 def _add_fingers(spec, body, layout: LayoutParams) -> None:
+    """Two fingers on the gripper stage's drive (the second mirrors the first). With compliant
+    fingers each finger geom sits on a fingertip flexure along the opening direction."""
     name = layout.gripper_axis
     grip = layout.axes[name]
+    t = layout.tool
     opening = np.array(DIRECTION_VECTORS[grip.direction])
-    finger_half = (1e-4, 5e-4, layout.tool.finger_length_m / 2)
+    finger_half = (1e-4, 5e-4, t.finger_length_m / 2)
     z_finger = -2 * GRIPPER_BODY_HALF[2] - finger_half[2]
     # The bodies are modelled at home (qpos0 = home): each finger's inner face is then
     # home from the axis, so the gripper stage at 0 closes the fingers onto each other.
@@ -139,21 +167,41 @@ def _add_fingers(spec, body, layout: LayoutParams) -> None:
         f = body.add_body(name=f"finger_{side}", pos=list(sign * grip.home * opening))
         f.add_joint(name=name if side == "left" else f"{name}_follower", type=mujoco.mjtJoint.mjJNT_SLIDE,
                     axis=list(sign * opening), range=[grip.min_pos, grip.max_pos])
-        m_f = grip.carriage_mass_kg  # one finger
-        f.mass, f.inertia, f.explicitinertial = m_f, box_inertia(m_f, finger_half), True
-        g = f.add_geom(default=spec.find_default("micro"), name=f"finger_{side}", type=GEOM.mjGEOM_BOX,
-                       size=list(finger_half), pos=list(sign * finger_half[0] * opening + np.array([0, 0, z_finger])),
-                       rgba=(0.8, 0.8, 0.85, 1), density=0)
-        g.solref = [2 * spec.option.timestep, 1.0]
+        set_inertial(f, grip.carriage_mass_kg, box_inertia(grip.carriage_mass_kg, finger_half))  # one finger's drive
+        holder = f
+        if t.finger_stiffness_n_per_m > 0:
+            holder = f.add_body(name=f"fingertip_{side}")
+            # The joint axis points at the part, as the approach flexure's points at the wafer: what the
+            # fingertip grips pushes it back (negative deflection), the sensor reads -k * deflection.
+            holder.add_joint(name=f"fingertip_{side}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(-sign * opening),
+                             stiffness=t.finger_stiffness_n_per_m, damping=t.finger_damping_ns_per_m,
+                             range=[-2e-4, 2e-4])
+            set_inertial(holder, t.fingertip_mass_kg, box_inertia(t.fingertip_mass_kg, finger_half))
+        g = holder.add_geom(default=spec.find_default("micro"), name=f"finger_{side}", type=GEOM.mjGEOM_BOX,
+                            size=list(finger_half), pos=list(sign * finger_half[0] * opening + np.array([0, 0, z_finger])),
+                            rgba=(0.8, 0.8, 0.85, 1), density=0)
+        _micro_contact(g, layout)
 
 
-def _add_chuck(spec, parent, layout: LayoutParams, dt: float) -> None:
-    """Chuck with the process wafer lying on it, its target sites and the parts tray."""
+def _micro_contact(g, layout: LayoutParams) -> None:
+    """Contact settings of the micro-scale surfaces (parts, fingers, tray, wafer surface)."""
+    p = layout.parts
+    g.solref = [p.contact_timeconst_s, 1.0]
+    g.friction = [p.friction, 0.005, 0.0001]
+
+
+def _add_chuck(spec, parent, layout: LayoutParams, parts_as_geoms: bool) -> None:
+    """Chuck with the process wafer lying on it, its target sites and the parts tray.
+
+    The wafer is drawn (and touched by the tip) as a disc; parts and fingers touch a box of the same
+    top surface (box-box contacts are MuJoCo primitives, exact at the nanometre). Parts that are not
+    in play are not simulated (the task keeps their poses: task.py); the one in play is the
+    handled part, a free body (_add_handled_part)."""
     w, p = layout.wafer, layout.parts
     chuck = parent.add_body(name="chuck")
     r = w.diameter_m / 2
-    chuck.mass, chuck.explicitinertial = w.chuck_mass_kg, True
-    chuck.inertia = [w.chuck_mass_kg * r * r / 4, w.chuck_mass_kg * r * r / 4, w.chuck_mass_kg * r * r / 2]
+    set_inertial(chuck, w.chuck_mass_kg, [w.chuck_mass_kg * r * r / 4, w.chuck_mass_kg * r * r / 4,
+                                          w.chuck_mass_kg * r * r / 2])
     chuck.add_geom(name="chuck", type=GEOM.mjGEOM_BOX, size=[0.045, 0.055, CHUCK_TOP_Z / 2],
                    pos=[0, 0.005, CHUCK_TOP_Z / 2], rgba=(0.4, 0.42, 0.45, 1), contype=0, conaffinity=0, density=0)
     z_top = CHUCK_TOP_Z + w.thickness_m
@@ -166,11 +214,29 @@ def _add_chuck(spec, parent, layout: LayoutParams, dt: float) -> None:
                            pos=[(i - 1) * w.target_pitch_m, (j - 1) * w.target_pitch_m, z_top],
                            size=[1e-4, 0, 0], rgba=(0.9, 0.1, 0.1, 1))
     if p.rows * p.cols:
+        micro = spec.find_default("micro")
+        surface = chuck.add_geom(default=micro, name="wafer_surface", type=GEOM.mjGEOM_BOX,
+                                 size=[r, r, w.thickness_m / 2], pos=[0, 0, CHUCK_TOP_Z + w.thickness_m / 2],
+                                 rgba=(0, 0, 0, 0), density=0, group=3)
+        _micro_contact(surface, layout)
         tray_half = (p.cols * p.pitch_m / 2 + 5e-4, p.rows * p.pitch_m / 2 + 5e-4, 2.5e-4)
-        tray = chuck.add_geom(default=spec.find_default("micro"), name="parts_tray", type=GEOM.mjGEOM_BOX,
+        tray = chuck.add_geom(default=micro, name="parts_tray", type=GEOM.mjGEOM_BOX,
                               size=list(tray_half), pos=[0, p.tray_y_m, z_top - tray_half[2]],
                               rgba=(0.35, 0.35, 0.4, 1), density=0)
-        tray.solref = [2 * dt, 1.0]
+        _micro_contact(tray, layout)
+        if parts_as_geoms:  # for looking at the model (viewer, MJCF export): the tray's contents
+            h = p.size_m / 2
+            for i in range(p.rows):
+                for j in range(p.cols):
+                    chuck.add_geom(name=f"part_{i}_{j}", type=GEOM.mjGEOM_BOX, size=[h, h, h], density=0,
+                                   pos=list(part_slot(layout, i, j)) + [z_top + h], rgba=PART_RGBA,
+                                   contype=0, conaffinity=0)
+
+
+def part_slot(layout: LayoutParams, i: int, j: int) -> tuple[float, float]:
+    """Centre (x, y) of tray slot (row i, column j) in the chuck frame [m]."""
+    p = layout.parts
+    return (j - (p.cols - 1) / 2) * p.pitch_m, p.tray_y_m + (i - (p.rows - 1) / 2) * p.pitch_m
 
 
 def _add_fixture(parent, layout: LayoutParams, face: np.ndarray, approach: np.ndarray) -> None:
@@ -182,32 +248,48 @@ def _add_fixture(parent, layout: LayoutParams, face: np.ndarray, approach: np.nd
                      rgba=(0.55, 0.6, 0.65, 1), contype=0, conaffinity=0)
 
 
-def _add_parts(spec, layout: LayoutParams, z_top: float, dt: float) -> None:
+# The handled part's contacts: (monitor and pair name, other geom, pull-off key, slots).
+PART_PAIRS = (("part_finger_left", "finger_left", "finger", 4), ("part_finger_right", "finger_right", "finger", 4),
+              ("part_wafer", "wafer_surface", "wafer", 4), ("part_tray", "parts_tray", "tray", 4),
+              ("part_tip", "tip", None, 1))
+
+
+def _add_handled_part(spec, layout: LayoutParams) -> None:
+    """The one physical micro-part: a free body that takes a resting part's place when it is picked.
+
+    It touches only what PART_PAIRS names, through explicit contact pairs with the micro-contact
+    settings and the pull-off force of each surface (MuJoCo's adhesion acts per contact: a face
+    on a face makes four, so each carries a quarter; it pulls across up to adhesion_range_m).
+    While no part is in play it waits under the base, its weight compensated (gravcomp)."""
     p = layout.parts
-    # On a fixed tray the parts start asleep: resting parts cost nothing until something
-    # touches them. On a moving chuck a sleeping part would stay behind in the world while
-    # the tray slides away, so there they stay awake and ride the tray on friction.
-    policy = mujoco.mjtSleepPolicy.mjSLEEP_INIT if not layout.stack.work else mujoco.mjtSleepPolicy.mjSLEEP_NEVER
     h = p.size_m / 2
-    for i in range(p.rows):
-        for j in range(p.cols):
-            x = (j - (p.cols - 1) / 2) * p.pitch_m
-            y = p.tray_y_m + (i - (p.rows - 1) / 2) * p.pitch_m
-            b = spec.worldbody.add_body(name=f"part_{i}_{j}", pos=[x, y, z_top + h])
-            b.sleep = policy
-            b.add_freejoint(name=f"part_{i}_{j}")
-            g = b.add_geom(default=spec.find_default("micro"), name=f"part_{i}_{j}", type=GEOM.mjGEOM_BOX,
-                           size=[h, h, h], density=p.density_kg_per_m3, rgba=(0.85, 0.8, 0.3, 1))
-            g.solref = [2 * dt, 1.0]
+    b = spec.worldbody.add_body(name="part", pos=list(PARK_POS_M))
+    b.gravcomp = 1.0
+    b.add_freejoint(name="part")
+    mass = p.density_kg_per_m3 * p.size_m ** 3
+    set_inertial(b, mass, [max(i, p.min_inertia_kg_m2) for i in box_inertia(mass, (h, h, h))])
+    b.add_geom(name="part", type=GEOM.mjGEOM_BOX, size=[h, h, h], density=0, rgba=(0.95, 0.75, 0.15, 1),
+               contype=0, conaffinity=0)
+    for name, other, key, slots in PART_PAIRS:
+        pair = spec.add_pair(name=name, geomname1="part", geomname2=other, condim=1 if other == "tip" else 3)
+        pair.solref = [p.contact_timeconst_s, 1.0]
+        pair.solimp = list(MICRO_SOLIMP)
+        pair.friction = [p.friction, p.friction, 0.005, 0.0001, 0.0001]
+        pull_off = getattr(p.pull_off_n, key) if key else 0.0
+        if pull_off > 0:
+            pair.adhesion = pull_off / slots
+            pair.gap = p.adhesion_range_m
+        spec.add_sensor(name=f"{name}_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_BODY, objname="part", reftype=mujoco.mjtObj.mjOBJ_GEOM,
+                        refname=other, intprm=[_contact_dataspec(), 1, slots])
 
 
-def build_spec(layout: LayoutParams, dt: float) -> mujoco.MjSpec:
-    """The layout's MjSpec (tip-wafer contact not yet calibrated: see build)."""
+def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False) -> mujoco.MjSpec:
+    """The layout's MjSpec (tip-wafer contact not yet calibrated: see build). parts_as_geoms adds the
+    tray's parts as visual geoms of the chuck (for looking at the model, not for simulating it)."""
     spec = mujoco.MjSpec.from_file(str(mjcf_dir() / "robot.xml"))
     spec.option.timestep = dt
     n_parts = layout.parts.rows * layout.parts.cols
-    if n_parts:
-        spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
     approach = np.array(APPROACH_VECTORS[layout.tool.approach])
     tool_chain = [n for n in layout.stack.tool if layout.axes[n].kind != GRIPPER]
     work_chain = list(layout.stack.work)
@@ -228,8 +310,7 @@ def build_spec(layout: LayoutParams, dt: float) -> mujoco.MjSpec:
         offset = (0.0, 0.0, -0.006 - 0.013 * (len(work_chain) - k))
         parent = layout.kind(name).add_body(parent, name, layout.axes[name], offset)
     if layout.tool.approach == "-z":
-        _add_chuck(spec, parent, layout, dt)
-        _add_parts(spec, layout, z_wafer, dt)
+        _add_chuck(spec, parent, layout, parts_as_geoms)
     else:
         origin = np.array(tool_mount.pos)
         face = np.array([origin[i] + approach[i] * (reach + r) for i in range(3)]) + approach * clearance
@@ -237,9 +318,17 @@ def build_spec(layout: LayoutParams, dt: float) -> mujoco.MjSpec:
 
     gripper = layout.gripper_axis
     if gripper is not None:
-        spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{gripper}_follower", name2=gripper,
-                          data=[0, 1, 0, 0, 0] + [0] * 7)
+        # The second finger mirrors the first. The coupling is as stiff as the micro-contacts (MuJoCo's
+        # default time constant of 20 ms would let a gripped part push the second finger open).
+        eq = spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{gripper}_follower", name2=gripper,
+                               data=[0, 1, 0, 0, 0] + [0] * 7)
+        if n_parts:
+            eq.solref, eq.solimp = [layout.parts.contact_timeconst_s, 1.0], list(MICRO_SOLIMP)
         spec.add_exclude(bodyname1="finger_left", bodyname2="finger_right")
+        if layout.tool.finger_stiffness_n_per_m > 0:
+            spec.add_exclude(bodyname1="fingertip_left", bodyname2="fingertip_right")
+            spec.add_sensor(name="fingertip_pos", type=mujoco.mjtSensor.mjSENS_JOINTPOS,
+                            objtype=mujoco.mjtObj.mjOBJ_JOINT, objname="fingertip_left")
     for name, st in layout.axes.items():
         spec.add_actuator(name=f"{name}_motor", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
                           gear=[st.motor.K_f, 0, 0, 0, 0, 0],
@@ -255,15 +344,20 @@ def build_spec(layout: LayoutParams, dt: float) -> mujoco.MjSpec:
             spec.add_sensor(name=f"finger_{side}_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
                             objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=f"finger_{side}",
                             intprm=[_contact_dataspec(), 1, FINGER_SLOTS])
+    if n_parts:
+        _add_handled_part(spec, layout)
     if layout.tool.force_sensor == "site":
         spec.add_sensor(name="force_sensor", type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE,
                         objname="force_sensor")
+    if layout.tool.force_sensor == "flexure":
+        spec.add_sensor(name="flexure_pos", type=mujoco.mjtSensor.mjSENS_JOINTPOS, objtype=mujoco.mjtObj.mjOBJ_JOINT,
+                        objname="flexure")
     return spec
 
 
-def build(layout: LayoutParams, dt: float) -> BuiltModel:
+def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False) -> BuiltModel:
     """Compile the layout at time step dt (seconds) and read back the handles the kernel needs."""
-    spec = build_spec(layout, dt)
+    spec = build_spec(layout, dt, parts_as_geoms)
     wafer_body = "chuck" if layout.tool.approach == "-z" else "fixture"
     # Calibrating the contact needs body_invweight0, known only after compiling.
     model = spec.compile()
@@ -302,10 +396,18 @@ def build(layout: LayoutParams, dt: float) -> BuiltModel:
         contact_stiffness_n_per_m=contact.effective_stiffness(float(model.pair_solref[0, 0]), inv_weight),
         contact_damping_ns_per_m=B, tip_contact_adr=int(model.sensor(TIP_CONTACT_SENSOR).adr[0]),
         approach=approach,
-        part_bodies=[b for b in range(model.nbody) if model.body(b).name.startswith("part_")],
         monitors=[(model.sensor(i).name.removesuffix("_contact"), int(model.sensor_adr[i]),
                    int(model.sensor_intprm[i, 2])) for i in range(model.nsensor)
                   if model.sensor_type[i] == mujoco.mjtSensor.mjSENS_CONTACT])
+    if "part" in [model.body(b).name for b in range(model.nbody)]:
+        built.handled_part = model.body("part").id
+        built.handled_part_qpos_adr = int(model.jnt_qposadr[model.body_jntadr[built.handled_part]])
+    if layout.tool.finger_stiffness_n_per_m > 0 and layout.gripper_axis is not None:
+        built.fingertip_sensor_adr = int(model.sensor("fingertip_pos").adr[0])
+        built.finger_stiffness_n_per_m = layout.tool.finger_stiffness_n_per_m
+    if layout.tool.force_sensor == "flexure":
+        built.flexure_sensor_adr = int(model.sensor("flexure_pos").adr[0])
+        built.flexure_stiffness_n_per_m = layout.tool.stiffness_n_per_m
     if layout.tool.force_sensor == "site":
         # The site force sensor reads the force the tool's parent exerts on it, in the site
         # frame: the wafer pushing the tip back lowers it along the approach direction.

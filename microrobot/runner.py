@@ -18,7 +18,7 @@ from microrobot import output
 from microrobot.metrics import RunMetrics
 from microrobot.scenario import Scenario
 from microrobot.sim import Simulation, SimulationError
-from microrobot.task import ScheduledTask, drive
+from microrobot.task import drive, make_task
 
 CHUNK_ROWS = 5000  # rows per kernel call at most: the batch size for files, metrics and Rerun
 CHUNK_STEPS = 200_000  # physics steps per kernel call at most, so that progress and signals are seen
@@ -32,6 +32,8 @@ class RunResult:
     metrics: dict
     wall_time_s: float
     events: list = dataclasses.field(default_factory=list)
+    parts: list = dataclasses.field(default_factory=list)  # pick-and-place: one dict per part
+    summary: dict = dataclasses.field(default_factory=dict)
 
 
 class _Progress:
@@ -60,7 +62,7 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
     setup_start = time.perf_counter()
     sim = Simulation(s)
     sim.load_kernel()
-    task = ScheduledTask(s, sim)
+    task = make_task(s, sim)
     names, units = sim.columns, sim.units
     output.write_json(out_dir / "scenario.json", dataclasses.asdict(s))
     writer = output.TimeseriesWriter(out_dir, names, units, parquet=s.record.timeseries, csv=s.record.csv)
@@ -106,6 +108,9 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
     wall = time.perf_counter() - start
     summary = metrics.result(sim.contact_stats())
     events = [e.as_dict() for e in task.events]
+    extra = {}
+    if hasattr(task, "results"):  # pick-and-place: part by part
+        extra = {"parts": [r.as_dict() for r in task.results], "summary": task.summary(sim.time_s)}
     output.write_json(out_dir / "metrics.json", {
         "scenario": s.name,
         "status": status,
@@ -115,8 +120,9 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
         "setup_s": setup,
         "wall_time_s": wall,
         "metrics": summary,
+        **extra,
         "contacts": sim.monitor_stats(),
         "events": events,
     })
     return RunResult(out_dir=out_dir, status=status, message=message, metrics=summary, wall_time_s=wall,
-                     events=events)
+                     events=events, parts=extra.get("parts", []), summary=extra.get("summary", {}))

@@ -23,6 +23,8 @@ from microrobot.layout import LayoutParams
 from microrobot.layout import check as check_layout
 from microrobot.params import ScenarioError, from_mapping, param, section
 from microrobot.physics.sensors import SensorParams
+from microrobot.pick_and_place import TaskParams
+from microrobot.pick_and_place import check as check_task
 from microrobot.resources import scenarios_dir, shipped_scenarios
 
 DEFAULT_SCENARIO = "openloop_stickslip"
@@ -90,6 +92,7 @@ class Scenario:
     control: ControlParams = section(ControlParams, "controller")
     force: ForceParams = section(ForceParams, "force-control task")
     moves: list[MoveParams] = param([], "-", "moves, in order ([[moves]])")
+    task: TaskParams = section(TaskParams, "what the robot does: the [[moves]] schedule, or pick-and-place")
     sensors: SensorParams = section(SensorParams, "encoders and force sensor")
     uncertainty: UncertaintyParams = section(UncertaintyParams, "plant-model mismatch")
     record: RecordParams = section(RecordParams, "what is written")
@@ -313,6 +316,16 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
         if axis is None or axis not in names or layout.pressing_direction(axis) == 0.0:
             raise ScenarioError(origin("force.axis"), "force.axis", "a linear stage that moves the tip along the "
                                 f"tool's approach ({', '.join(pressing) or 'none in this layout'})", s.force.axis)
+    if s.task.kind == "pick_and_place":
+        if s.control.mode != "motion":
+            raise ScenarioError(origin("control.mode"), "control.mode", '"motion" for pick_and_place (its phases '
+                                'switch Z and the gripper to force control)', s.control.mode)
+        if s.moves:
+            raise ScenarioError(origin("moves"), "moves", "no [[moves]] with pick_and_place (the task plans them)")
+        if s.dt_s > layout.parts.contact_timeconst_s / 2:
+            raise ScenarioError(origin("dt_s"), "dt_s", f"<= layout.parts.contact_timeconst_s / 2 = "
+                                f"{layout.parts.contact_timeconst_s / 2:g} s for the micro-parts' contacts", s.dt_s)
+        check_task(s, origin)
     if s.control.mode != "open_loop":
         if s.control.sample_period_s / s.control.estimator.tau > MAX_SAMPLES_PER_TAU:
             key = "control.estimator.tau"

@@ -23,7 +23,7 @@ from microrobot.kernel import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNIN
                                RunRecord, StopRecord, run_until)
 from microrobot.model import BuiltModel, build
 from microrobot.monitors import ContactMonitorRecord, summary
-from microrobot.physics.sensors import CONTACT, SITE, SPRING, ForceSensorRecord, seed_state
+from microrobot.physics.sensors import CONTACT, FLEXURE, SITE, SPRING, ForceSensorRecord, seed_state
 from microrobot.scenario import Scenario
 
 FORCE_SENSOR = 0  # index of the tool's force sensor (the one force control uses)
@@ -61,17 +61,25 @@ class Simulation:
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
         self.axis_names = self.built.axis_names
-        self.force_axis = self.axis_names.index(s.force_axis) if s.force_axis else None
+        force_axis = s.force_axis or (s.layout.force_axis() if s.task.kind == "pick_and_place" else None)
+        self.force_axis = self.axis_names.index(force_axis) if force_axis else None
         self.axes = records.array_of(AxisRecord, [self._axis(a) for a in self.built.axes])
         self.monitor_names = [name for name, _, _ in self.built.monitors]
         self.contacts = records.array_of(ContactMonitorRecord, [ContactMonitorRecord(adr=adr, num=num)
                                                                 for _, adr, num in self.built.monitors])
         self.sensor_names = ["tool"]
         sensors = [self._tool_force_sensor()]
-        if "finger_left" in self.monitor_names:  # the grip-force sensor: the left finger's normal force
+        if "finger_left" in self.monitor_names:  # the grip-force sensor on the left finger
             self.sensor_names.append("grip")
-            sensors.append(ForceSensorRecord(source=CONTACT, monitor=self.monitor_names.index("finger_left"),
-                                             rng=np.uint64(seed_state(s.sensors.seed, len(sensors)))))
+            sens = s.sensors.effective()
+            rec = ForceSensorRecord(noise_std_n=sens.grip_noise_std_n, resolution_n=sens.grip_resolution_n,
+                                    rng=np.uint64(seed_state(s.sensors.seed, len(sensors))))
+            if self.built.fingertip_sensor_adr >= 0:  # a compliant fingertip: its deflection times its stiffness
+                rec.source, rec.adr = FLEXURE, self.built.fingertip_sensor_adr
+                rec.stiffness_n_per_m = self.built.finger_stiffness_n_per_m
+            else:  # rigid fingers: the finger's contact normal force
+                rec.source, rec.monitor = CONTACT, self.monitor_names.index("finger_left")
+            sensors.append(rec)
         self.sensors = records.array_of(ForceSensorRecord, sensors)
         self.stops = np.zeros(MAX_STOPS, dtype=records.dtype_of(StopRecord))
         self._stop_list: list[Stop] = []
@@ -84,7 +92,8 @@ class Simulation:
         closed_loop = s.control.mode != "open_loop"
         self.column_registry = columns_mod.for_run(
             [(a.name, a.kind.unit) for a in self.built.axes], closed_loop, self.force_axis,
-            FORCE_SENSOR if self.force_axis is not None else None)
+            FORCE_SENSOR if self.force_axis is not None else None,
+            self.sensor_names.index("grip") if s.task.kind == "pick_and_place" else None, self.monitor_names)
         self.columns = [c.name for c in self.column_registry]  # the rows' columns, in order
         self.units = [c.unit for c in self.column_registry]
         self._col_src = columns_mod.sources(self.column_registry)
@@ -112,7 +121,8 @@ class Simulation:
         rec = AxisRecord(qpos_adr=a.qpos_adr, dof_adr=a.dof_adr, actuator=a.actuator, range_lo=a.range_lo,
                          range_hi=a.range_hi, friction=st.friction.scaled(scale), ripple=st.ripple.record(scale),
                          K_f=st.motor.K_f)
-        rec.encoder.resolution = getattr(s.sensors, a.kind.encoder_key) if a.kind.encoder_key else 0.0
+        sens = s.sensors.effective()
+        rec.encoder.resolution = getattr(sens, a.kind.encoder_key) if a.kind.encoder_key else 0.0
         rec.control.mode = OPEN_LOOP if c.mode == "open_loop" else MOTION
         sv = rec.control.servo
         sv.phi, sv.lam, sv.eps, sv.eta, sv.k_obs = g.phi, g.lambda_, g.eps, g.eta, g.k
@@ -134,10 +144,12 @@ class Simulation:
         return rec
 
     def _tool_force_sensor(self) -> ForceSensorRecord:
-        b, sens = self.built, self.scenario.sensors
+        b, sens = self.built, self.scenario.sensors.effective()
         rec = ForceSensorRecord(noise_std_n=sens.force_noise_std_n, resolution_n=sens.force_resolution_n,
                                 rng=np.uint64(seed_state(sens.seed, FORCE_SENSOR)))
-        if b.force_site_adr >= 0:
+        if b.flexure_sensor_adr >= 0:
+            rec.source, rec.adr, rec.stiffness_n_per_m = FLEXURE, b.flexure_sensor_adr, b.flexure_stiffness_n_per_m
+        elif b.force_site_adr >= 0:
             rec.source, rec.adr, rec.axis = SITE, b.force_site_adr, b.force_site_axis
             # Until the first step the register holds the reading with the robot held still,
             # so a tare at t = 0 removes the weight below the sensor.
@@ -168,6 +180,24 @@ class Simulation:
         if MODES.index(mode) == FORCE and int(rec["control"]["mode"]) != FORCE:
             rec["control"]["force"]["started"] = 0
         rec["control"]["mode"] = MODES.index(mode)
+
+    def set_force_law(self, axis: str, sensor: int, desired_n: float, direction: float) -> None:
+        """What force control on `axis` regulates: force sensor `sensor` to desired_n [N], pressing
+        when the axis moves towards `direction` (+1 or -1)."""
+        f = self.axis(axis)["control"]["force"]
+        f["sensor"], f["desired_n"], f["direction"] = sensor, desired_n, direction
+
+    def position(self, axis: str) -> float:
+        """True position of `axis` now [m or rad]."""
+        return float(self.data.qpos[self.built.axis(axis).qpos_adr])
+
+    def reset_monitor(self, name: str) -> None:
+        """Restart contact monitor `name`'s statistics (per-phase peaks)."""
+        from microrobot.monitors import ContactMonitorRecord
+
+        i = self.monitor_names.index(name)
+        keep = {k: self.contacts[i][k] for k in ("adr", "num", "peak_window_s")}
+        records.fill(self.contacts[i], ContactMonitorRecord(**{k: v.item() for k, v in keep.items()}))
 
     def request_tare(self, sensor: int) -> None:
         """Zero force sensor `sensor` at the next control sample."""
@@ -250,6 +280,14 @@ class Simulation:
             self._geom_bits[g] = (int(self.model.geom_contype[g]), int(self.model.geom_conaffinity[g]))
         bits = self._geom_bits[g] if enabled else (0, 0)
         self.model.geom_contype[g], self.model.geom_conaffinity[g] = bits
+
+    def set_pair_enabled(self, name: str, enabled: bool) -> None:
+        """Let explicit contact pair `name` make contacts (as compiled) or not, from the next step."""
+        p = self.model.pair(name).id
+        if ("pair", p) not in self._geom_bits:
+            self._geom_bits[("pair", p)] = float(self.model.pair_margin[p])
+        # A pair only makes contacts closer than its margin: a hugely negative one makes none.
+        self.model.pair_margin[p] = self._geom_bits[("pair", p)] if enabled else -1e9
 
     def set_gains(self, axis: str, **gains: float) -> None:
         """Change servo or force-law gains of `axis` (SlidingModeRecord / ForceLawRecord field names)."""

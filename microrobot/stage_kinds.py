@@ -35,6 +35,12 @@ def box_inertia(mass: float, half: tuple[float, float, float]) -> list[float]:
     return [mass / 12 * (b * b + c * c), mass / 12 * (a * a + c * c), mass / 12 * (a * a + b * b)]
 
 
+def set_inertial(body, mass: float, inertia) -> None:
+    """A body's mass and diagonal inertia, its centre of mass at its origin (MjSpec leaves an unset
+    `ipos` to the compiler, which would put it at the body's offset from its parent)."""
+    body.mass, body.inertia, body.ipos, body.explicitinertial = mass, list(inertia), [0.0, 0.0, 0.0], True
+
+
 @dataclasses.dataclass(frozen=True)
 class StageKind:
     """What a stage's kind decides (see module doc)."""
@@ -55,8 +61,7 @@ def _add_linear(parent, name: str, st, visual_offset):
     body = parent.add_body(name=f"{name}_stage")
     body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=DIRECTION_VECTORS[st.direction],
                    range=[st.min_pos, st.max_pos])
-    body.mass, body.inertia = st.carriage_mass_kg, box_inertia(st.carriage_mass_kg, CARRIAGE_HALF_M)
-    body.explicitinertial = True
+    set_inertial(body, st.carriage_mass_kg, box_inertia(st.carriage_mass_kg, CARRIAGE_HALF_M))
     body.add_geom(name=f"{name}_carriage", type=GEOM.mjGEOM_BOX, size=list(CARRIAGE_HALF_M),
                   pos=list(visual_offset), rgba=COLOURS[st.direction], contype=0, conaffinity=0, density=0,
                   group=1)  # visual only (the `visual` class's settings)
@@ -70,7 +75,7 @@ def _add_rotary(parent, name: str, st, visual_offset):
     i = st.carriage_inertia_kg_m2
     inertia = [i / 2, i / 2, i / 2]
     inertia["xyz".index(st.direction)] = i
-    body.mass, body.inertia, body.explicitinertial = st.carriage_mass_kg, inertia, True
+    set_inertial(body, st.carriage_mass_kg, inertia)
     body.add_geom(name=f"{name}_rotor", type=GEOM.mjGEOM_CYLINDER, size=[0.02, 0.004, 0], pos=list(visual_offset),
                   rgba=ROTOR_COLOUR, contype=0, conaffinity=0, density=0, group=1)
     return body

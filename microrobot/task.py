@@ -104,6 +104,15 @@ class ScheduledTask:
             sim.set_stops([])
 
 
+def make_task(scenario: Scenario, sim: Simulation):
+    """The task a scenario asks for (scenario.task.kind)."""
+    if scenario.task.kind == "pick_and_place":
+        from microrobot.pick_and_place import PickAndPlaceTask
+
+        return PickAndPlaceTask(scenario, sim)
+    return ScheduledTask(scenario, sim)
+
+
 def drive(sim: Simulation, task, rows: np.ndarray, free_rows: np.ndarray | None = None, on_rows=None,
           max_steps_per_call: int = 200_000) -> None:
     """Run `sim` to the end of its run under `task`: the kernel between events, the task at them.

@@ -34,7 +34,7 @@
          step by the builder (time-constant form, 2*dt), solimp stiff and narrow. -->
     <default class="micro">
       <geom contype="2" conaffinity="2" condim="3" friction="0.5 0.005 0.0001"
-            solref="2e-5 1" solimp="0.99 0.999 1e-6 0.5 2" margin="0" gap="0"/>
+            solref="2e-5 1" solimp="0.9 0.999 1e-6 0.5 2" margin="0" gap="0"/>
     </default>
   </default>
 

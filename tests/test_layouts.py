@@ -77,13 +77,24 @@ def test_compiled_model_carries_the_contact_and_visual_settings():
     pair = m.pair("tip_wafer")
     assert int(pair.dim[0]) == 1  # frictionless normal contact
     assert built.contact_stiffness_n_per_m == pytest.approx(s.layout.contact.stiffness_n_per_m, rel=1e-12)
-    # Micro-parts, tray and fingers: the `micro` class (friction 0.5, stiff narrow solimp, solref 2 dt).
-    for name in ("part_0_0", "parts_tray", "finger_left", "finger_right"):
+    # Tray, fingers and the wafer's surface: the `micro` class (friction 0.5, the parts' solimp and time
+    # constant); the handled part touches them through pairs with the same settings.
+    p = s.layout.parts
+    for name in ("parts_tray", "finger_left", "finger_right", "wafer_surface"):
         g = m.geom(name)
-        assert g.friction[0] == 0.5 and int(g.condim[0]) == 3, name
-        np.testing.assert_allclose(g.solimp, [0.99, 0.999, 1e-6, 0.5, 2])
-        np.testing.assert_allclose(g.solref, [2 * s.dt_s, 1.0])
+        assert g.friction[0] == p.friction and int(g.condim[0]) == 3, name
+        np.testing.assert_allclose(g.solimp, model.MICRO_SOLIMP)
+        np.testing.assert_allclose(g.solref, [p.contact_timeconst_s, 1.0])
         assert int(g.contype[0]) == 2 and int(g.conaffinity[0]) == 2
+    for name, other, *_ in model.PART_PAIRS:
+        pr = m.pair(name)
+        assert {m.geom(int(pr.geom1[0])).name, m.geom(int(pr.geom2[0])).name} == {"part", other}
+        np.testing.assert_allclose(pr.solref, [p.contact_timeconst_s, 1.0])
+        np.testing.assert_allclose(pr.solimp, model.MICRO_SOLIMP)
+        assert pr.friction[0] == p.friction
+    part = m.body("part").id
+    assert m.body_mass[part] == pytest.approx(2330 * (300e-6) ** 3, rel=1e-9)  # a 300 um silicon cube
+    assert int(m.geom("part").contype[0]) == 0  # only its pairs touch it
     # Visual geometry collides with nothing and weighs nothing.
     for name in ("x_carriage", "theta_rotor", "gripper_body", "base"):
         g = m.geom(name)
@@ -177,10 +188,19 @@ def test_impossible_stacks_are_clear_errors(stack, words):
 
 
 def test_part_names_are_unique_at_any_count():
-    s = _scenario("gantry", **{"layout.parts.rows": 12, "layout.parts.cols": 11, "layout.parts.pitch_m": 5e-4})
-    built = model.build(s.layout, s.dt_s)
-    names = [built.model.body(b).name for b in built.part_bodies]
+    # Parts are simulated one at a time; the model for looking at (viewer, MJCF export) shows them all.
+    s = _scenario("gantry", **{"layout.parts.rows": 12, "layout.parts.cols": 11, "layout.parts.pitch_m": 8e-4})
+    built = model.build(s.layout, s.dt_s, parts_as_geoms=True)
+    m = built.model
+    names = [m.geom(g).name for g in range(m.ngeom) if m.geom(g).name.startswith("part_")]
     assert len(names) == 132 == len(set(names)) and "part_1_10" in names and "part_11_0" in names
+
+
+def test_resting_parts_cost_nothing():
+    # The simulated model is the same with 1 or 100 parts on the tray: only the handled part is a body.
+    one = model.build(_scenario("gantry", **{"layout.parts.rows": 1, "layout.parts.cols": 1}).layout, 2e-5).model
+    many = model.build(_scenario("gantry", **{"layout.parts.rows": 10, "layout.parts.cols": 10}).layout, 2e-5).model
+    assert (one.nbody, one.ngeom, one.nv) == (many.nbody, many.ngeom, many.nv)
 
 
 def test_a_part_count_beyond_the_limit_is_rejected_before_building():

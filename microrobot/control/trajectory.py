@@ -3,6 +3,7 @@
 An axis's reference (its ReferenceRecord, set by the task at phase boundaries) is:
   hold            x_d = start
   sine            x_d = start + amplitude * sin(2*pi*frequency*(t - t_start))
+  ramp            x_d = x0 + rate*(t - t0) from t0 on (a guarded descent at constant speed)
   point-to-point  one rest-to-rest move along the quintic
                       x = x0 + (x1 - x0) * (10 r^3 - 15 r^4 + 6 r^5),  r = (t - t0)/T
                   whose duration T is the shortest that keeps |v| <= v_max,
@@ -19,7 +20,7 @@ import math
 import numba
 import numpy as np
 
-HOLD, SINE, SEGMENT = range(3)
+HOLD, SINE, SEGMENT, RAMP = range(4)
 
 # Peak |v|, |a|, |jerk| of the quintic for unit distance and unit duration.
 _PEAK_V, _PEAK_A, _PEAK_J = 1.875, 5.773502691896258, 60.0
@@ -38,6 +39,7 @@ class ReferenceRecord:
     T: float = 0.0  # segment duration [s]
     x0: float = 0.0  # segment from
     x1: float = 0.0  # segment to
+    rate: float = 0.0  # ramp speed [m/s or rad/s]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,6 +75,16 @@ def set_segment(r, seg: Segment) -> None:
     r["kind"], r["t0"], r["T"], r["x0"], r["x1"] = SEGMENT, seg.t0, seg.T, seg.x0, seg.x1
 
 
+def set_ramp(r, t0: float, x0: float, rate: float) -> None:
+    """Make reference record r a constant-speed ramp from x0 at time t0."""
+    r["kind"], r["t0"], r["x0"], r["rate"] = RAMP, t0, x0, rate
+
+
+def set_hold(r, x: float) -> None:
+    """Make reference record r hold position x."""
+    r["kind"], r["start"] = HOLD, x
+
+
 @numba.njit(cache=True)
 def reference(t: float, r) -> tuple[float, float, float]:
     """(position, velocity, acceleration) of reference record r at time t."""
@@ -94,4 +106,6 @@ def reference(t: float, r) -> tuple[float, float, float]:
         vel = d / T * 30.0 * s2 * (1.0 - 2.0 * s + s2)
         acc = d / (T * T) * 60.0 * s * (1.0 - 3.0 * s + 2.0 * s2)
         return pos, vel, acc
+    if r.kind == RAMP:
+        return r.x0 + r.rate * (t - r.t0), r.rate, 0.0
     return r.start, 0.0, 0.0

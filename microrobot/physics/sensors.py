@@ -21,7 +21,9 @@ What the register reads depends on the sensor's source:
            (the robot's sensor between the gripper and the stage above it: it
            also carries the weight and inertia of what hangs below it);
   CONTACT  the normal force of a contact monitor (the grip-force sensor on a
-           finger).
+           finger);
+  FLEXURE  a compliant gripper's flexure deflection times its stiffness, what a
+           capacitive microforce sensor reads (no inertia of the parts above it).
 A tare requested by the task (`tare_pending`) is taken at the next sample.
 The noise comes from a seeded generator kept in the sensor's own record, so a
 run gives the same noise however it is cut into chunks.
@@ -38,7 +40,7 @@ from microrobot.params import param
 from microrobot.physics.contact import spring_force
 from microrobot.records import array_field
 
-SPRING, SITE, CONTACT = range(3)
+SPRING, SITE, CONTACT, FLEXURE = range(4)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,7 +53,17 @@ class SensorParams:
                                           "nonnegative")
     force_noise_std_n: float = param(0.0, "N", "force-sensor noise standard deviation (0 = ideal)", "nonnegative")
     force_resolution_n: float = param(0.0, "N", "force-sensor resolution (0 = ideal)", "nonnegative")
+    grip_noise_std_n: float = param(0.0, "N", "grip-force sensor noise standard deviation (0 = ideal)",
+                                    "nonnegative")
+    grip_resolution_n: float = param(0.0, "N", "grip-force sensor resolution (0 = ideal)", "nonnegative")
     seed: int = param(0, "-", "seed of the sensors' noise", "nonnegative")
+    ideal: bool = param(False, "-", "ideal sensors: every resolution and noise above taken as 0 (to compare)")
+
+    def effective(self) -> "SensorParams":
+        """The sensors as simulated: all ideal when `ideal` is set."""
+        if not self.ideal:
+            return self
+        return SensorParams(seed=self.seed, ideal=True)
 
 
 @dataclasses.dataclass
@@ -70,10 +82,10 @@ class ForceSensorRecord:
     """One force sensor (kernel record; see module doc)."""
 
     source: int = SPRING
-    adr: int = 0  # sensordata address: the contact sensor (SPRING) or the site force sensor (SITE)
+    adr: int = 0  # sensordata address: contact sensor (SPRING), site force sensor (SITE), jointpos (FLEXURE)
     monitor: int = 0  # CONTACT: index of the contact monitor read
     axis: np.ndarray = array_field((3,), "SITE: reading = axis . force in the site frame")
-    stiffness_n_per_m: float = 0.0  # SPRING: K
+    stiffness_n_per_m: float = 0.0  # SPRING: K; FLEXURE: the flexure's stiffness
     damping_ns_per_m: float = 0.0  # SPRING: B
     noise_std_n: float = 0.0
     resolution_n: float = 0.0
@@ -143,6 +155,8 @@ def read_force(s, sensordata: np.ndarray, contacts) -> None:
         s.reading = sensordata[a] * s.axis[0] + sensordata[a + 1] * s.axis[1] + sensordata[a + 2] * s.axis[2]
     elif s.source == SPRING:
         s.reading = spring_force(sensordata, s.adr, s.stiffness_n_per_m, s.damping_ns_per_m)
+    elif s.source == FLEXURE:
+        s.reading = -s.stiffness_n_per_m * sensordata[s.adr]  # pushed back against the approach: positive
     else:
         s.reading = contacts[s.monitor].force_n
 
