@@ -39,9 +39,48 @@ def _cmd_run(args) -> int:
         return 1
     t_end = json.loads((out_dir / "metrics.json").read_text())["t_end_s"]
     print(f"{scenario.name}: {t_end:g} s simulated in {result.wall_time_s:.2f} s -> {out_dir}")
+    if result.parts:
+        print(parts_table(result.parts, result.summary))
+        return 0
     for key, value in result.metrics.items():
-        print(f"  {key} = {value:.6g}" if isinstance(value, float) else f"  {key} = {value}")
+        print(f"  {key} = {_fmt(value)}")
     return 0
+
+
+def _fmt(value, scale: float = 1.0, digits: str = ".6g") -> str:
+    """A metric for the terminal: `never` where there is no value."""
+    if value is None:
+        return "never"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return format(value * scale, digits)
+    return str(value)
+
+
+def parts_table(parts: list[dict], summary: dict) -> str:
+    """The per-part result table of a pick-and-place run (display units: um, mrad, uN)."""
+    head = ("part", "slot", "site", "result", "dx um", "dy um", "dtheta mrad", "peak uN", "dwell-end uN",
+            "grip uN", "cycle s")
+    rows = []
+    for k, p in enumerate(parts, 1):
+        rows.append((str(k), p["slot"], p["site"], "placed" if p["success"] else "FAILED",
+                     _fmt(p["placement_error_x_m"], 1e6, ".3f"), _fmt(p["placement_error_y_m"], 1e6, ".3f"),
+                     _fmt(p["placement_error_theta_rad"], 1e3, ".4f"), _fmt(p["peak_place_force_n"], 1e6, ".1f"),
+                     _fmt(p["force_at_dwell_end_n"], 1e6, ".1f"), _fmt(p["max_grip_force_n"], 1e6, ".1f"),
+                     _fmt(p["cycle_time_s"], 1.0, ".3f")))
+    widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
+    lines = ["  " + "  ".join(h.rjust(w) for h, w in zip(head, widths))]
+    for k, r in enumerate(rows):
+        lines.append("  " + "  ".join(c.rjust(w) for c, w in zip(r, widths)))
+        if parts[k]["failure_reason"]:
+            lines.append(f"      part {k + 1}: {parts[k]['failure_reason']}")
+    sm = summary
+    lines.append(f"  {sm['successes']}/{sm['parts']} placed; worst |dx| {_fmt(sm['worst_placement_error_x_m'], 1e6, '.3f')} um, "
+                 f"|dy| {_fmt(sm['worst_placement_error_y_m'], 1e6, '.3f')} um, "
+                 f"|dtheta| {_fmt(sm['worst_placement_error_theta_rad'], 1e3, '.4f')} mrad; "
+                 f"{sm['total_time_s']:.3f} s, {_fmt(sm['parts_per_hour'], 1.0, '.0f')} parts/hour")
+    return "\n".join(lines)
 
 
 def _cmd_columns(args) -> int:

@@ -127,7 +127,9 @@ class WaferParams:
 class PullOffParams:
     """Adhesion of the handled part to each surface: the force that pulls a resting face off [N]."""
 
-    finger: float = param(0.0, "N", "part-finger pull-off force (per finger)", "nonnegative")
+    finger_left: float = param(0.0, "N", "part-left finger pull-off force", "nonnegative")
+    finger_right: float = param(0.0, "N", "part-right finger pull-off force (a part sticks to the finger that "
+                                "holds it harder)", "nonnegative")
     wafer: float = param(0.0, "N", "part-process wafer pull-off force", "nonnegative")
     tray: float = param(0.0, "N", "part-tray pull-off force", "nonnegative")
 

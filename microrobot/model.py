@@ -239,6 +239,13 @@ def part_slot(layout: LayoutParams, i: int, j: int) -> tuple[float, float]:
     return (j - (p.cols - 1) / 2) * p.pitch_m, p.tray_y_m + (i - (p.rows - 1) / 2) * p.pitch_m
 
 
+def tray_parts(layout: LayoutParams) -> list[tuple[str, tuple[float, float, float, float]]]:
+    """(slot name ROW_COL, pose (x, y, z, yaw) in the chuck frame [m, rad]) of every part resting on the tray."""
+    p = layout.parts
+    z = CHUCK_TOP_Z + layout.wafer.thickness_m + p.size_m / 2
+    return [(f"{i}_{j}", (*part_slot(layout, i, j), z, 0.0)) for i in range(p.rows) for j in range(p.cols)]
+
+
 def _add_fixture(parent, layout: LayoutParams, face: np.ndarray, approach: np.ndarray) -> None:
     """A wafer standing across a horizontal approach, its surface at `face` (world frame)."""
     w = layout.wafer
@@ -249,7 +256,8 @@ def _add_fixture(parent, layout: LayoutParams, face: np.ndarray, approach: np.nd
 
 
 # The handled part's contacts: (monitor and pair name, other geom, pull-off key, slots).
-PART_PAIRS = (("part_finger_left", "finger_left", "finger", 4), ("part_finger_right", "finger_right", "finger", 4),
+PART_PAIRS = (("part_finger_left", "finger_left", "finger_left", 4),
+              ("part_finger_right", "finger_right", "finger_right", 4),
               ("part_wafer", "wafer_surface", "wafer", 4), ("part_tray", "parts_tray", "tray", 4),
               ("part_tip", "tip", None, 1))
 

@@ -43,8 +43,8 @@ import numpy as np
 
 from microrobot.control.registry import FORCE, MOTION
 from microrobot.control.trajectory import plan_move, set_hold, set_ramp, set_segment
-from microrobot.kernel import STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_SENSOR_ABOVE, STOP_TIME
-from microrobot.model import CHUCK_TOP_Z, PARK_POS_M, finger_reach, part_slot, tip_reach
+from microrobot.kernel import STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_SENSOR_ABOVE, STOP_SENSOR_BELOW, STOP_TIME
+from microrobot.model import CHUCK_TOP_Z, PARK_POS_M, finger_reach, part_slot, tip_reach, tray_parts
 from microrobot.params import ScenarioError, param, section
 
 PHASES = ("move", "approach", "grasp", "lift", "rotate", "place", "release", "retract")
@@ -72,6 +72,7 @@ class JobParams:
 
     slot: str = param("0_0", "-", "tray slot ROW_COL the part is taken from")
     site: str = param("", "-", "the site it goes to")
+    grip_force_n: float = param(0.0, "N", "this part's grip force (0: task.grasp.grip_force_n)", "nonnegative")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,8 +90,9 @@ class ApproachParams:
 @dataclasses.dataclass(frozen=True)
 class GraspParams:
     grip_force_n: float = param(200e-6, "N", "grip force each finger presses the part with", "positive")
-    gap_m: float = param(5e-6, "m", "the fingers close fast to this gap to the part, then under force control",
-                         "positive")
+    gap_m: float = param(5e-6, "m", "the fingers close fast to this gap to the part", "positive")
+    close_speed_m_per_s: float = param(50e-6, "m/s", "then at this speed until they touch it, then under force "
+                                       "control", "positive")
     settle_s: float = param(0.03, "s", "hold once the grip force is reached", "nonnegative")
     timeout_s: float = param(0.5, "s", "the phase fails after this", "positive")
 
@@ -108,7 +110,10 @@ class ReleaseParams:
     strategy: str = param("press", "-", "plain: open the fingers holding the placement force; press: press "
                           "harder while they open, so the wafer's friction holds the part against finger "
                           "adhesion", choices=("plain", "press"))
-    press_force_n: float = param(80e-6, "N", "press: the force while the fingers open", "positive")
+    press_force_n: float = param(80e-6, "N", "press: the force reached before, and held while, the fingers open",
+                                 "positive")
+    relax_force_n: float = param(1e-6, "N", "the grip force is lowered to this before the fingers open",
+                                 "positive")
     timeout_s: float = param(0.5, "s", "the phase fails after this", "positive")
 
 
@@ -188,10 +193,11 @@ def check(s, origin) -> None:
     available = grip.motor.K_f * grip.motor.current_limit_a - grip.friction.F_s
     if lay.tool.finger_stiffness_n_per_m > 0:
         available = min(available, lay.tool.finger_stiffness_n_per_m * 2e-4)  # the fingertip's stroke
-    if t.grasp.grip_force_n >= available:
-        key = "task.grasp.grip_force_n"
-        raise ScenarioError(origin(key), key, f"less than the gripper can give ({available:.3g} N)",
-                            t.grasp.grip_force_n)
+    forces = [("task.grasp.grip_force_n", t.grasp.grip_force_n)] + \
+        [(f"task.parts[{i}].grip_force_n", j.grip_force_n) for i, j in enumerate(t.parts)]
+    for key, force in forces:
+        if force >= available:
+            raise ScenarioError(origin(key), key, f"less than the gripper can give ({available:.3g} N)", force)
     half = lay.parts.size_m / 2
     reach_x = grip.home + 2e-4  # the open fingers' outer faces, from the part's centre
     if reach_x + 1e-4 > lay.parts.pitch_m - half:
@@ -224,6 +230,10 @@ class PartResult:
     placement_error_x_m: float | None = None
     placement_error_y_m: float | None = None
     placement_error_theta_rad: float | None = None
+    # The part against its site at the end of the dwell, still gripped: the placement before the
+    # release disturbs it (the difference is what opening the fingers moved it by).
+    pre_release_error_x_m: float | None = None
+    pre_release_error_y_m: float | None = None
     peak_place_force_n: float | None = None
     force_at_dwell_end_n: float | None = None
     max_grip_force_n: float | None = None
@@ -354,6 +364,10 @@ class PickAndPlaceTask:
             r.failure_reason = (f"placed off its site by x {e[0] * 1e6:.3g} um, y {e[1] * 1e6:.3g} um, theta "
                                 f"{e[2] * 1e3:.3g} mrad (tolerance {self.t.tolerance_m * 1e6:g} um, "
                                 f"{self.t.tolerance_rad * 1e3:g} mrad)")
+            pre = (r.pre_release_error_x_m, r.pre_release_error_y_m)
+            if pre[0] is not None and max(abs(pre[0]), abs(pre[1])) <= self.t.tolerance_m:
+                r.failure_reason = "release: the fingers dragged the part: " + r.failure_reason + \
+                    f"; before the release it was within x {pre[0] * 1e6:.3g} um, y {pre[1] * 1e6:.3g} um"
         self._log(sim, f"part {self._job + 1} ({r.slot} -> {r.site}): " + ("placed" if r.success else "failed"),
                   "retract done" if r.success else r.failure_reason)
         self._next_job(sim, "part done")
@@ -362,6 +376,8 @@ class PickAndPlaceTask:
         r = self.results[self._job]
         r.success, r.failure_reason = False, reason
         r.cycle_time_s = sim.time_s - self._cycle_start
+        if r.max_grip_force_n is None:
+            r.max_grip_force_n = self._max_grip(sim)
         self._log(sim, f"part {self._job + 1} ({r.slot} -> {r.site}): failed", reason)
         self._recovering = True
         self._gen = self._recover(sim)
@@ -403,7 +419,7 @@ class PickAndPlaceTask:
             elif phase == "lift":
                 yield from self._lift(sim)
             elif phase == "place":
-                yield from self._place(sim, r)
+                yield from self._place(sim, site, r)
             elif phase == "release":
                 yield from self._release(sim)
             elif phase == "retract":
@@ -431,19 +447,28 @@ class PickAndPlaceTask:
 
     def _grasp(self, sim, r):
         g = self.t.grasp
-        # Fast to a small gap, then force control of the grip: closing presses the part.
-        yield from self._move_axes(sim, {self.grip: self.size / 2 + g.gap_m})
-        sim.request_tare(GRIP)
-        sim.set_force_law(self.grip, GRIP, g.grip_force_n, -1.0)
-        sim.set_mode(self.grip, "force")
+        force = self.t.parts[self._job].grip_force_n or g.grip_force_n
         from microrobot.sim import Stop
 
+        # Fast to a small gap, close at constant speed until the fingertips feel the part, then
+        # force control of the grip (closing presses the part) to the grip force.
         t0 = sim.time_s
-        fired = yield [Stop(STOP_SENSOR_ABOVE, index=GRIP, value=0.95 * g.grip_force_n, reason="grip force"),
+        yield from self._move_axes(sim, {self.grip: self.size / 2 + g.gap_m})
+        sim.request_tare(GRIP)
+        yield [Stop(STOP_TIME, value=sim.time_s + SETTLE_S, reason="settled")]
+        set_ramp(sim.axis(self.grip)["control"]["reference"], sim.time_s, sim.position(self.grip), -g.close_speed_m_per_s)
+        touch = min(0.5 * force, self.t.approach.contact_threshold_n)
+        fired = yield [Stop(STOP_SENSOR_ABOVE, index=GRIP, value=touch, reason="touch"),
+                       Stop(STOP_TIME, value=t0 + g.timeout_s, reason="timeout")]
+        if fired.reason == "timeout":
+            raise PhaseFailed(f"grasp: the fingers did not touch the part within {g.timeout_s:g} s")
+        sim.set_force_law(self.grip, GRIP, force, -1.0)
+        sim.set_mode(self.grip, "force")
+        fired = yield [Stop(STOP_SENSOR_ABOVE, index=GRIP, value=0.95 * force, reason="grip force"),
                        Stop(STOP_TIME, value=t0 + g.timeout_s, reason="timeout")]
         if fired.reason == "timeout":
             raise PhaseFailed(f"grasp: grip force {float(sim.sensors[GRIP]['measured']):.3g} N not reached "
-                              f"{g.grip_force_n:g} N within {g.timeout_s:g} s")
+                              f"{force:g} N within {g.timeout_s:g} s")
         yield [Stop(STOP_TIME, value=sim.time_s + g.settle_s, reason="settled")]
         self.holding = True
         if self.t.backstop == "pick":
@@ -460,7 +485,7 @@ class PickAndPlaceTask:
             raise PhaseFailed(f"lift: the part was not carried (its bottom {bottom * 1e3:.4g} mm, the fingers' "
                               f"{carried * 1e3:.4g} mm above the chuck)")
 
-    def _place(self, sim, r):
+    def _place(self, sim, site, r):
         ap, pl = self.t.approach, self.t.place
         from microrobot.sim import Stop
 
@@ -469,6 +494,8 @@ class PickAndPlaceTask:
         yield [Stop(STOP_TIME, value=sim.time_s + pl.dwell_s, reason="dwell")]
         c = sim.contacts[self.part_monitors["part_wafer"]]
         r.force_at_dwell_end_n = float(c["force_n"])
+        x, y = self._part_chuck(sim)[:2]
+        r.pre_release_error_x_m, r.pre_release_error_y_m = float(x - site.x_m), float(y - site.y_m)
         r.peak_place_force_n = float(c["max_force_n"])
         if r.peak_place_force_n > pl.max_force_n:
             raise PhaseFailed(f"place: peak force {r.peak_place_force_n:.3g} N above the limit "
@@ -476,8 +503,22 @@ class PickAndPlaceTask:
 
     def _release(self, sim):
         rl = self.t.release
-        if rl.strategy == "press":
+        if rl.strategy == "press":  # press first, then open: the wafer's friction must hold by then
+            from microrobot.sim import Stop
+
             self._set_force(sim, rl.press_force_n)
+            fired = yield [Stop(STOP_SENSOR_ABOVE, index=TOOL, value=0.95 * rl.press_force_n, reason="pressed"),
+                           Stop(STOP_TIME, value=sim.time_s + rl.timeout_s, reason="timeout")]
+            if fired.reason == "timeout":
+                raise PhaseFailed(f"release: the press force {rl.press_force_n:g} N not reached within "
+                                  f"{rl.timeout_s:g} s")
+        # Relax the grip before opening: a finger that lets go first would otherwise push the part
+        # across the wafer with what the other still squeezes.
+        from microrobot.sim import Stop
+
+        sim.set_force_law(self.grip, GRIP, rl.relax_force_n, -1.0)
+        yield [Stop(STOP_SENSOR_BELOW, index=GRIP, value=1.5 * rl.relax_force_n, reason="relaxed"),
+               Stop(STOP_TIME, value=sim.time_s + rl.timeout_s, reason="timeout")]
         sim.set_mode(self.grip, "motion")
         self.holding = False
         yield from self._move_axes(sim, {self.grip: self.lay.axes[self.grip].home})
@@ -674,6 +715,10 @@ class PickAndPlaceTask:
         self.part_updates.append((sim.time_s, r.slot, r.final_pose))
         if r.max_grip_force_n is None:
             r.max_grip_force_n = self._max_grip(sim)
+
+    def initial_parts(self) -> list:
+        """(slot name, pose (x, y, z, yaw) in the chuck frame) of every part on the tray at the start."""
+        return tray_parts(self.lay)
 
     # --- results -----------------------------------------------------------------------------
 

@@ -104,6 +104,7 @@ CLOSEUP_EYE_OFFSET_M = np.array([-1.0e-3, -2.5e-3, 2.5e-3])  # camera offset fro
 SPAWN_URL = "rerun+http://127.0.0.1:9876/proxy"  # where a viewer started by spawn() listens
 
 MAX_CONTACT_EVENTS = 200  # chattering contact would otherwise flood the event log
+PART_RGB = (217, 204, 77)  # micro-parts not in play
 
 # Per-axis quantities grouped into one time-series view each, in panel order:
 # (view title, quantities). Quantities not listed go to one view per unit.
@@ -671,6 +672,30 @@ class Recorder:
         if not math.isfinite(time_s):  # never lose an error message over its time stamp
             time_s = self._last_t
         self._send_events(np.array([float(time_s)]), [text], [level])
+
+    def log_part(self, time_s: float, name: str, pose, half_size_m: float, carrier: str = "chuck") -> None:
+        """A micro-part that is not simulated (resting in the tray, or placed): drawn as a box under
+        its carrier body's entity at pose (x, y, z, yaw) in the carrier's frame [m, rad] from time_s
+        on; pose None: the part is in play (the simulated handled part shows it) and this one is cleared."""
+        if self._closed:
+            raise RuntimeError("Recorder is closed")
+        if self.scene is None:
+            return
+        m = self.scene.model
+        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, carrier)
+        if b < 0:
+            return
+        path = f"{self.scene.body_paths[b]}/parts/{_part(name)}"
+        rr.set_time(TIMELINE, duration=float(time_s), recording=self.stream)
+        if pose is None:
+            rr.log(path, rr.Clear(recursive=True), recording=self.stream)
+        else:
+            x, y, z, yaw = pose
+            q = [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]  # xyzw
+            rr.log(path, rr.Transform3D(translation=[x, y, z], quaternion=q),
+                   rr.Boxes3D(half_sizes=[[half_size_m] * 3], colors=[PART_RGB], fill_mode="solid"),
+                   recording=self.stream)
+        rr.reset_time(recording=self.stream)
 
     def close(self) -> None:
         """Flush the carried-over bin, then close the sinks: writes the .rrd footer."""

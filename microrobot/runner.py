@@ -16,6 +16,7 @@ import numpy as np
 
 from microrobot import output
 from microrobot.metrics import RunMetrics
+from microrobot.model import tray_parts
 from microrobot.scenario import Scenario
 from microrobot.sim import Simulation, SimulationError
 from microrobot.task import drive, make_task
@@ -78,17 +79,24 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
     rows = np.empty((CHUNK_ROWS, len(names)))
     # The micro-parts' poses with each row, for the recording only (not in the time series).
     free_rows = np.empty((CHUNK_ROWS, len(sim.free_qpos_adr))) if recorder is not None else None
-    logged = 0
+    logged, parts_logged = 0, 0
+    part_half = s.layout.parts.size_m / 2
+    if recorder is not None:  # the tray's parts, drawn riding the chuck
+        for name, pose in (task.initial_parts() if hasattr(task, "initial_parts") else tray_parts(s.layout)):
+            recorder.log_part(0.0, name, pose, part_half)
 
     def flush(done: np.ndarray) -> None:
-        nonlocal logged
+        nonlocal logged, parts_logged
         writer.append(done)
         metrics.add(done)
         if recorder is not None:
             recorder.log_rows(done, free_rows[: len(done)])
             for event in task.events[logged:]:
-                recorder.log_event(event.time_s, event.phase)
+                recorder.log_event(event.time_s, event.phase + (f" ({event.reason})" if event.reason else ""))
+            for t, name, pose in getattr(task, "part_updates", [])[parts_logged:]:
+                recorder.log_part(t, name, pose, part_half)
         logged = len(task.events)
+        parts_logged = len(getattr(task, "part_updates", []))
         bar.update(sim.time_s)
 
     status, message = "ok", ""

@@ -27,7 +27,7 @@ from microrobot.pick_and_place import TaskParams
 from microrobot.pick_and_place import check as check_task
 from microrobot.resources import scenarios_dir, shipped_scenarios
 
-DEFAULT_SCENARIO = "openloop_stickslip"
+DEFAULT_SCENARIO = "pick_and_place_gantry"
 DEFAULT_LAYOUT = "single_stage"
 MAX_STEPS = 1e12  # physics steps in one run: far beyond any useful run, well inside int64
 MAX_SAMPLES_PER_TAU = 200.0  # sample_period_s / estimator tau beyond which the estimator is meaningless
@@ -52,6 +52,7 @@ REPLACED_KEYS = (
     (r"trajectory", "[[moves]]"),
     (r"layout\.gripper\.(\w+)", r"layout.tool.\1"),
     (r"layout\.gripper", "layout.tool"),
+    (r"(layout\.)?parts\.pull_off_n\.finger", "layout.parts.pull_off_n.finger_left and .finger_right (one per finger)"),
 )
 
 

@@ -18,8 +18,12 @@
        translation or weight). -->
   <compiler angle="radian" autolimits="true" boundmass="1e-12" boundinertia="2e-15"/>
   <!-- Gravity on: the Z axis carries it (the controller feeds it forward).
-       Elliptic cones and impratio for the sub-millimetre parts' frictional contacts. -->
-  <option timestep="1e-5" gravity="0 0 -9.81" integrator="Euler" cone="elliptic" impratio="10"/>
+       Elliptic cones and impratio for the sub-millimetre parts' frictional contacts. tolerance:
+       the default 1e-8 (relative improvement of the solver's cost) stops while a 63 ug part's
+       micronewton contact forces are still off by enough to slip it a little every step, so
+       placements drifted with the number of steps (~0.1 um per halving of dt); at 1e-12 they
+       agree to 1 nm from dt = 2e-5 to 5e-6 s, for ~5 % more time per step. -->
+  <option timestep="1e-5" gravity="0 0 -9.81" integrator="Euler" cone="elliptic" impratio="10" tolerance="1e-12"/>
 
   <visual>
     <global offwidth="1280" offheight="960"/>

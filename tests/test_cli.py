@@ -106,8 +106,9 @@ def test_runs_are_byte_identical(tmp_path):
     assert len(outs[0]) > 100_000
 
 
-def test_default_run_from_any_directory(tmp_path):
-    r = cli("run", "--set", "duration_s=0.5", cwd=tmp_path)
+def test_a_shipped_scenario_runs_from_any_directory(tmp_path):
+    # (the default run, the pick-and-place demo: tests/test_pick_and_place.py)
+    r = cli("run", "openloop_stickslip", "--set", "duration_s=0.5", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     run_dir = tmp_path / "runs" / "openloop_stickslip"
     for name in ("timeseries.parquet", "metrics.json", "recording.rrd", "scenario.json"):
@@ -132,7 +133,7 @@ def test_bench_prints_one_json_object_per_model(tmp_path):
     rows = [json.loads(line) for line in r.stdout.splitlines()]
     assert [row["model"] for row in rows] == ["single_stage"]
     row = rows[0]
-    assert {"model", "dt_s", "steps", "us_per_step", "bare_mj_step_us", "ratio", "real_time_factor"} == set(row)
+    assert {"model", "dt_s", "steps", "us_per_step", "bare_mj_step_us", "ratio", "real_time_factor", "parts"} == set(row)
     assert row["us_per_step"] > 0 and row["bare_mj_step_us"] > 0
     assert row["ratio"] == pytest.approx(row["us_per_step"] / row["bare_mj_step_us"], rel=1e-2)
 

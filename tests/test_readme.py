@@ -5,7 +5,8 @@ import tomllib
 
 from conftest import REPO, cli
 from microrobot.cli import keys_reference
-from microrobot.columns import AXIS_COLUMNS, CONTACT_COLUMN, CONTROL_COLUMNS, DESIRED_COLUMN, MEASURED_COLUMN
+from microrobot.columns import (AXIS_COLUMNS, CONTACT_COLUMN, CONTROL_COLUMNS, DESIRED_COLUMN, GRIP_COLUMN,
+                                MEASURED_COLUMN, PART_COLUMNS)
 
 README = (REPO / "README.md").read_text()
 
@@ -16,7 +17,8 @@ def test_docs_keys_is_the_generated_key_reference():
 
 def test_every_column_is_documented():
     assert all(f"`A.{c.key}`" in README for c in AXIS_COLUMNS + CONTROL_COLUMNS)
-    assert all(f"`{c.key}`" in README for c in (CONTACT_COLUMN, MEASURED_COLUMN, DESIRED_COLUMN))
+    assert all(f"`{c.key}`" in README for c in (CONTACT_COLUMN, MEASURED_COLUMN, DESIRED_COLUMN, GRIP_COLUMN,
+                                                 *PART_COLUMNS))
 
 
 def test_readme_gives_the_two_commands_ci_runs():

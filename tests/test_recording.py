@@ -25,7 +25,7 @@ import rerun as rr
 from microrobot import cli, output
 from microrobot import recording as rec_mod
 from microrobot import scenario as scenario_mod
-from microrobot.model import build
+from microrobot.model import build, tray_parts
 from microrobot.sim import Simulation
 
 F32 = float(np.finfo(np.float32).eps)  # "equal within float32 precision": relative 1.2e-7
@@ -451,12 +451,15 @@ def test_scenario_phases_are_events_at_their_sim_times(tmp_path):
 
 
 def test_micro_parts_ride_the_chuck_in_the_recording(tmp_path):
-    # On the wafer stage the chuck carries the tray; the parts' recorded poses must follow it.
+    # On the wafer stage the chuck carries the tray. The parts not in play are drawn under the chuck's
+    # entity at their slots (chuck frame), so they follow it as it moves.
     run = _run(tmp_path, "robot_corners_wafer_stage", ["duration_s=0.5", "moves=[{to = {x = 0.01}}]"])
     assert run.code == 0
-    _, part = run.rrd.column("/scene/part_0_0", "Transform3D:translation")
     _, chuck = run.rrd.column("/scene/chuck", "Transform3D:translation")
-    part, chuck = (np.array([v[0] for v in a]) for a in (part, chuck))
+    chuck = np.array([v[0] for v in chuck])
     assert chuck[-1, 0] - chuck[0, 0] == pytest.approx(0.01, rel=1e-4)
-    assert part[-1, 0] - part[0, 0] == pytest.approx(0.01, rel=1e-3)  # the part rode along
-    assert np.allclose(part[:, 2], part[0, 2], atol=1e-6)  # resting on the tray
+    s = scenario_mod.load("robot_corners_wafer_stage")
+    for name, pose in tray_parts(s.layout):
+        _, part = run.rrd.column(f"/scene/chuck/parts/{name}", "Transform3D:translation")
+        assert np.allclose(part[0][0], pose[:3], atol=1e-12), name
+    assert len(tray_parts(s.layout)) == 6

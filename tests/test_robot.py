@@ -1,5 +1,6 @@
 """The Fig. 1 robot in both layouts: kinematics, reach, breakaway, gravity, touch-down, bad layouts."""
 import json
+import math
 
 import mujoco
 import numpy as np
@@ -115,10 +116,30 @@ def _breakaway(layout: str, axis: str, ripple: bool):
 
 
 @pytest.mark.parametrize("layout", LAYOUTS)
-@pytest.mark.parametrize("axis", AXES)
+@pytest.mark.parametrize("axis", ["x", "y", "z", "theta"])
 def test_slow_force_ramp_breaks_away_at_static_friction(layout, axis):
     applied, expected = _breakaway(layout, axis, ripple=False)
     assert applied == pytest.approx(expected, rel=0.02)
+
+
+def test_the_flexure_guided_gripper_drive_creeps_without_stick_slip():
+    # The grip drive's viscous friction sigma_2 exceeds the steepest fall of its Stribeck curve,
+    # (F_s - F_c) * sqrt(2/e) / v_s: its steady-state friction rises with speed, so it never breaks
+    # away (no stick-slip to detect). Under a slow force ramp below F_c it creeps in presliding: with
+    # g(v) ~ F_s at creep speeds, LuGre's dz/dx = 1 - sigma_0 z / F_s and z = F / sigma_0 give
+    # x = -(F_s / sigma_0) ln(1 - F / F_s): 1.4 times the linear-spring F / sigma_0 at F = F_s / 2.
+    s0 = _robot("gantry")
+    f = s0.layout.axes["grip"].friction
+    assert f.sigma_2 > (f.F_s - f.F_c) * math.sqrt(2 / math.e) / f.v_s
+    rate = f.F_c / 2.0
+    s = scenario.load("robot_corners_gantry", {"control.mode": "open_loop", "drive.kind": "ramp", "drive.axis": "grip",
+                                               "drive.ramp_rate_n_per_s": rate, "duration_s": 1.5, "moves": [],
+                                               "layout.parts.rows": 0, "record.every_n_steps": 100})
+    sim, rows = _simulate(s)
+    t, pos = rows[:, 0], rows[:, sim.columns.index("grip.pos")] - s.layout.axes["grip"].home
+    late = t > 0.5  # past the start-up transient of the bristles (sigma_0 / m: ~0.1 s)
+    expected = -(f.F_s / f.sigma_0) * np.log(1 - rate * t[late] / f.F_s)
+    assert np.max(np.abs(pos[late] - expected)) < 0.05 * np.max(expected)
 
 
 def test_breakaway_includes_the_ripple_at_home():
@@ -189,24 +210,33 @@ def test_touchdown_settles_at_50_uN(run_scenario, layout):
     assert np.mean(f_meas) == pytest.approx(50e-6, rel=0.01)
 
 
-def test_micro_parts_ride_the_moving_chuck():
+def test_a_part_on_the_tray_rides_the_moving_chuck():
+    # The physical part, put on a tray slot as the pick-and-place task does, stays where it lies while
+    # the wafer stage moves its chuck 22 mm: the tray's friction holds it (this is what lets the
+    # task keep the parts not in play as poses in the chuck frame).
     s = scenario.load("robot_corners_wafer_stage", {"duration_s": 1.2, "moves": [{"to": {"x": 0.02, "y": -0.01}}]})
     sim = Simulation(s)
-    d = sim.data
+    m, d = sim.model, sim.data
+    lay = s.layout
+    body, adr = sim.built.handled_part, sim.built.handled_part_qpos_adr
+    c, R = _frame(d, "chuck")
+    x, y = model.part_slot(lay, 0, 0)
+    d.qpos[adr:adr + 3] = c + R @ np.array([x, y, model.CHUCK_TOP_Z + lay.wafer.thickness_m + lay.parts.size_m / 2])
+    d.qpos[adr + 3:adr + 7] = d.body("chuck").xquat
+    m.body_gravcomp[body] = 0.0
+    mujoco.mj_forward(m, d)
 
-    def parts_in_chuck():
+    def in_chuck():
         c, R = _frame(d, "chuck")
-        return np.array([R.T @ (d.body(f"part_{i}_{j}").xpos - c) for i in range(2) for j in range(3)])
+        return R.T @ (d.xpos[body] - c)
 
-    before = parts_in_chuck()
+    before = in_chuck()
     _simulate(s, sim)
-    after = parts_in_chuck()
+    after = in_chuck()
     assert np.max(np.abs(after - before)) < 2e-6  # resting on the tray within 2 um over a 22 mm move
     assert abs(d.qpos[sim.built.axes[0].qpos_adr] - 0.02) < 1e-6
     assert [w.number for w in d.warning] == [0] * len(d.warning)
-    # Parts weigh what a 300 um silicon cube weighs.
-    m = sim.model
-    assert m.body_mass[m.body("part_0_0").id] == pytest.approx(2330 * (300e-6) ** 3, rel=1e-6)
+    assert m.body_mass[body] == pytest.approx(2330 * (300e-6) ** 3, rel=1e-6)  # a 300 um silicon cube
 
 
 def test_robot_runs_are_byte_identical(tmp_path):
@@ -275,7 +305,8 @@ def test_moving_masses_are_what_each_motor_carries():
     w = model.build(sw.layout, sw.dt_s)
     mass = {a.name: a.moving_mass for a in g.axes}
     lay = sg.layout
-    tool = lay.tool.body_mass_kg + 2 * lay.axes["grip"].carriage_mass_kg
+    t = lay.tool  # the gripper body, its flexure's moving part, two fingers with their fingertips
+    tool = t.body_mass_kg + t.flexure_mass_kg + 2 * (lay.axes["grip"].carriage_mass_kg + t.fingertip_mass_kg)
     assert mass["z"] == pytest.approx(lay.axes["z"].carriage_mass_kg + lay.axes["theta"].carriage_mass_kg + tool)
     assert mass["x"] > mass["y"] > mass["z"]
     zw = w.axis("z")
