@@ -1,12 +1,18 @@
 """Command line: microrobot run | list | bench | analyze | sweep | plot | keys | columns.
 
-Exit codes: 0 success, 1 the simulation failed (diverged / joint limit; outputs
-kept), 2 bad input (nothing written).
+Exit codes (README, "Commands"): 0 done; 1 the simulation failed (diverged, joint
+limit, crash, MuJoCo instability; outputs kept); 2 bad input or an unusable output
+directory (one line, nothing written); 3 the outputs could not be written (a full
+disk; what could be written is kept); 130 interrupted by SIGINT (Ctrl-C), 143 by
+SIGTERM (outputs kept, metrics.json says "interrupted").
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import shutil
+import signal
 import sys
 import tomllib
 from pathlib import Path
@@ -24,19 +30,66 @@ def _load_scenario(args):
         return None
 
 
+EXIT_CODES = {"done": 0, "simulation": 1, "output": 3, "SIGINT": 130, "SIGTERM": 143}
+CONNECT_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
+
+
+def viewer_executable() -> str | None:
+    """The Rerun viewer that came with rerun-sdk (the binary itself, not the venv's bin/rerun wrapper:
+    a signal to the wrapper would orphan the viewer), else the one beside this interpreter (a venv's
+    bin/, which need not be on PATH), else the one on PATH."""
+    try:
+        import rerun_cli
+
+        binary = Path(rerun_cli.__file__).parent / "rerun"
+        if binary.is_file():
+            return str(binary)
+    except ImportError:
+        pass
+    beside = Path(sys.executable).parent / "rerun"
+    if beside.is_file():
+        return str(beside)
+    return shutil.which("rerun")
+
+
 def _cmd_run(args) -> int:
     scenario = _load_scenario(args)
     if scenario is None:
         return 2
-    from microrobot.runner import run  # imports numba/mujoco: only once input is known good
+    if args.connect is not None and (not args.connect.startswith(CONNECT_SCHEMES)
+                                     or "://" not in args.connect or not args.connect.split("://", 1)[1]):
+        print(f"error: --connect: expected a Rerun gRPC URL ({', '.join(CONNECT_SCHEMES)}...; e.g. "
+              f"rerun+http://127.0.0.1:9876/proxy), got {args.connect!r}", file=sys.stderr)
+        return 2
+    viewer = None
+    if args.spawn:
+        viewer = viewer_executable()
+        if viewer is None:
+            print(f"error: --spawn: no Rerun viewer beside {sys.executable} or on PATH (it comes with rerun-sdk; "
+                  f"or write the recording and open it with `rerun FILE.rrd`)", file=sys.stderr)
+            return 2
+    from microrobot.runner import RunInterrupted, SetupError, run  # imports numba/mujoco: input is good
 
+    def on_sigterm(signum, frame):
+        raise RunInterrupted("SIGTERM")
+
+    signal.signal(signal.SIGTERM, on_sigterm)
     out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
-    result = run(scenario, out_dir, record=not args.no_record, spawn=args.spawn,
-                 connect_url=args.connect)
+    try:
+        result = run(scenario, out_dir, record=not args.no_record, spawn=args.spawn, connect_url=args.connect,
+                     viewer=viewer)
+    except SetupError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, RunInterrupted) as exc:  # before the run began: nothing was written
+        name = "SIGTERM" if isinstance(exc, RunInterrupted) else "SIGINT"
+        print(f"interrupted by {name} before the run began; nothing written", file=sys.stderr)
+        return EXIT_CODES[name]
     if result.status != "ok":
-        print(f"error: {scenario.name}: {result.message}", file=sys.stderr)
-        print(f"outputs so far kept in {out_dir}", file=sys.stderr)
-        return 1
+        print(f"{'interrupted' if result.status == 'interrupted' else 'error'}: {scenario.name}: {result.message}",
+              file=sys.stderr)
+        print(f"outputs so far kept in {out_dir} (metrics.json: status {result.status!r})", file=sys.stderr)
+        return EXIT_CODES.get(result.ending, 1)
     t_end = json.loads((out_dir / "metrics.json").read_text())["t_end_s"]
     print(f"{scenario.name}: {t_end:g} s simulated in {result.wall_time_s:.2f} s -> {out_dir}")
     if result.parts:
@@ -104,6 +157,12 @@ def _cmd_list(args) -> int:
 def _cmd_bench(args) -> int:
     from microrobot.bench import BENCH_SCENARIOS, bench_model
 
+    if args.steps < 1:
+        print(f"error: --steps: expected an integer >= 1, got {args.steps}", file=sys.stderr)
+        return 2
+    if args.parts is not None and not 0 <= args.parts <= 10_000:
+        print(f"error: --parts: expected an integer in [0, 10000], got {args.parts}", file=sys.stderr)
+        return 2
     names = [args.model] if args.model else list(BENCH_SCENARIOS)
     for name in names:
         if name not in BENCH_SCENARIOS:
@@ -120,6 +179,10 @@ def _cmd_analyze(args) -> int:
     if scenario.control.mode != "force":
         print(f"error: {scenario.name}: control.mode: expected \"force\" (analyze linearizes the in-contact "
               f"force loop), got {scenario.control.mode!r}", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.max_period) and args.max_period >= scenario.dt_s):
+        print(f"error: --max-period: expected a finite period >= the scenario's dt_s = {scenario.dt_s:g} s (the "
+              f"search runs from dt_s up to it), got {args.max_period!r}", file=sys.stderr)
         return 2
     from microrobot.control.analysis import report
 
@@ -159,9 +222,14 @@ def _cmd_plot(args) -> int:
     except ImportError:
         print("error: plot needs matplotlib: pip install -e '.[plot]'", file=sys.stderr)
         return 2
-    from microrobot.plot import plot_run
+    from microrobot.plot import PlotError, plot_run
 
-    for path in plot_run(run_dir):
+    try:
+        paths = plot_run(run_dir)
+    except PlotError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for path in paths:
         print(path)
     return 0
 

@@ -52,9 +52,9 @@ class StageParams:
     direction: str = param("x", "-", "joint axis: travel direction (linear), rotation axis (rotary), finger "
                            "opening direction (gripper)", choices=DIRECTIONS)
     carriage_mass_kg: float = param(1.0, "kg", "mass of this stage's own moving carriage (what it carries is "
-                                    "added from the layout); for a gripper, the mass of one finger", "positive")
+                                    "added from the layout); for a gripper, the mass of one finger", "mass")
     carriage_inertia_kg_m2: float = param(1e-4, "kg*m^2", "rotor inertia about the axis (rotary stages only)",
-                                          "positive")
+                                          "inertia")
     min_pos: float = param(-0.05, "m (rad)", "lower end stop (joint range)")
     max_pos: float = param(0.05, "m (rad)", "upper end stop (joint range)")
     home: float = param(0.0, "m (rad)", "start position")
@@ -84,7 +84,7 @@ class ToolParams:
     approach: str = param("-z", "-", "direction the tip moves to touch the wafer: -z (down onto a wafer lying on "
                           "its chuck) or horizontal (a wafer standing on a fixture)", choices=APPROACHES)
     body_mass_kg: float = param(0.05, "kg", "tool body below the force sensor (the gripper body; 0 for a bare "
-                                "probe)", "nonnegative")
+                                "probe)", "mass_or_zero")
     finger_length_m: float = param(0.01, "m", "gripper: finger length below the gripper body", "positive")
     probe_length_m: float = param(0.0299, "m", "probe: from the tool body's origin to the tip sphere's centre",
                                   "positive")
@@ -97,13 +97,13 @@ class ToolParams:
                                      "the tip along the approach (0: rigid); a compliant gripper", "nonnegative")
     damping_ns_per_m: float = param(0.0, "N*s/m", "gripper: damping of that flexure", "nonnegative")
     flexure_mass_kg: float = param(2e-5, "kg", "gripper: mass moving on the flexure besides the fingers",
-                                   "positive")
+                                   "mass")
     finger_stiffness_n_per_m: float = param(0.0, "N/m", "gripper: stiffness of each fingertip's flexure along the "
                                             "opening direction (0: rigid fingers); the grip-force sensor reads its "
                                             "deflection", "nonnegative")
     finger_damping_ns_per_m: float = param(0.0, "N*s/m", "gripper: damping of each fingertip's flexure",
                                            "nonnegative")
-    fingertip_mass_kg: float = param(1e-6, "kg", "gripper: mass of each compliant fingertip", "positive")
+    fingertip_mass_kg: float = param(1e-6, "kg", "gripper: mass of each compliant fingertip", "mass")
     force_sensor: str = param("site", "-", "site: a force sensor between the tool and the stage above it "
                               "(it also feels the tool's weight and inertia); flexure: reads the compliant "
                               "gripper's flexure deflection times its stiffness (a capacitive microforce sensor); "
@@ -118,7 +118,7 @@ class WaferParams:
     diameter_m: float = param(0.075, "m", "wafer diameter (side of the plate on a fixture)", "positive")
     thickness_m: float = param(5e-4, "m", "wafer thickness", "positive")
     chuck_mass_kg: float = param(0.5, "kg", "chuck + wafer + parts tray (what a work-chain stage carries)",
-                                 "positive")
+                                 "mass")
     target_pitch_m: float = param(0.01, "m", "pitch of the 3 x 3 grid of target sites around the centre",
                                   "positive")
 

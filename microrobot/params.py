@@ -30,6 +30,11 @@ CHECKS: dict[str, tuple[typing.Callable[[float], bool], str]] = {
     "positive": (lambda v: v > 0, "> 0"),
     "nonnegative": (lambda v: v >= 0, ">= 0"),
     "fraction": (lambda v: 0 <= v <= 1, "in [0, 1]"),
+    # MuJoCo's compiler would silently raise a smaller mass to its bound (and a 1e-30 kg carriage
+    # diverges at once): a mass or inertia below a microgram's order is a typo, not a design.
+    "mass": (lambda v: v >= 1e-9, ">= 1e-9 kg (a microgram; smaller is not a stage or tool part)"),
+    "mass_or_zero": (lambda v: v == 0 or v >= 1e-9, "0 or >= 1e-9 kg (a microgram)"),
+    "inertia": (lambda v: v >= 1e-15, ">= 1e-15 kg*m^2 (MuJoCo's smallest)"),
     "any": (lambda v: True, ""),
 }
 
@@ -66,12 +71,17 @@ def _convert(tp: Any, check: str, value: Any, source: str, key: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(source, key, expected, value)
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer literal beyond float range (1 followed by 400 zeros)
+            raise ScenarioError(source, key, expected, _Said(f"an integer of {len(str(value))} digits")) from None
         if not math.isfinite(value):
             raise ScenarioError(source, key, expected, value)
     elif tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(source, key, expected, value)
+        if abs(value) > 2 ** 62:  # the kernel's records hold int64
+            raise ScenarioError(source, key, f"{expected} (at most 2**62)", _Said(f"an integer of {len(str(value))} digits"))
     elif tp is bool or tp is str:
         if not isinstance(value, tp):
             raise ScenarioError(source, key, expected, value)
@@ -80,6 +90,13 @@ def _convert(tp: Any, check: str, value: Any, source: str, key: str) -> Any:
     if tp in (float, int) and not CHECKS[check][0](value):
         raise ScenarioError(source, key, expected, value)
     return value
+
+
+class _Said(str):
+    """A description standing in for a value too large to print (its repr is the text itself)."""
+
+    def __repr__(self) -> str:
+        return str(self)
 
 
 class ReplacedKeyError(ScenarioError):

@@ -137,8 +137,10 @@ class TaskParams:
     tolerance_rad: float = param(1e-3, "rad", "and within this of its orientation", "positive")
     backstop: str = param("always", "-", "always: the backstop touches the part throughout; pick: only until it "
                           "is gripped (afterwards the fingers' friction alone carries it)", choices=("always", "pick"))
-    collision_limit_n: float = param(1e-3, "N", "a contact force above this outside the force-controlled phases "
-                                     "fails the part (a crash)", "positive")
+    collision_limit_n: float = param(1e-3, "N", "a contact force above this where force control is off is a "
+                                     "crash: the schedule's run fails (in open loop, under motion control, before "
+                                     "force.start_s), a pick-and-place part fails (outside approach, grasp, place, "
+                                     "release)", "positive")
     approach: ApproachParams = section(ApproachParams, "approach and place: coming down")
     grasp: GraspParams = section(GraspParams, "grasp")
     place: PlaceParams = section(PlaceParams, "place")

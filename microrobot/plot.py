@@ -19,15 +19,30 @@ from microrobot.output import read_timeseries
 UM, UN = 1e6, 1e6  # display scales: m -> um, N -> uN
 
 
+class PlotError(Exception):
+    """The run directory's files cannot be plotted: one line saying which and why."""
+
+
 def plot_run(run_dir: Path) -> list[Path]:
     """Write the figures for one run directory; returns the PNG paths."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import pyarrow as pa
 
-    columns, rows = read_timeseries(run_dir)
-    scenario = json.loads((run_dir / "scenario.json").read_text())
+    try:
+        columns, rows = read_timeseries(run_dir)
+    except (pa.ArrowException, OSError) as exc:
+        raise PlotError(f"{run_dir}: the time series cannot be read ({str(exc).splitlines()[0]})") from None
+    if len(rows) < 2 or "t" not in columns:
+        raise PlotError(f"{run_dir}: the time series has {len(rows)} rows{'' if 't' in columns else ' and no t column'}"
+                        f"; nothing to plot")
+    try:
+        scenario = json.loads((run_dir / "scenario.json").read_text())
+        scenario["name"], scenario["control"]["mode"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise PlotError(f"{run_dir / 'scenario.json'}: not a scenario written by a run ({exc})") from None
     col = {c: rows[:, i] for i, c in enumerate(columns)}
     t = col["t"]
     name = scenario["name"]

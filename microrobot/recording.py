@@ -424,7 +424,8 @@ class Recorder:
 
     columns/units: the rows' columns (column 0 is t [s]) and their SI units; or the run's
         column registry (a list of columns.Column) alone.
-    path: the .rrd file (None: none). spawn: start a viewer and stream to it.
+    path: the .rrd file (None: none). spawn: start a viewer and stream to it (viewer: its
+    executable; None: `rerun` on PATH).
     connect_url: stream to a running viewer (gRPC URL, e.g. rerun+http://127.0.0.1:9876/proxy).
     recording_name: shown in the viewer. built: the compiled model (BuiltModel) for the 3D views.
     display_rate_hz: bins per simulated second for decimation (see the module docstring).
@@ -438,7 +439,7 @@ class Recorder:
                  spawn: bool = False, connect_url: str | None = None, recording_name: str = "",
                  built: BuiltModel | None = None, display_rate_hz: float = DISPLAY_RATE_HZ,
                  contact_threshold_n: float = 0.0, send_interval_s: float | None = None,
-                 free_qpos_adr: np.ndarray | None = None):
+                 free_qpos_adr: np.ndarray | None = None, viewer: str | None = None):
         if units is None:  # the run's column registry (columns.Column): names and units from it
             columns, units = [c.name for c in columns], [c.unit for c in columns]
         if columns[0] != "t":
@@ -477,7 +478,7 @@ class Recorder:
         if spawn:
             from rerun.sinks import spawn as spawn_viewer  # starts the viewer only; the sink is below
 
-            spawn_viewer(connect=False, recording=self.stream)
+            spawn_viewer(connect=False, recording=self.stream, executable_path=viewer)
             sinks.append(rr.GrpcSink(SPAWN_URL))
         if connect_url is not None and not (spawn and connect_url == SPAWN_URL):
             sinks.append(rr.GrpcSink(connect_url))

@@ -17,24 +17,26 @@ import numpy as np
 from microrobot import output
 from microrobot.metrics import RunMetrics
 from microrobot.model import tray_parts
+from microrobot.rundir import RunDir, RunDirError
 from microrobot.scenario import Scenario
-from microrobot.sim import Simulation, SimulationError
-from microrobot.task import drive, make_task
+from microrobot.sim import MUJOCO_WARNINGS, Simulation, SimulationError
+from microrobot.task import drive, make_task, signals_deferred
 
 CHUNK_ROWS = 5000  # rows per kernel call at most: the batch size for files, metrics and Rerun
-CHUNK_STEPS = 200_000  # physics steps per kernel call at most, so that progress and signals are seen
+CHUNK_STEPS = 50_000  # physics steps per kernel call at most (~1 s), so that progress and signals are seen
 
 
 @dataclasses.dataclass
 class RunResult:
     out_dir: Path
-    status: str  # "ok" or "failed"
+    status: str  # "ok", "failed" or "interrupted"
     message: str
     metrics: dict
     wall_time_s: float
     events: list = dataclasses.field(default_factory=list)
     parts: list = dataclasses.field(default_factory=list)  # pick-and-place: one dict per part
     summary: dict = dataclasses.field(default_factory=dict)
+    ending: str = "done"  # done, simulation, output, SIGINT, SIGTERM: what ended it (the CLI's exit code)
 
 
 class _Progress:
@@ -54,83 +56,146 @@ class _Progress:
               f"{now - self.start:.1f} s elapsed", file=sys.stderr, flush=True)
 
 
+class RunInterrupted(Exception):
+    """The run was asked to stop (SIGTERM; SIGINT arrives as KeyboardInterrupt)."""
+
+    def __init__(self, signal_name: str):
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
+class SetupError(Exception):
+    """The run cannot start (the model does not build, the run directory cannot be used): one line, exit 2,
+    nothing written."""
+
+
 def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool = False,
-        connect_url: str | None = None, progress: bool = True) -> RunResult:
-    """Simulate `scenario`, writing outputs to out_dir. Never raises SimulationError:
-    a failed run returns status "failed" with the message, its outputs kept."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+        connect_url: str | None = None, progress: bool = True, viewer: str | None = None) -> RunResult:
+    """Simulate `scenario`, writing outputs to out_dir.
+
+    Raises SetupError before anything is written if the model does not build or out_dir cannot be
+    used. Otherwise never raises for a failed run: whatever ends it (done, a simulation failure, an
+    output error such as a full disk, SIGINT or SIGTERM) it returns, and metrics.json says, the
+    status ("ok", "failed", "interrupted"), the message and the time reached; the outputs hold whole
+    rows up to then and the recording is finalized."""
     s = scenario
     setup_start = time.perf_counter()
-    sim = Simulation(s)
+    try:
+        sim = Simulation(s)
+    except ValueError as exc:  # MuJoCo's compiler rejected the model
+        raise SetupError(f"{s.name}: the model does not build: {exc}") from None
     sim.load_kernel()
     task = make_task(s, sim)
     names, units = sim.columns, sim.units
-    output.write_json(out_dir / "scenario.json", dataclasses.asdict(s))
-    writer = output.TimeseriesWriter(out_dir, names, units, parquet=s.record.timeseries, csv=s.record.csv)
-    recorder = None
-    if record or spawn or connect_url:
-        from microrobot.recording import Recorder  # the only place rerun is imported
-
-        recorder = Recorder(sim.column_registry, path=(out_dir / "recording.rrd") if record else None, spawn=spawn,
-                            connect_url=connect_url, recording_name=s.name, built=sim.built,
-                            free_qpos_adr=sim.free_qpos_adr)
-    metrics = RunMetrics(s, names, [(a.name, a.kind.unit, s.layout.axes[a.name].friction.v_s)
-                                    for a in sim.built.axes])
-    rows = np.empty((CHUNK_ROWS, len(names)))
-    # The micro-parts' poses with each row, for the recording only (not in the time series).
-    free_rows = np.empty((CHUNK_ROWS, len(sim.free_qpos_adr))) if recorder is not None else None
-    logged, parts_logged = 0, 0
-    part_half = s.layout.parts.size_m / 2
-    if recorder is not None:  # the tray's parts, drawn riding the chuck
-        for name, pose in (task.initial_parts() if hasattr(task, "initial_parts") else tray_parts(s.layout)):
-            recorder.log_part(0.0, name, pose, part_half)
-
-    def flush(done: np.ndarray) -> None:
-        nonlocal logged, parts_logged
-        writer.append(done)
-        metrics.add(done)
-        if recorder is not None:
-            recorder.log_rows(done, free_rows[: len(done)])
-            for event in task.events[logged:]:
-                recorder.log_event(event.time_s, event.phase + (f" ({event.reason})" if event.reason else ""))
-            for t, name, pose in getattr(task, "part_updates", [])[parts_logged:]:
-                recorder.log_part(t, name, pose, part_half)
-        logged = len(task.events)
-        parts_logged = len(getattr(task, "part_updates", []))
-        bar.update(sim.time_s)
-
-    status, message = "ok", ""
-    bar = _Progress(s.name, s.duration_s, progress)
-    start = time.perf_counter()
-    setup = start - setup_start
     try:
+        rundir = RunDir(out_dir)
+    except RunDirError as exc:
+        raise SetupError(str(exc)) from None
+    with rundir:
+        return _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, connect_url, progress,
+                       viewer)
+
+
+def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, connect_url, progress,
+            viewer) -> RunResult:
+    out_dir = rundir.path
+    status, message, ending = "ok", "", "done"
+    warnings_from = len(MUJOCO_WARNINGS)
+    internal = None
+    writer = recorder = metrics = None
+    start = time.perf_counter()
+    try:
+        output.write_json(out_dir / "scenario.json", dataclasses.asdict(s))
+        writer = output.TimeseriesWriter(out_dir, names, units, parquet=s.record.timeseries, csv=s.record.csv)
+        if record or spawn or connect_url:
+            from microrobot.recording import Recorder  # the only place rerun is imported
+
+            recorder = Recorder(sim.column_registry, path=(out_dir / "recording.rrd") if record else None,
+                                spawn=spawn, connect_url=connect_url, recording_name=s.name, built=sim.built,
+                                free_qpos_adr=sim.free_qpos_adr, viewer=viewer)
+        metrics = RunMetrics(s, names, [(a.name, a.kind.unit, s.layout.axes[a.name].friction.v_s)
+                                        for a in sim.built.axes])
+        rows = np.empty((CHUNK_ROWS, len(names)))
+        # The micro-parts' poses with each row, for the recording only (not in the time series).
+        free_rows = np.empty((CHUNK_ROWS, len(sim.free_qpos_adr))) if recorder is not None else None
+        logged, parts_logged = 0, 0
+        part_half = s.layout.parts.size_m / 2
+        if recorder is not None:  # the tray's parts, drawn riding the chuck
+            for name, pose in (task.initial_parts() if hasattr(task, "initial_parts") else tray_parts(s.layout)):
+                recorder.log_part(0.0, name, pose, part_half)
+
+        def flush(done: np.ndarray) -> None:
+            nonlocal logged, parts_logged
+            writer.append(done)
+            metrics.add(done)
+            if recorder is not None:
+                recorder.log_rows(done, free_rows[: len(done)])
+                for event in task.events[logged:]:
+                    recorder.log_event(event.time_s, event.phase + (f" ({event.reason})" if event.reason else ""))
+                for t, name, pose in getattr(task, "part_updates", [])[parts_logged:]:
+                    recorder.log_part(t, name, pose, part_half)
+            logged = len(task.events)
+            parts_logged = len(getattr(task, "part_updates", []))
+            bar.update(sim.time_s)
+
+        bar = _Progress(s.name, s.duration_s, progress)
+        start = time.perf_counter()
         drive(sim, task, rows, free_rows, on_rows=flush, max_steps_per_call=CHUNK_STEPS)
     except SimulationError as exc:
-        status, message = "failed", str(exc)
-        if recorder is not None:
-            recorder.log_event(exc.time_s, message, level="ERROR")
-    finally:
-        writer.close()
-        if recorder is not None:
-            recorder.close()
+        status, message, ending = "failed", str(exc), "simulation"
+    except KeyboardInterrupt:
+        status, message, ending = "interrupted", f"interrupted by SIGINT at t = {sim.time_s:.6g} s", "SIGINT"
+    except RunInterrupted as exc:
+        status, message, ending = "interrupted", f"interrupted by {exc.signal_name} at t = {sim.time_s:.6g} s", \
+            exc.signal_name
+    except OSError as exc:  # a full disk, a directory made read-only under us
+        status, message, ending = "failed", f"could not write the outputs at t = {sim.time_s:.6g} s: {exc}", "output"
+    except Exception as exc:  # a bug: still say in metrics.json how the run ended, then let it surface
+        status, message, ending = "failed", f"internal error at t = {sim.time_s:.6g} s: {exc!r}", "internal"
+        internal = exc
     wall = time.perf_counter() - start
-    summary = metrics.result(sim.contact_stats())
-    events = [e.as_dict() for e in task.events]
-    extra = {}
-    if hasattr(task, "results"):  # pick-and-place: part by part
-        extra = {"parts": [r.as_dict() for r in task.results], "summary": task.summary(sim.time_s)}
-    output.write_json(out_dir / "metrics.json", {
-        "scenario": s.name,
-        "status": status,
-        "message": message,
-        "t_end_s": sim.time_s,
-        "steps": sim.step_index,
-        "setup_s": setup,
-        "wall_time_s": wall,
-        "metrics": summary,
-        **extra,
-        "contacts": sim.monitor_stats(),
-        "events": events,
-    })
+    with signals_deferred():  # a second Ctrl-C must not cut the record of the first short
+        closing = []
+        if recorder is not None:
+            if status != "ok":
+                recorder.log_event(sim.time_s, message, level="ERROR" if status == "failed" else "WARN")
+            try:
+                recorder.close()
+            except OSError as exc:
+                closing.append(f"the recording could not be finalized ({exc})")
+        if writer is not None:
+            closing += writer.close()
+        if closing:
+            if status == "ok":
+                status, ending = "failed", "output"
+            message = "; ".join(([message] if message else []) + closing)
+        summary = metrics.result(sim.contact_stats()) if metrics is not None else {}
+        events = [e.as_dict() for e in task.events]
+        extra = {}
+        if hasattr(task, "results"):  # pick-and-place: part by part
+            extra = {"parts": [r.as_dict() for r in task.results], "summary": task.summary(sim.time_s)}
+        record = {
+            "scenario": s.name,
+            "status": status,
+            "message": message,
+            "ending": ending,
+            "t_end_s": sim.time_s,
+            "steps": sim.step_index,
+            "setup_s": start - setup_start,
+            "wall_time_s": wall,
+            "metrics": summary,
+            **extra,
+            "contacts": sim.monitor_stats(),
+            "events": events,
+            "mujoco_warnings": MUJOCO_WARNINGS[warnings_from:],
+        }
+        for w in MUJOCO_WARNINGS[warnings_from:]:
+            print(f"warning: MuJoCo: {w}", file=sys.stderr)
+        try:
+            rundir.write_metrics(output.json_text(record))
+        except OSError as exc:
+            print(f"error: {out_dir / 'metrics.json'}: could not be written ({exc})", file=sys.stderr)
+    if internal is not None:
+        raise internal
     return RunResult(out_dir=out_dir, status=status, message=message, metrics=summary, wall_time_s=wall,
-                     events=events, parts=extra.get("parts", []), summary=extra.get("summary", {}))
+                     events=events, parts=extra.get("parts", []), summary=extra.get("summary", {}), ending=ending)

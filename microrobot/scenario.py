@@ -29,6 +29,7 @@ from microrobot.resources import scenarios_dir, shipped_scenarios
 
 DEFAULT_SCENARIO = "pick_and_place_gantry"
 DEFAULT_LAYOUT = "single_stage"
+NAME_RE = re.compile(r"[A-Za-z0-9._-]{1,100}")  # a scenario name is a directory name under runs/
 MAX_STEPS = 1e12  # physics steps in one run: far beyond any useful run, well inside int64
 MAX_SAMPLES_PER_TAU = 200.0  # sample_period_s / estimator tau beyond which the estimator is meaningless
 MOVE_KINDS = ("point_to_point", "sine")
@@ -84,7 +85,7 @@ class MoveParams:
 class Scenario:
     """A complete, validated run description (SI units throughout)."""
 
-    name: str = param("", "-", "scenario name (default: the file name without .toml)")
+    name: str = param("scenario", "-", "scenario name, a plain file name: it names runs/<name>/ (default: the file name without .toml)")
     description: str = param("", "-", "one line shown by `microrobot list`")
     duration_s: float = param(5.0, "s", "simulated time", "positive")
     dt_s: float = param(1e-5, "s", "physics time step", "positive")
@@ -130,22 +131,35 @@ def parse_set(items: list[str], source: str = "--set") -> dict[str, Any]:
         key = key.strip()
         if not sep or not key:
             raise ScenarioError(source, item, "KEY=VALUE with a dotted key, e.g. layout.axes.x.friction.F_s=1.5")
-        try:
-            value = tomllib.loads(f"v = {text.strip()}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = text.strip()
-        out[key] = value
+        out[key] = parse_literal(text.strip(), source, key)
     return out
 
 
-def _apply_override(raw: dict, key: str, value: Any) -> None:
+def parse_literal(text: str, source: str, key: str) -> Any:
+    """A TOML literal (a number, true, "text", [..], {..}); anything else is taken as a plain string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+    except ValueError as exc:  # Python's 4300-digit limit on integer literals
+        raise ScenarioError(source, key, f"a number in float range ({exc.args[0].split(';')[0]})") from None
+
+
+def _apply_override(raw: dict, key: str, value: Any, label: str = "--set") -> None:
     parts = key.split(".")
     node = raw
     for depth, part in enumerate(parts[:-1]):
         node = node.setdefault(part, {})
         if not isinstance(node, dict):
-            raise ScenarioError("--set", ".".join(parts[: depth + 1]), "a table, to set keys inside it")
+            raise ScenarioError(label, ".".join(parts[: depth + 1]), "a table, to set keys inside it")
     node[parts[-1]] = value
+
+
+def _is_file(path: Path) -> bool:
+    try:
+        return path.is_file()
+    except OSError:  # a name too long for the file system, say: no such file
+        return False
 
 
 def resolve_path(name_or_path: str | None) -> Path:
@@ -153,7 +167,7 @@ def resolve_path(name_or_path: str | None) -> Path:
     if name_or_path is None:
         name_or_path = DEFAULT_SCENARIO
     path = Path(name_or_path)
-    if path.is_file():
+    if _is_file(path):
         return path
     shipped = shipped_scenarios()
     if path.suffix != ".toml" and path.name == name_or_path and name_or_path in shipped:
@@ -164,15 +178,18 @@ def resolve_path(name_or_path: str | None) -> Path:
                         f"a scenario file or one of the shipped scenarios ({', '.join(shipped)})")
 
 
-def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = None) -> Scenario:
-    """Read, override and validate a scenario. Raises ScenarioError on any bad input."""
+def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = None,
+         labels: dict[str, str] | None = None) -> Scenario:
+    """Read, override and validate a scenario. Raises ScenarioError on any bad input.
+
+    labels: what to call the source of an override in messages (default "--set"; a sweep says "--vary")."""
     path = resolve_path(name_or_path)
     raw = read_toml(path)
     overrides = overrides or {}
     for key, value in overrides.items():
-        _apply_override(raw, key, value)
+        _apply_override(raw, key, value, (labels or {}).get(key, "--set"))
     raw.setdefault("name", path.stem)
-    return from_raw(raw, str(path), set(overrides), base_dir=path.parent)
+    return from_raw(raw, str(path), set(overrides), base_dir=path.parent, labels=labels)
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -183,18 +200,20 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ScenarioError(str(path), "<syntax>", f"valid TOML ({exc})") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), "<file>", f"a readable text file ({exc})") from None
+    except ValueError as exc:  # Python's 4300-digit limit on integer literals
+        raise ScenarioError(str(path), "<syntax>", f"numbers in float range ({exc.args[0].split(';')[0]})") from None
 
 
 def resolve_layout(name_or_path: str, base_dir: Path | None = None) -> Path:
     """A layout file path (relative ones next to the scenario first), or the name of a
     shipped layout (scenarios/layouts/NAME.toml)."""
     path = Path(name_or_path)
-    if base_dir is not None and not path.is_absolute() and (base_dir / path).is_file():
+    if base_dir is not None and not path.is_absolute() and _is_file(base_dir / path):
         return base_dir / path
-    if path.is_file():
+    if _is_file(path):
         return path
     shipped = scenarios_dir() / "layouts" / f"{name_or_path}.toml"
-    if path.suffix != ".toml" and shipped.is_file():
+    if path.suffix != ".toml" and _is_file(shipped):
         return shipped
     names = ", ".join(p.stem for p in sorted((scenarios_dir() / "layouts").glob("*.toml")))
     raise FileNotFoundError(f"a layout file or one of the shipped layouts ({names})")
@@ -217,7 +236,7 @@ def _deep_merge(base: dict, top: dict) -> dict:
 
 
 def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str] = frozenset(),
-             base_dir: Path | None = None) -> Scenario:
+             base_dir: Path | None = None, labels: dict[str, str] | None = None) -> Scenario:
     """Validate a raw mapping (as read from TOML) into a Scenario.
 
     base_dir: where relative paths in the scenario (layout.file) are looked up first.
@@ -225,10 +244,10 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
     def origin(key: str) -> str:
         key = re.sub(r"\[\d+\]", "", key)  # moves[2].to.x comes from whoever set "moves"
         parts = key.split(".")
-        overridden = (any(".".join(parts[:i]) in set_keys for i in range(1, len(parts) + 1))
-                      or any(k.startswith(key + ".") for k in set_keys))
-        if overridden:
-            return "--set"
+        setters = [".".join(parts[:i]) for i in range(1, len(parts) + 1) if ".".join(parts[:i]) in set_keys]
+        setters += [k for k in set_keys if k.startswith(key + ".")]
+        if setters:
+            return (labels or {}).get(setters[0], "--set")
         if key.startswith("layout.") and key not in scenario_layout_keys:
             return layout_source
         return source
@@ -295,9 +314,16 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
         if axis not in names:
             key = f"control.axes.{axis}"
             raise ScenarioError(origin(key), key, f"a stage of the layout ({', '.join(names)})")
+    if not NAME_RE.fullmatch(s.name) or s.name in (".", ".."):
+        raise ScenarioError(origin("name"), "name", "a plain file name (letters, digits, '.', '_', '-'; at most 100 "
+                            "characters; it names the run directory runs/<name>/)", s.name)
     if s.duration_s / s.dt_s > MAX_STEPS:
-        raise ScenarioError(origin("dt_s"), "dt_s", f"at most {MAX_STEPS:.0e} steps in duration_s = {s.duration_s:g} s",
-                            s.dt_s)
+        raise ScenarioError(origin("duration_s"), "duration_s", f"at most {MAX_STEPS:.0e} physics steps of "
+                            f"dt_s = {s.dt_s:g} s", s.duration_s)
+    steps = s.duration_s / s.dt_s
+    if abs(steps - round(steps)) > 1e-6 * max(steps, 1.0):
+        raise ScenarioError(origin("duration_s"), "duration_s", f"a whole multiple of dt_s = {s.dt_s:g} s (it would "
+                            f"simulate {round(steps) * s.dt_s:g} s)", s.duration_s)
     if s.record.every_n_steps > MAX_STEPS:
         key = "record.every_n_steps"
         raise ScenarioError(origin(key), key, f"an integer <= {MAX_STEPS:.0e}", s.record.every_n_steps)

@@ -32,6 +32,19 @@ TIP_WAFER = 0  # index of the tip-wafer contact monitor
 WORKSPACE_MARGIN_M = 0.05
 
 
+# MuJoCo's warnings come here instead of stderr and MUJOCO_LOG.TXT in the user's directory (the
+# handler is process-wide: it also sees the kernel's direct mj_step calls). The runner reports them.
+MUJOCO_WARNINGS: list[str] = []
+
+
+def _on_mujoco_warning(message: str) -> None:
+    if len(MUJOCO_WARNINGS) < 1000:  # never raise here: an exception in the handler aborts the process
+        MUJOCO_WARNINGS.append(message.strip())
+
+
+mujoco.set_mju_user_warning(_on_mujoco_warning)
+
+
 class SimulationError(RuntimeError):
     """The run went non-finite, hit a joint limit or MuJoCo flagged bad state."""
 
@@ -227,6 +240,9 @@ class Simulation:
         state goes non-finite, an axis reaches its end stop or MuJoCo flags bad state.
         """
         d = self.data
+        # MuJoCo's reset after a bad state zeroes every counter and sets the one that fired to 1:
+        # start from 0 so that a second instability is seen as a change too.
+        d.warning.number[:] = 0
         free_adr = self.free_qpos_adr if free_rows is not None else self._no_free
         status = run_until(self.model._address, d._address, self._mj,
                            (self.axes, self.sensors, self.contacts, self.stops, self.run),
@@ -300,14 +316,29 @@ class Simulation:
             else:
                 raise KeyError(f"{key}: not a gain of the servo or the force law")
 
+    def _dof_description(self, dof: int) -> str:
+        """What MuJoCo's DOF index is in this model, with its state before the failing step."""
+        m = self.model
+        if not 0 <= dof < m.nv:
+            return f"DOF {dof}"
+        for j, a in enumerate(self.built.axes):
+            if a.dof_adr == dof:
+                o = self.axes[j]["out"]
+                unit = a.kind.unit
+                return (f"DOF {dof} = axis {a.name}, which had position {float(o['pos']):.6g} {unit} and velocity "
+                        f"{float(o['vel']):.6g} {unit}/s before the step")
+        body = int(m.jnt_bodyid[m.dof_jntid[dof]])  # (its state is gone: MuJoCo has reset it)
+        return f"DOF {dof} of body {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, body) or body}"
+
     def _describe(self, status: int) -> str:
         r = self.run[0]
         index, what, value = int(r["fail_index"]), int(r["fail_what"]), float(r["fail_value"])
         t = self.time_s
         if status == MUJOCO_WARNING:
             name = mujoco.mjtWarning(what).name
-            return (f"MuJoCo warning {name} at t = {t:.6g} s (unstable: MuJoCo reset the state; "
-                    f"nothing after this step was recorded)")
+            dof = int(self.data.warning.lastinfo[what])
+            return (f"MuJoCo warning {name} at t = {t:.6g} s: {self._dof_description(dof)} (unstable: MuJoCo "
+                    f"reset the state; nothing after this step was recorded)")
         where = f"axis {self.axis_names[index]}" if index >= 0 else "contact"
         if status == JOINT_LIMIT:
             a = self.built.axes[index]

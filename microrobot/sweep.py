@@ -25,7 +25,7 @@ def parse_vary(items: list[str]) -> list[tuple[str, list]]:
         key, sep, text = item.partition("=")
         if not sep or not key.strip() or not text.strip():
             raise ScenarioError("--vary", item, "KEY=V1,V2,... with a dotted key")
-        values = [scenario_mod.parse_set([f"{key.strip()}={v}"])[key.strip()] for v in text.split(",")]
+        values = [scenario_mod.parse_literal(v.strip(), "--vary", key.strip()) for v in text.split(",")]
         axes.append((key.strip(), values))
     return axes
 
@@ -35,7 +35,8 @@ def sweep(name_or_path: str, vary: list[tuple[str, list]], base: dict, out_dir: 
     keys = [k for k, _ in vary]
     combos = list(itertools.product(*[v for _, v in vary]))
     # Validate everything before running anything.
-    scenarios = [scenario_mod.load(name_or_path, {**base, **dict(zip(keys, combo))}) for combo in combos]
+    labels = {k: "--vary" for k in keys}
+    scenarios = [scenario_mod.load(name_or_path, {**base, **dict(zip(keys, combo))}, labels) for combo in combos]
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = []
     for i, (combo, s) in enumerate(zip(combos, scenarios)):

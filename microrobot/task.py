@@ -14,14 +14,18 @@ that a move's reference is exactly the one a precomputed schedule gives.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import signal
+import threading
 
+import mujoco
 import numpy as np
 
 from microrobot.control.trajectory import SINE, plan_move, set_segment
-from microrobot.kernel import END, EVENT, STOP_TIME
+from microrobot.kernel import END, EVENT, MAX_STOPS, STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_TIME
 from microrobot.scenario import Scenario
-from microrobot.sim import FORCE_SENSOR, SITE, Simulation, Stop
+from microrobot.sim import FORCE_SENSOR, SITE, Simulation, SimulationError, Stop
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +45,7 @@ class _Action:
     time_s: float  # planned start [s]
     name: str
     apply: object  # (sim) -> None
+    forcing: bool = False  # from here on the force axis is under force control
 
 
 class ScheduledTask:
@@ -52,6 +57,12 @@ class ScheduledTask:
         self._actions = self._plan(scenario, sim)
         self._next = 0
         self._phase = "start"
+        self._forcing = False  # the force axis is under force control (contact is then the point)
+        self._limit_n = scenario.task.collision_limit_n
+        m = sim.model
+        self._free = [(int(m.jnt_qposadr[j]), mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.jnt_bodyid[j])))
+                      for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE
+                      and m.body_gravcomp[m.jnt_bodyid[j]] == 0.0]
 
     def _plan(self, s: Scenario, sim: Simulation) -> list[_Action]:
         names = sim.axis_names
@@ -77,7 +88,7 @@ class ScheduledTask:
         if s.control.mode == "force":
             axis = s.force_axis
             actions.append(_Action(s.force.start_s, f"force control on {axis}: {s.force.desired_n:g} N desired",
-                                   _force_on(axis)))
+                                   _force_on(axis), forcing=True))
         # Stable by time: at equal times moves come before the switch to force control.
         return sorted(actions, key=lambda a: a.time_s)
 
@@ -86,22 +97,44 @@ class ScheduledTask:
         self._advance(sim, "start")
 
     def on_event(self, sim: Simulation) -> None:
-        """The kernel stopped on this task's condition: start the phases that are due."""
-        self._advance(sim, sim.fired_stop.reason)
+        """The kernel stopped on this task's condition: start the phases that are due (or fail the
+        run on a guard: a collision outside force control, a body leaving the workspace)."""
+        stop = sim.fired_stop
+        if stop.reason.startswith("guard:"):
+            f, pos = 0.0, ""
+            if stop.kind == STOP_CONTACT_ABOVE:
+                f = float(sim.contacts[stop.index]["force_n"])
+            else:
+                p = sim.data.qpos[stop.index:stop.index + 3]
+                pos = f"({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) m"
+            raise SimulationError(stop.reason[len("guard:"):].format(t=sim.time_s, f=f, pos=pos), sim.time_s)
+        self._advance(sim, stop.reason)
+
+    def _guards(self, sim: Simulation) -> list[Stop]:
+        out = [Stop(kind=STOP_BODY_OUTSIDE, index=adr, reason=f"guard:body {name} left the workspace at t = {{t:.6g}} "
+                    f"s, at {{pos}}") for adr, name in self._free]
+        if not self._forcing:
+            where = "in open loop" if self.scenario.control.mode == "open_loop" else "under motion control"
+            out += [Stop(kind=STOP_CONTACT_ABOVE, index=i, value=self._limit_n,
+                         reason=f"guard:collision: {name} contact force {{f:.4g}} N above task.collision_limit_n = "
+                                f"{self._limit_n:g} N {where} at t = {{t:.6g}} s (phase: {self._phase})")
+                    for i, name in enumerate(sim.monitor_names) if not name.startswith("part_")]
+        return out[: MAX_STOPS - 1]
 
     def _advance(self, sim: Simulation, reason: str) -> None:
         t = sim.time_s
         while self._next < len(self._actions) and t >= self._actions[self._next].time_s:
             action = self._actions[self._next]
             action.apply(sim)
+            self._forcing = self._forcing or action.forcing
             self.events.append(Event(time_s=t, phase=action.name, reason=reason))
             self._phase = action.name
             self._next += 1
         if self._next < len(self._actions):
             due = self._actions[self._next].time_s
-            sim.set_stops([Stop(kind=STOP_TIME, value=due, reason=f"time {due:g} s")])
+            sim.set_stops([Stop(kind=STOP_TIME, value=due, reason=f"time {due:g} s")] + self._guards(sim))
         else:
-            sim.set_stops([])
+            sim.set_stops(self._guards(sim))
 
 
 def make_task(scenario: Scenario, sim: Simulation):
@@ -122,15 +155,31 @@ def drive(sim: Simulation, task, rows: np.ndarray, free_rows: np.ndarray | None 
     """
     task.start(sim)
     while True:
-        try:
-            status = sim.run_until(rows, free_rows, max_steps_per_call)
-        finally:
-            if on_rows is not None:
-                on_rows(rows[: sim.rows_written])
+        with signals_deferred():  # SIGINT / SIGTERM land between kernel calls, never inside one's bookkeeping
+            try:
+                status = sim.run_until(rows, free_rows, max_steps_per_call)
+            finally:
+                if on_rows is not None:
+                    on_rows(rows[: sim.rows_written])
         if status == EVENT:
             task.on_event(sim)
         elif status == END:
             return
+
+
+@contextlib.contextmanager
+def signals_deferred():
+    """Hold SIGINT and SIGTERM back while the block runs (main thread only); they are delivered, and
+    their Python handlers raise, as it ends."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _segments(segments):

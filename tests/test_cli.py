@@ -23,7 +23,9 @@ BAD_INPUT = [
     (["run", "openloop_stickslip", "--set", "layout.contact.k_e=inf"], ["--set", "layout.contact.k_e",
                                                                         "finite number"]),
     (["run", "openloop_stickslip", "--set", "layout.axes.x.carriage_mass_kg=0"],
-     ["--set", "layout.axes.x.carriage_mass_kg", "> 0"]),
+     ["--set", "layout.axes.x.carriage_mass_kg", ">= 1e-9 kg"]),
+    (["run", "openloop_stickslip", "--set", "layout.axes.x.carriage_mass_kg=1e-30"],
+     ["--set", "layout.axes.x.carriage_mass_kg", ">= 1e-9 kg"]),
     (["run", "openloop_stickslip", "--set", "layout.contact.k_s=-1e7"], ["--set", "layout.contact.k_s", "> 0"]),
     (["run", "openloop_stickslip", "--set", "dt_s=-1e-5"], ["--set", "dt_s", "> 0"]),
     (["run", "openloop_stickslip", "--set", "layout.axes.y.carriage_mass_kg=1"], ["--set", "layout.axes.y",
@@ -47,7 +49,7 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, args, words):
 
 @pytest.mark.parametrize("content, words", [
     ("duration_s = 1.0\n[layout.axes.x]\ncarriage_mass_kg = -2.0\n", ["bad.toml", "layout.axes.x.carriage_mass_kg",
-                                                                      "> 0"]),
+                                                                      ">= 1e-9 kg"]),
     ("duration_s = 1.0\n[axes.x]\nmass_kg = -2.0\n", ["bad.toml", "axes.x.mass_kg", "replaced by"]),
     ("duration_s = 1.0\nbogus_key = 3\n", ["bad.toml", "bogus_key", "known keys"]),
     ("duration_s = [1, 2]\n", ["bad.toml", "duration_s", "finite number"]),
