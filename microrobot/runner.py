@@ -56,8 +56,9 @@ class _Progress:
               f"{now - self.start:.1f} s elapsed", file=sys.stderr, flush=True)
 
 
-class RunInterrupted(Exception):
-    """The run was asked to stop (SIGTERM; SIGINT arrives as KeyboardInterrupt)."""
+class RunInterrupted(BaseException):
+    """The run was asked to stop (SIGTERM; SIGINT arrives as KeyboardInterrupt). A BaseException, as
+    KeyboardInterrupt is: libraries that catch Exception (Rerun logs and swallows those) let it by."""
 
     def __init__(self, signal_name: str):
         super().__init__(signal_name)
@@ -112,7 +113,8 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
 
             recorder = Recorder(sim.column_registry, path=(out_dir / "recording.rrd") if record else None,
                                 spawn=spawn, connect_url=connect_url, recording_name=s.name, built=sim.built,
-                                free_qpos_adr=sim.free_qpos_adr, viewer=viewer)
+                                free_qpos_adr=sim.free_qpos_adr, viewer=viewer,
+                                focus_axis=sim.axis_names[sim.force_axis] if sim.force_axis is not None else None)
         metrics = RunMetrics(s, names, [(a.name, a.kind.unit, s.layout.axes[a.name].friction.v_s)
                                         for a in sim.built.axes])
         rows = np.empty((CHUNK_ROWS, len(names)))
@@ -126,14 +128,16 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
 
         def flush(done: np.ndarray) -> None:
             nonlocal logged, parts_logged
-            writer.append(done)
-            metrics.add(done)
-            if recorder is not None:
-                recorder.log_rows(done, free_rows[: len(done)])
-                for event in task.events[logged:]:
-                    recorder.log_event(event.time_s, event.phase + (f" ({event.reason})" if event.reason else ""))
-                for t, name, pose in getattr(task, "part_updates", [])[parts_logged:]:
-                    recorder.log_part(t, name, pose, part_half)
+            # Signals wait until the block is done: a write is never cut between rows.
+            with signals_deferred():
+                writer.append(done)
+                metrics.add(done)
+                if recorder is not None:
+                    recorder.log_rows(done, free_rows[: len(done)])
+                    for event in task.events[logged:]:
+                        recorder.log_event(event.time_s, event.phase + (f" ({event.reason})" if event.reason else ""))
+                    for t, name, pose in getattr(task, "part_updates", [])[parts_logged:]:
+                        recorder.log_part(t, name, pose, part_half)
             logged = len(task.events)
             parts_logged = len(getattr(task, "part_updates", []))
             bar.update(sim.time_s)

@@ -205,4 +205,6 @@ def test_resting_parts_cost_nothing():
 
 def test_a_part_count_beyond_the_limit_is_rejected_before_building():
     with pytest.raises(ScenarioError, match=str(MAX_PARTS)):
+        _scenario("gantry", **{"layout.parts.rows": 200, "layout.parts.cols": 100})
+    with pytest.raises(ScenarioError, match=r"at most 2\*\*62"):  # before any product is formed
         _scenario("gantry", **{"layout.parts.rows": 10**30, "layout.parts.cols": 2})

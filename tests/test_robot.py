@@ -256,7 +256,7 @@ BAD_LAYOUTS = [
     ("[stack]\ntool = [\"x\", \"y\", \"grip\", \"z\", \"theta\"]\n", ["layout.stack.tool", "last in the tool chain"]),
     ("[stack]\ntool = [\"x\", \"y\", \"z\", \"grip\"]\n", ["layout.axes.theta", "layout.stack"]),
     ("[axes.theta]\nkind = \"screw\"\n", ["layout.axes.theta.kind", "linear"]),
-    ("[axes.y]\ncarriage_mass_kg = -1.6\n", ["layout.axes.y.carriage_mass_kg", "> 0"]),
+    ("[axes.y]\ncarriage_mass_kg = -1.6\n", ["layout.axes.y.carriage_mass_kg", ">= 1e-9 kg"]),
     ("[axes.x]\nhome = 0.08\n", ["layout.axes.x.home", "inside the end stops"]),
     ("[axes.x]\nmin_pos = 0.06\n", ["layout.axes.x.max_pos", "> min_pos"]),
 ]
