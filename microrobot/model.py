@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from microrobot.layout import APPROACH_VECTORS, LayoutParams
+from microrobot import structure
 from microrobot.physics import contact
 from microrobot.resources import mjcf_dir
 from microrobot.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, StageKind, box_inertia, set_inertial
@@ -292,9 +293,11 @@ def _add_handled_part(spec, layout: LayoutParams) -> None:
                         refname=other, intprm=[_contact_dataspec(), 1, slots])
 
 
-def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False) -> mujoco.MjSpec:
+def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
+               with_structure: bool = True) -> mujoco.MjSpec:
     """The layout's MjSpec (tip-wafer contact not yet calibrated: see build). parts_as_geoms adds the
-    tray's parts as visual geoms of the chuck (for looking at the model, not for simulating it)."""
+    tray's parts as visual geoms of the chuck (for looking at the model, not for simulating it);
+    with_structure adds the visual-only machine structure (structure.py; no physics)."""
     spec = mujoco.MjSpec.from_file(str(mjcf_dir() / "robot.xml"))
     spec.option.timestep = dt
     n_parts = layout.parts.rows * layout.parts.cols
@@ -308,15 +311,14 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False) ->
         tool_mount.pos = [0, 0, z_wafer + clearance + reach + r]
     else:
         tool_mount.pos = [0, 0, 0]
+    offsets = structure.carriage_offsets(layout)
     parent = tool_mount
-    for k, name in enumerate(tool_chain):
-        offset = (0.0, 0.0, 0.03 + 0.015 * (len(tool_chain) - k))
-        parent = layout.kind(name).add_body(parent, name, layout.axes[name], offset)
-    _add_tool(spec, parent, layout, approach)
+    for name in tool_chain:
+        parent = layout.kind(name).add_body(parent, name, layout.axes[name], offsets[name])
+    tool_body = _add_tool(spec, parent, layout, approach)
     parent = spec.body("work_mount")
-    for k, name in enumerate(work_chain):
-        offset = (0.0, 0.0, -0.006 - 0.013 * (len(work_chain) - k))
-        parent = layout.kind(name).add_body(parent, name, layout.axes[name], offset)
+    for name in work_chain:
+        parent = layout.kind(name).add_body(parent, name, layout.axes[name], offsets[name])
     if layout.tool.approach == "-z":
         _add_chuck(spec, parent, layout, parts_as_geoms)
     else:
@@ -360,12 +362,14 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False) ->
     if layout.tool.force_sensor == "flexure":
         spec.add_sensor(name="flexure_pos", type=mujoco.mjtSensor.mjSENS_JOINTPOS, objtype=mujoco.mjtObj.mjOBJ_JOINT,
                         objname="flexure")
+    if with_structure:
+        structure.add(spec, layout, offsets, tool_body.name)
     return spec
 
 
-def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False) -> BuiltModel:
+def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_structure: bool = True) -> BuiltModel:
     """Compile the layout at time step dt (seconds) and read back the handles the kernel needs."""
-    spec = build_spec(layout, dt, parts_as_geoms)
+    spec = build_spec(layout, dt, parts_as_geoms, with_structure)
     wafer_body = "chuck" if layout.tool.approach == "-z" else "fixture"
     # Calibrating the contact needs body_invweight0, known only after compiling.
     model = spec.compile()

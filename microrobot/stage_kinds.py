@@ -27,7 +27,8 @@ DIRECTION_VECTORS = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0,
 GEOM = mujoco.mjtGeom
 COLOURS = {"x": (0.2, 0.45, 0.8, 1), "y": (0.25, 0.65, 0.45, 1), "z": (0.85, 0.55, 0.2, 1)}
 ROTOR_COLOUR = (0.6, 0.4, 0.75, 1)
-CARRIAGE_HALF_M = (0.03, 0.03, 0.006)
+CARRIAGE_HALF_M = (0.03, 0.03, 0.006)  # a carriage's inertia box, and how a horizontal one is drawn
+VERTICAL_CARRIAGE_HALF_M = (0.02, 0.006, 0.02)  # how a vertical carriage is drawn: a plate before its rail
 
 
 def box_inertia(mass: float, half: tuple[float, float, float]) -> list[float]:
@@ -62,7 +63,8 @@ def _add_linear(parent, name: str, st, visual_offset):
     body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=DIRECTION_VECTORS[st.direction],
                    range=[st.min_pos, st.max_pos])
     set_inertial(body, st.carriage_mass_kg, box_inertia(st.carriage_mass_kg, CARRIAGE_HALF_M))
-    body.add_geom(name=f"{name}_carriage", type=GEOM.mjGEOM_BOX, size=list(CARRIAGE_HALF_M),
+    drawn = VERTICAL_CARRIAGE_HALF_M if st.direction == "z" else CARRIAGE_HALF_M
+    body.add_geom(name=f"{name}_carriage", type=GEOM.mjGEOM_BOX, size=list(drawn),
                   pos=list(visual_offset), rgba=COLOURS[st.direction], contype=0, conaffinity=0, density=0,
                   group=1)  # visual only (the `visual` class's settings)
     return body
