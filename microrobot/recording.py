@@ -90,12 +90,22 @@ _BIN_EPS = 1e-6
 UN_PER_N = 1e6  # display scaling of the force panel: N -> uN
 MM_PER_M = 1e3
 
+UM_PER_M = 1e6  # display scaling of the tip-wafer gap: m -> um
+
 # Root entity paths.
 SCENE = "scene"
 AXES = "axes"
 FORCE = "force"
+GAP = "gap/tip_wafer"
 SIGNALS = "signals"
 EVENTS = "events"
+
+# The least y span a plot shows, by the series' SI unit: a constant signal stays a flat line at its
+# value instead of being autoscaled to floating-point noise (x.pos at 0 +- 1e-22 m reads as chatter).
+MIN_Y_SPAN = {"m": 1e-9, "rad": 1e-8, "m/s": 1e-9, "rad/s": 1e-8, "m/s^2": 1e-6, "rad/s^2": 1e-5,
+              "N": 1e-6, "N*m": 1e-7, "A": 1e-5}
+GAP_VIEW_SPAN_UM = 20.0  # the gap plot spans this above the closest approach [um]; travel runs off the top
+LEGEND_HEADROOM = 0.45  # fraction of the data's span added above it, where a plot's legend sits
 
 # The close-up view's frame under the tip, scaled to millimetres (see module docstring).
 CLOSEUP_FRAME = "closeup"
@@ -125,6 +135,7 @@ FORCE_LABEL = {"f_contact": "f_contact (true)"}
 # estimates orange, measured red, the motor force purple; other columns get Rerun's own.
 _BLUE, _GREEN, _ORANGE, _RED, _PURPLE = (31, 119, 180), (44, 160, 44), (255, 127, 14), (214, 39, 40), (148, 103, 189)
 _COLOURS = {"f_measured": _RED, "f_desired": _GREEN, "f_motor": _PURPLE}
+_COLOUR_NAMES = {_BLUE: "blue", _GREEN: "green", _ORANGE: "orange", _RED: "red", _PURPLE: "purple"}
 _TRUE_QUANTITIES = ("pos", "vel", "z", "f_friction", "f_ripple", "current", "s", "f_contact")
 
 
@@ -256,6 +267,12 @@ class _Scene:
             moving[b] = own or moving[m.body_parentid[b]]
         self.moving = np.flatnonzero(moving)
         self.tip_path = self._find_tip()
+        # The tip-wafer gap along the approach, from the kinematics of each posed row.
+        approach = getattr(built, "approach", None)  # None: a model with no tool and wafer
+        tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "tip")
+        wafer = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "wafer")
+        self.approach = np.asarray(approach if approach is not None else np.zeros(3), dtype=np.float64)
+        self.gap_geoms = (tip, wafer) if tip >= 0 and wafer >= 0 and approach is not None else None
         # The tip frame's world rotation at qpos0, for the close-up camera (before poses()
         # reuses self.data).
         if self.tip_path is not None:
@@ -396,14 +413,30 @@ class _Scene:
         # instead of ~3 us with fancy indexing per row.
         xpos = np.empty((n, m.nbody, 3))
         xquat = np.empty((n, m.nbody, 4))
+        gap = np.empty(n)
         qp, xp, xq, kinematics = d.qpos, d.xpos, d.xquat, mujoco.mj_kinematics
         for i in range(n):
             qp[:] = qpos[i]
             kinematics(m, d)
             xpos[i] = xp
             xquat[i] = xq
+            if self.gap_geoms is not None:
+                gap[i] = self._gap_m()
         xpos, xquat = xpos[:, self.moving], xquat[:, self.moving]
-        return xpos, xquat[..., [1, 2, 3, 0]]  # MuJoCo wxyz -> Rerun xyzw
+        return xpos, xquat[..., [1, 2, 3, 0]], gap  # MuJoCo wxyz -> Rerun xyzw
+
+    def _gap_m(self) -> float:
+        """Tip-wafer gap along the approach at the current kinematics [m] (negative: penetration):
+        the wafer's face towards the tip minus the tip sphere's lowest point."""
+        m, d, a = self.model, self.data, self.approach
+        tip, wafer = self.gap_geoms
+        size = m.geom_size[wafer]
+        local = d.geom_xmat[wafer].reshape(3, 3).T @ a  # the approach in the wafer's frame
+        if m.geom_type[wafer] == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            half = abs(local[2]) * size[1]
+        else:
+            half = float(np.abs(local) @ size)
+        return float(a @ (d.geom_xpos[wafer] - d.geom_xpos[tip])) - half - float(m.geom_size[tip][0])
 
     def closeup_eye(self) -> tuple[list[float], list[float]]:
         """Close-up camera position and up vector in the tip frame [mm], from a world-axes
@@ -412,6 +445,16 @@ class _Scene:
         eye = rot.T @ CLOSEUP_EYE_OFFSET_M * MM_PER_M
         up = rot.T @ np.array([0.0, 0.0, 1.0])
         return eye.tolist(), up.tolist()
+
+
+def _y_axis(lo: float, hi: float, min_span: float, headroom: float) -> rrb.ScalarAxis:
+    """A y range over [lo, hi] at least min_span wide (about the data's middle), with `headroom`
+    times the span added above the data (where the legend sits) and a 5 % margin below."""
+    span = hi - lo
+    if span < min_span:
+        mid = (lo + hi) / 2
+        lo, hi, span = mid - min_span / 2, mid + min_span / 2, min_span
+    return rrb.ScalarAxis(range=(lo - 0.05 * span, hi + (0.05 + headroom) * span))
 
 
 def _transform(pos, quat_wxyz) -> rr.Transform3D:
@@ -439,7 +482,8 @@ class Recorder:
                  spawn: bool = False, connect_url: str | None = None, recording_name: str = "",
                  built: BuiltModel | None = None, display_rate_hz: float = DISPLAY_RATE_HZ,
                  contact_threshold_n: float = 0.0, send_interval_s: float | None = None,
-                 free_qpos_adr: np.ndarray | None = None, viewer: str | None = None):
+                 free_qpos_adr: np.ndarray | None = None, viewer: str | None = None,
+                 focus_axis: str | None = None):
         if units is None:  # the run's column registry (columns.Column): names and units from it
             columns, units = [c.name for c in columns], [c.unit for c in columns]
         if columns[0] != "t":
@@ -469,6 +513,19 @@ class Recorder:
         ]
         self._value_cols = np.array([s.column for s in self.series], dtype=np.int64)
         self.scene = _Scene(built, self.columns, free_qpos_adr) if built is not None else None
+        self.focus_axis = focus_axis
+        # f_measured is drawn only while force control uses it (f_desired > 0): before, it is the
+        # untared sensor (the gripper's weight, ~ -0.5 N), which would flatten the touch-down to a line.
+        names = [self.columns[x.column] for x in self.series]
+        self._measured = (names.index("f_measured"), self.columns.index("f_desired")) \
+            if "f_measured" in names and "f_desired" in self.columns else None
+        # What the data held, per series (display units), for the blueprint sent at close():
+        # panels only where there is data, y ranges that keep constant signals flat.
+        n = len(self.series)
+        self._lo, self._hi = np.full(n, np.inf), np.full(n, -np.inf)
+        self._nonzero = np.zeros(n, dtype=bool)
+        self._gap_range = [np.inf, -np.inf]
+        self._n_events = 0
 
         # A fresh recording id per run: runs streamed to one viewer stay separate.
         self.stream = rr.RecordingStream(APP_ID)
@@ -504,9 +561,16 @@ class Recorder:
             rr.log(s.path, rr.SeriesLines(names=self._series_name(s), **style), static=True, recording=self.stream)
         if self.scene is not None:
             self.scene.log_static(self.stream)
+            if self.scene.gap_geoms is not None:
+                rr.log(GAP, rr.SeriesLines(names="tip-wafer gap [um]", colors=[_BLUE]), static=True,
+                       recording=self.stream)
 
-    def _blueprint(self) -> rrb.Blueprint:
-        """Default layout: 3D left (whole robot, tip close-up), plots right (force, axes, events)."""
+    def _blueprint(self, final: bool = False) -> rrb.Blueprint:
+        """Default layout: 3D left (whole robot, tip close-up), plots right (force, gap, axes, events).
+
+        The first one (final=False) goes out before any data, with every panel the columns allow;
+        the final one, sent at close(), keeps only the panels whose data exist (no contact panel in
+        a run without contact, no empty events) and gives near-constant plots a least y span."""
         left = []
         if self.scene is not None:
             left.append(rrb.Spatial3DView(name="Robot", origin=SCENE))
@@ -516,31 +580,58 @@ class Recorder:
                     name="Tip close-up [mm]", origin=self.scene.closeup_path, contents=f"/{SCENE}/**",
                     eye_controls=rrb.EyeControls3D(position=eye, look_target=[0.0, 0.0, 0.0], eye_up=up),
                     line_grid=rrb.LineGrid3D(visible=True, spacing=0.1)))
-        right = []
-        forces = [s for s in self.series if s.path.startswith(FORCE + "/")]
+        right, shares = [], []
+        order = {name: i for i, name in enumerate(FORCE_ORDER)}
+        forces = sorted((k for k, x in enumerate(self.series) if x.path.startswith(FORCE + "/")
+                         and (not final or self._nonzero[k])),
+                        key=lambda k: order.get(self.columns[self.series[k].column], len(order)))
         if forces:
-            order = {name: i for i, name in enumerate(FORCE_ORDER)}
-            forces.sort(key=lambda s: order.get(self.columns[s.column], len(order)))
-            right.append(rrb.TimeSeriesView(name="Contact force [uN]", origin=FORCE,
-                                            contents=[f"/{s.path}" for s in forces]))
-        axis_panels = [self._axis_panel(axis) for axis in self._axis_names()]
+            right.append(self._plot("Contact force [uN]", forces, final))
+            shares.append(3)
+        if self.scene is not None and self.scene.gap_geoms is not None:
+            lo, hi = self._gap_range
+            # GAP_VIEW_SPAN_UM above the closest approach: its last micrometres, not the millimetres of travel.
+            axis_y = _y_axis(lo, min(hi, max(lo, 0.0) + GAP_VIEW_SPAN_UM), 1e-3, 0.0) if final and lo <= hi else None
+            right.append(rrb.TimeSeriesView(name="Tip-wafer gap [um]", origin=GAP, axis_y=axis_y,
+                                            plot_legend=rrb.PlotLegend(visible=False)))
+            shares.append(2)
+        axis_panels = [self._axis_panel(axis, final) for axis in self._axis_names()]
         if axis_panels:
-            right.append(rrb.Tabs(*axis_panels, name="Axes"))
-        others = [s for s in self.series if s.path.startswith(SIGNALS + "/")]
+            names = self._axis_names()
+            focus = names.index(self.focus_axis) if self.focus_axis in names else 0
+            right.append(rrb.Tabs(*axis_panels, name="Axes", active_tab=focus))
+            shares.append(6)
+        others = [k for k, x in enumerate(self.series) if x.path.startswith(SIGNALS + "/")
+                  and (not final or self._nonzero[k])]
         if others:
-            right.append(rrb.TimeSeriesView(name="Other signals", origin=SIGNALS))
-        right.append(rrb.TextLogView(name="Events", origin=EVENTS))
-        shares = [2] * (len(right) - 1) + [1]
-        if axis_panels:
-            shares[1 if forces else 0] = 4
+            right.append(self._plot("Other signals", others, final))
+            shares.append(2)
+        if not final or self._n_events:
+            right.append(rrb.TextLogView(name="Events", origin=EVENTS))
+            shares.append(2)
         right_panel = rrb.Vertical(*right, row_shares=shares)
         if left:
-            layout = rrb.Horizontal(rrb.Vertical(*left), right_panel, column_shares=[1, 1])
+            layout = rrb.Horizontal(rrb.Vertical(*left), right_panel, column_shares=[2, 3])
         else:
             layout = right_panel
         # Side panels folded away for room; the time panel stays: it is the sim_time scrubber.
         return rrb.Blueprint(layout, rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
-                             rrb.TimePanel(state="expanded"))
+                             rrb.TimePanel(state="collapsed" if final else "expanded"))
+
+    def _plot(self, name: str, ks: list[int], final: bool, legend: bool = True) -> rrb.TimeSeriesView:
+        """A time-series view of series ks: a legend (top left, above the data) only when it holds
+        more than one and `legend`; in the final layout a y range with a least span and room for it."""
+        axis_y = None
+        legend = legend and len(ks) > 1
+        if final:
+            x0 = self.series[ks[0]]
+            unit = self.units[x0.column]
+            lo, hi = float(self._lo[ks].min()) * x0.scale, float(self._hi[ks].max()) * x0.scale
+            if lo <= hi:
+                axis_y = _y_axis(lo, hi, MIN_Y_SPAN.get(unit, 0.0) * x0.scale, LEGEND_HEADROOM if legend else 0.0)
+        legend = rrb.PlotLegend(corner=rrb.Corner2D.LeftTop, visible=legend)
+        contents = [f"/{self.series[k].path}" for k in ks]
+        return rrb.TimeSeriesView(name=name, contents=contents, axis_y=axis_y, plot_legend=legend)
 
     def _axis_names(self) -> list[str]:
         names: list[str] = []
@@ -549,26 +640,26 @@ class Recorder:
                 names.append(c.split(".", 1)[0])
         return names
 
-    def _axis_panel(self, axis: str) -> rrb.Container:
+    def _axis_panel(self, axis: str, final: bool = False) -> rrb.Container:
         """One panel per axis: time-series views, one per quantity group (AXIS_GROUPS order)."""
         prefix = f"{axis}."
-        present = {c[len(prefix):]: i for i, c in enumerate(self.columns) if c.startswith(prefix)}
-        origin = f"{AXES}/{_part(axis)}"
-        views, used = [], set()
-        for title, quantities in AXIS_GROUPS:
-            have = [q for q in quantities if q in present]
-            if have:
-                used.update(have)
-                unit = self.units[present[have[0]]]
-                views.append(rrb.TimeSeriesView(name=f"{axis}: {title} [{unit}]", origin=origin,
-                                                contents=[f"$origin/{_part(q)}" for q in have]))
+        present = {self.columns[x.column][len(prefix):]: k for k, x in enumerate(self.series)
+                   if self.columns[x.column].startswith(prefix)}
+        groups = [(title, [q for q in quantities if q in present]) for title, quantities in AXIS_GROUPS]
+        used = {q for _, have in groups for q in have}
         by_unit: dict[str, list[str]] = {}
-        for q, i in present.items():
+        for q, k in present.items():
             if q not in used:
-                by_unit.setdefault(self.units[i], []).append(q)
-        for unit, qs in by_unit.items():
-            views.append(rrb.TimeSeriesView(name=f"{axis}: {', '.join(qs)} [{unit}]", origin=origin,
-                                            contents=[f"$origin/{_part(q)}" for q in qs]))
+                by_unit.setdefault(self.units[self.series[k].column], []).append(q)
+        groups += [(", ".join(qs), qs) for qs in by_unit.values()]
+        views = []
+        for title, have in groups:
+            if have:  # small plots: the title names the lines and their colours, no legend over the data
+                unit = self.units[self.series[present[have[0]]].column]
+                lines = ", ".join(f"{q} ({_COLOUR_NAMES.get(_colour(q), 'grey')})" for q in have) \
+                    if len(have) > 1 else have[0]
+                views.append(self._plot(f"{axis}: {title} [{unit}]: {lines}", [present[q] for q in have], final,
+                                        legend=False))
         if len(views) > 4:  # a single column of 6-8 plots leaves each too flat to read
             return rrb.Grid(*views, grid_columns=2, name=f"axis {axis}")
         return rrb.Vertical(*views, name=f"axis {axis}")
@@ -609,21 +700,33 @@ class Recorder:
         self._last_send = time.perf_counter()
 
     def _send(self, rows: np.ndarray, bins: np.ndarray) -> None:
-        starts, imin, imax = bin_extrema(bins, rows[:, self._value_cols])
+        values = rows[:, self._value_cols]  # a copy: masking leaves the rows alone
+        if self._measured is not None:
+            k, desired = self._measured
+            values[rows[:, desired] == 0.0, k] = np.nan  # NaN breaks the line in the plot
+        starts, imin, imax = bin_extrema(bins, values)
         t = rows[:, 0]
+        fin = np.isfinite(values)
+        self._lo = np.minimum(self._lo, np.where(fin, values, np.inf).min(axis=0))
+        self._hi = np.maximum(self._hi, np.where(fin, values, -np.inf).max(axis=0))
+        self._nonzero |= np.any(fin & (values != 0.0), axis=0)
         for k, s in enumerate(self.series):
             idx = minmax_indices(imin[:, k], imax[:, k])
-            values = rows[idx, s.column] * s.scale if s.scale != 1.0 else rows[idx, s.column]
+            v = values[idx, k] * s.scale if s.scale != 1.0 else values[idx, k]
             rr.send_columns(s.path, indexes=[_time_column(t[idx])],
-                            columns=rr.Scalars.columns(scalars=values), recording=self.stream)
+                            columns=rr.Scalars.columns(scalars=v), recording=self.stream)
         if self.scene is not None and len(self.scene.moving):
             first = rows[starts]
-            xpos, xquat = self.scene.poses(first)
+            xpos, xquat, gap = self.scene.poses(first)
             index = [_time_column(first[:, 0])]
             for j, b in enumerate(self.scene.moving):
                 rr.send_columns(self.scene.body_paths[b], indexes=index,
                                 columns=rr.Transform3D.columns(translation=xpos[:, j], quaternion=xquat[:, j]),
                                 recording=self.stream)
+            if self.scene.gap_geoms is not None:
+                um = gap * UM_PER_M
+                self._gap_range = [min(self._gap_range[0], float(um.min())), max(self._gap_range[1], float(um.max()))]
+                rr.send_columns(GAP, indexes=index, columns=rr.Scalars.columns(scalars=um), recording=self.stream)
 
     def _detect_contact(self, rows: np.ndarray) -> None:
         """First contact / contact lost / regained, from f_contact at full row rate.
@@ -663,6 +766,7 @@ class Recorder:
             self._send_events(np.array(times), texts, levels)
 
     def _send_events(self, times: np.ndarray, texts: list[str], levels: list[str]) -> None:
+        self._n_events += len(texts)
         rr.send_columns(EVENTS, indexes=[_time_column(times)],
                         columns=rr.TextLog.columns(text=texts, level=levels), recording=self.stream)
 
@@ -708,6 +812,10 @@ class Recorder:
             self._carry = self._carry[:0]
         if self._pending:
             self._send_pending()
+        try:  # the layout for what the run turned out to hold (a viewer attached live switches to it)
+            self.stream.send_blueprint(self._blueprint(final=True), make_active=True, make_default=True)
+        except Exception as exc:  # never lose the recording over its layout
+            _log.warning("Rerun: could not send the final layout: %s", exc)
         try:
             self.stream.flush()
         except RuntimeError as exc:  # e.g. --connect to a viewer that is not there

@@ -106,16 +106,22 @@ class Simulation:
         self.column_registry = columns_mod.for_run(
             [(a.name, a.kind.unit) for a in self.built.axes], closed_loop, self.force_axis,
             FORCE_SENSOR if self.force_axis is not None else None,
-            self.sensor_names.index("grip") if s.task.kind == "pick_and_place" else None, self.monitor_names)
+            self.sensor_names.index("grip") if s.task.kind == "pick_and_place" else None,
+            self.monitor_names if s.task.kind == "pick_and_place" else None)  # the part's forces: only in play
         self.columns = [c.name for c in self.column_registry]  # the rows' columns, in order
         self.units = [c.unit for c in self.column_registry]
         self._col_src = columns_mod.sources(self.column_registry)
         self._flats = (records.flat(self.axes), records.flat(self.sensors), records.flat(self.contacts))
-        # qpos addresses of the free bodies (micro-parts), 7 each, recorded beside the rows.
+        # qpos addresses recorded beside the rows for the recording's 3D scene: the free bodies'
+        # (micro-parts, 7 each) and every joint that is no stage's (the flexures, the second finger),
+        # so that the recorded tip is where MuJoCo had it, to the flexure's deflection.
         m = self.model
-        self.free_qpos_adr = np.array([int(m.jnt_qposadr[j]) + k for j in range(m.njnt)
-                                       if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE for k in range(7)],
-                                      dtype=np.int64)
+        axis_adr = {a.qpos_adr for a in self.built.axes}
+        free = mujoco.mjtJoint.mjJNT_FREE
+        self.free_qpos_adr = np.array(
+            [int(m.jnt_qposadr[j]) + k for j in range(m.njnt) if m.jnt_type[j] == free for k in range(7)]
+            + [int(m.jnt_qposadr[j]) for j in range(m.njnt)
+               if m.jnt_type[j] != free and int(m.jnt_qposadr[j]) not in axis_adr], dtype=np.int64)
         self._no_free = np.zeros(0, dtype=np.int64)
         self._no_free_rows = np.zeros((1, 0))
         self.data.qpos[[a.qpos_adr for a in self.built.axes]] = [s.layout.axes[a.name].home for a in self.built.axes]
@@ -144,7 +150,8 @@ class Simulation:
         sv.period_s, sv.friction, sv.ripple = c.sample_period_s, st.friction, nominal_ripple
         rec.control.reference.start = st.home
         f = rec.control.force
-        f.sensor, f.direction, f.desired_n = FORCE_SENSOR, s.layout.pressing_direction(a.name), s.force.desired_n
+        # desired_n stays 0 until force control starts (task.py sets it): f_desired is what was asked.
+        f.sensor, f.direction, f.desired_n = FORCE_SENSOR, s.layout.pressing_direction(a.name), 0.0
         f.K_p, f.K_i, f.feedforward = g.K_p, g.K_i, int(c.estimator.feedforward)
         f.Ad, f.Bd = discretize(c.estimator, c.sample_period_s)
         d = rec.control.drive
@@ -192,6 +199,8 @@ class Simulation:
         rec = self.axis(axis)
         if MODES.index(mode) == FORCE and int(rec["control"]["mode"]) != FORCE:
             rec["control"]["force"]["started"] = 0
+        if MODES.index(mode) != FORCE:  # no desired force outside force control (the f_desired column)
+            rec["control"]["force"]["desired_n"] = 0.0
         rec["control"]["mode"] = MODES.index(mode)
 
     def set_force_law(self, axis: str, sensor: int, desired_n: float, direction: float) -> None:

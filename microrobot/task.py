@@ -88,7 +88,7 @@ class ScheduledTask:
         if s.control.mode == "force":
             axis = s.force_axis
             actions.append(_Action(s.force.start_s, f"force control on {axis}: {s.force.desired_n:g} N desired",
-                                   _force_on(axis), forcing=True))
+                                   _force_on(axis, s.force.desired_n), forcing=True))
         # Stable by time: at equal times moves come before the switch to force control.
         return sorted(actions, key=lambda a: a.time_s)
 
@@ -197,8 +197,9 @@ def _sine(j: int, centre: float, amplitude: float, frequency_hz: float, t0: floa
     return apply
 
 
-def _force_on(axis: str):
+def _force_on(axis: str, desired_n: float):
     def apply(sim: Simulation) -> None:
+        sim.axis(axis)["control"]["force"]["desired_n"] = desired_n
         sim.set_mode(axis, "force")
         if int(sim.sensors[FORCE_SENSOR]["source"]) == SITE:
             sim.request_tare(FORCE_SENSOR)  # zero the weight below the sensor before touch-down

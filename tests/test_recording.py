@@ -8,6 +8,7 @@ loop-based statement of the decimation rule written here, not imported.
 from __future__ import annotations
 
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -33,8 +34,9 @@ RATE_HZ = rec_mod.DISPLAY_RATE_HZ
 
 # Presliding against the wafer. Rows every 7 steps (7e-5 s): display bins of 14 or 15 rows
 # (uneven) and runner chunks (5000 rows) that end in the middle of a bin.
-CONTACT_SETS = ["layout.tool.clearance_m=2e-6", "duration_s=0.5", "record.every_n_steps=7"]
-IMPACT_SETS = ["layout.tool.clearance_m=1e-3", "duration_s=0.4"]  # stick-slip: impact, bounce, re-contact
+# These open-loop runs press the stage into the wafer on purpose: no crash limit.
+CONTACT_SETS = ["layout.tool.clearance_m=2e-6", "duration_s=0.5", "record.every_n_steps=7", "task.collision_limit_n=1e3"]
+IMPACT_SETS = ["layout.tool.clearance_m=1e-3", "duration_s=0.4", "task.collision_limit_n=1e3"]  # stick-slip: impact, bounce, re-contact
 LIMIT_SETS = ["layout.axes.x.min_pos=-0.002", "layout.axes.x.max_pos=0.002"]  # slips into the +-2 mm end stop
 
 
@@ -84,16 +86,22 @@ class Rrd:
         _, level = self.column("/events", "TextLog:level")
         return [(int(ti), x[0], lv[0]) for ti, x, lv in zip(t, text, level)]
 
-    def blueprint_names(self) -> set[str]:
+    def blueprint_names(self, which: int = -1) -> set[str]:
+        """Panel names of the first layout (0: sent before any data, every panel the columns allow)
+        or of the final one (-1: sent at close, only panels with data: a subset of the first)."""
         stores = self.reader.blueprints()
-        assert len(stores) == 1, "one default blueprint stored in the recording"
-        names = set()
-        for ch in self.reader.stream(store=stores[0]).to_chunks():
-            rb = ch.to_record_batch()
-            for comp in ("ViewBlueprint:display_name", "ContainerBlueprint:display_name"):
-                if comp in rb.schema.names:
-                    names.update(n for row in rb.column(comp).to_pylist() if row for n in row)
-        return names
+        assert len(stores) == 2, "the first layout and the final one stored in the recording"
+        layouts = []
+        for store in stores:
+            names = set()
+            for ch in self.reader.stream(store=store).to_chunks():
+                rb = ch.to_record_batch()
+                for comp in ("ViewBlueprint:display_name", "ContainerBlueprint:display_name"):
+                    if comp in rb.schema.names:
+                        names.update(n for row in rb.column(comp).to_pylist() if row for n in row)
+            layouts.append(names)
+        layouts.sort(key=len, reverse=True)
+        return layouts[0 if which == 0 else 1]
 
 
 def ns(t_s) -> np.ndarray:
@@ -181,7 +189,7 @@ def limit(tmp_path_factory) -> Run:
 
 def test_every_visible_geom_is_static_geometry_under_its_body(contact):
     m = build(contact.scenario.layout, contact.scenario.dt_s).model
-    assert m.ngeom == 5
+    assert m.ngeom == 7  # base, wafer, carriage, arm, tip; the rail and its riser (structure.py)
     shape_component = {int(mujoco.mjtGeom.mjGEOM_BOX): "Boxes3D:half_sizes",
                        int(mujoco.mjtGeom.mjGEOM_SPHERE): "Ellipsoids3D:half_sizes"}
     for g in range(m.ngeom):
@@ -292,10 +300,36 @@ def test_impact_spike_is_narrow_and_still_exact(impact):
 
 def test_default_blueprint_is_stored(contact):
     names = contact.rrd.blueprint_names()
-    for expected in ("Robot", "Tip close-up [mm]", "Contact force [uN]", "Events", "axis x",
+    for expected in ("Robot", "Tip close-up [mm]", "Contact force [uN]", "Tip-wafer gap [um]", "Events", "axis x",
                      "x: position [m]", "x: velocity [m/s]", "x: current [A]", "x: ripple [N]",
-                     "x: drive and friction force [N]"):
-        assert expected in names, (expected, sorted(names))
+                     "x: drive and friction force [N]"):  # plot titles go on to name their lines
+        assert any(n == expected or n.startswith(expected + ": ") for n in names), (expected, sorted(names))
+
+
+def test_the_final_layout_keeps_only_panels_with_data(contact, tmp_path):
+    """An open-loop run without contact gets no contact panel; one that touches keeps it."""
+    assert "Contact force [uN]" in contact.rrd.blueprint_names(0)
+    assert "Contact force [uN]" in contact.rrd.blueprint_names(-1)
+    free = _run(tmp_path, "openloop_presliding", ["duration_s=0.05"])
+    assert free.code == 0
+    assert "Contact force [uN]" in free.rrd.blueprint_names(0)
+    final = free.rrd.blueprint_names(-1)
+    assert "Contact force [uN]" not in final and "x: position [m]: pos" in final
+
+
+def test_the_untared_force_reading_is_not_drawn_before_force_control(tmp_path):
+    """Before force.start_s f_measured is the untared sensor (the gripper's weight, -0.5 N): masked,
+    so that the 50 uN touch-down reads; from force control on it is drawn, tared."""
+    run = _run(tmp_path, "robot_touchdown_gantry", ["duration_s=0.6"])
+    assert run.code == 0
+    t_ns, f_un = run.rrd.scalars("/force/f_measured")
+    start = ns(run.scenario.force.start_s)
+    assert np.isnan(f_un[t_ns < start]).all() and len(f_un[t_ns < start]) > 100
+    assert np.isfinite(f_un[t_ns > start + ns(0.01)]).all()
+    assert np.abs(f_un[t_ns > start + ns(0.01)]).max() < 1e3, "tared: micronewtons, not the weight"
+    _, gap_um = run.rrd.scalars("/gap/tip_wafer")
+    assert gap_um[0] == pytest.approx(run.scenario.layout.tool.clearance_m * 1e6, rel=1e-3)
+    assert 0 < gap_um[-1] < 3, "after the move the tip hovers about 2 um above the wafer"
 
 
 def test_run_stopped_by_an_error_leaves_a_readable_recording(limit):
@@ -419,8 +453,9 @@ def test_only_the_recorder_imports_rerun():
             "sys.exit('rerun' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
     package = Path(rec_mod.__file__).parent
-    importers = sorted(p.relative_to(package).as_posix() for p in package.rglob("*.py")
-                       if "import rerun" in p.read_text())
+    # The SDK (rerun, rerun.blueprint), not rerun_cli: the package that only holds the viewer binary.
+    sdk = re.compile(r"^\s*(import rerun(\s|\.|$)|from rerun(\s|\.))", re.M)
+    importers = sorted(p.relative_to(package).as_posix() for p in package.rglob("*.py") if sdk.search(p.read_text()))
     assert importers == ["recording.py"]
 
 
