@@ -234,6 +234,56 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _model_target(args):
+    """The scenario a `model`/`view` TARGET names, or None after printing why not."""
+    from microrobot import standalone
+
+    try:
+        return standalone.target_scenario(args.target, scenario_mod.parse_set(args.set or []))
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return None
+
+
+def _cmd_model(args) -> int:
+    from microrobot import standalone
+
+    s = _model_target(args)
+    if s is None:
+        return 2
+    if args.xml is None:
+        print(standalone.summary(s))
+        return 0
+    path = Path(args.xml)
+    if path.is_dir() or not path.parent.is_dir():
+        print(f"error: --xml: expected a file path in an existing directory, got {args.xml!r}", file=sys.stderr)
+        return 2
+    try:
+        standalone.write_xml(s, path)
+    except OSError as exc:
+        print(f"error: --xml: cannot write {args.xml!r} ({exc.strerror or exc})", file=sys.stderr)
+        return 3
+    print(f"{path}: layout {s.layout.name}, standalone MJCF (python -c \"import mujoco; "
+          f"mujoco.MjModel.from_xml_path('{path}')\")")
+    return 0
+
+
+def _cmd_view(args) -> int:
+    from microrobot import standalone
+
+    s = _model_target(args)
+    if s is None:
+        return 2
+    problem = standalone.display_problem()
+    if problem is not None:
+        print(f"error: view: MuJoCo's viewer needs a display: {problem}. Without one: `microrobot model "
+              f"{args.target} --xml robot.xml` writes the model for another machine, and a run's recording "
+              "opens in a browser (`rerun --web-viewer runs/NAME/recording.rrd`)", file=sys.stderr)
+        return 2
+    standalone.view(s)
+    return 0
+
+
 def _toml_literal(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -316,6 +366,17 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("plot", help="PNG figures of a run in the style of the paper (needs matplotlib)")
     p.add_argument("run_dir", help="a run directory (with timeseries.parquet and scenario.json)")
     p.set_defaults(func=_cmd_plot)
+
+    p = sub.add_parser("model", help="the compiled model of a layout or scenario: a summary, or a standalone MJCF file")
+    p.add_argument("target", help="a layout (shipped name or file) or a scenario (shipped name or file)")
+    p.add_argument("--xml", metavar="FILE", help="write the model as a standalone MJCF file that plain MuJoCo loads")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (repeatable)")
+    p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("view", help="open MuJoCo's interactive viewer on a layout or scenario (needs a display)")
+    p.add_argument("target", help="a layout (shipped name or file) or a scenario (shipped name or file)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (repeatable)")
+    p.set_defaults(func=_cmd_view)
 
     p = sub.add_parser("keys", help="print the scenario key reference (Markdown)")
     p.set_defaults(func=_cmd_keys)
