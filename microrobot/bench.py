@@ -23,6 +23,7 @@ import time
 
 import mujoco
 import numpy as np
+from tqdm import tqdm
 
 from microrobot import scenario as scenario_mod
 from microrobot.kernel import EVENT
@@ -62,7 +63,7 @@ def bench_model(name: str, steps: int = 200_000, repeats: int = 7, parts: int | 
     m = sim.model
     bare = mujoco.MjData(m)
     loop_s, bare_s, ratios = [], [], []
-    for _ in range(repeats):
+    for _ in tqdm(range(repeats), desc=f"bench {name}", unit="timing", disable=None, leave=False, delay=1.0):
         t0 = time.perf_counter()
         _loop(sim, task, steps, rows)
         t1 = time.perf_counter()

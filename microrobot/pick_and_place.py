@@ -298,6 +298,15 @@ class PickAndPlaceTask:
             set_hold(sim.axis(name)["control"]["reference"], sim.position(name))
         self._next_job(sim, "start")
 
+    @property
+    def parts_total(self) -> int:
+        return len(self.results)
+
+    @property
+    def parts_done(self) -> int:
+        """Parts finished (placed or failed): the run's progress."""
+        return min(self._job, len(self.results))
+
     def on_event(self, sim) -> None:
         stop = sim.fired_stop
         if stop.reason.startswith("guard:"):

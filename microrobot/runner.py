@@ -40,20 +40,32 @@ class RunResult:
 
 
 class _Progress:
-    """A progress line on stderr, only once a run has taken more than a couple of seconds."""
+    """A progress bar with an ETA on stderr (tqdm), shown once a run has taken two seconds and only on
+    a terminal. Over the parts for a pick-and-place run (its duration_s is only an upper bound), over
+    simulated time otherwise."""
 
-    def __init__(self, name: str, total_s: float, enabled: bool):
-        self.name, self.total_s, self.enabled = name, total_s, enabled
-        self.start = time.perf_counter()
-        self.last = self.start
+    def __init__(self, name: str, total_s: float, enabled: bool, parts: int = 0):
+        self.parts = parts
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
 
-    def update(self, t_s: float) -> None:
-        now = time.perf_counter()
-        if not self.enabled or now - self.start < 2.0 or now - self.last < 1.0:
+            total, unit = (parts, "part") if parts else (total_s, "s")
+            fmt = "{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} " + unit + \
+                  " simulated [{elapsed}<{remaining}]{postfix}" if not parts else None
+            self.bar = tqdm(total=total, desc=name, unit=unit, delay=2.0, disable=None, leave=False,
+                            bar_format=fmt, dynamic_ncols=True)
+
+    def update(self, t_s: float, parts_done: int = 0) -> None:
+        if self.bar is None:
             return
-        self.last = now
-        print(f"[{self.name}] t = {t_s:.3f} / {self.total_s:.3f} s ({100 * t_s / self.total_s:.0f} %), "
-              f"{now - self.start:.1f} s elapsed", file=sys.stderr, flush=True)
+        if self.parts:
+            self.bar.set_postfix_str(f"t = {t_s:.3f} s", refresh=False)
+        self.bar.update((parts_done if self.parts else t_s) - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 class RunInterrupted(BaseException):
@@ -103,7 +115,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
     status, message, ending = "ok", "", "done"
     warnings_from = len(MUJOCO_WARNINGS)
     internal = None
-    writer = recorder = metrics = None
+    writer = recorder = metrics = bar = None
     start = time.perf_counter()
     try:
         output.write_json(out_dir / "scenario.json", dataclasses.asdict(s))
@@ -140,9 +152,9 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
                         recorder.log_part(t, name, pose, part_half)
             logged = len(task.events)
             parts_logged = len(getattr(task, "part_updates", []))
-            bar.update(sim.time_s)
+            bar.update(sim.time_s, getattr(task, "parts_done", 0))
 
-        bar = _Progress(s.name, s.duration_s, progress)
+        bar = _Progress(s.name, s.duration_s, progress, getattr(task, "parts_total", 0))
         start = time.perf_counter()
         drive(sim, task, rows, free_rows, on_rows=flush, max_steps_per_call=CHUNK_STEPS)
     except SimulationError as exc:
@@ -159,6 +171,8 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
         internal = exc
     wall = time.perf_counter() - start
     with signals_deferred():  # a second Ctrl-C must not cut the record of the first short
+        if bar is not None:
+            bar.close()
         closing = []
         if recorder is not None:
             if status != "ok":

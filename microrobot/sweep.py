@@ -13,6 +13,8 @@ import csv
 import itertools
 from pathlib import Path
 
+from tqdm import tqdm
+
 from microrobot import scenario as scenario_mod
 from microrobot.params import ScenarioError
 from microrobot.runner import run
@@ -39,6 +41,7 @@ def sweep(name_or_path: str, vary: list[tuple[str, list]], base: dict, out_dir: 
     scenarios = [scenario_mod.load(name_or_path, {**base, **dict(zip(keys, combo))}, labels) for combo in combos]
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = []
+    bar = tqdm(total=len(combos), desc="sweep", unit="run", disable=None, dynamic_ncols=True)
     for i, (combo, s) in enumerate(zip(combos, scenarios)):
         row = dict(zip(keys, combo))
         if s.control.mode == "force":
@@ -51,10 +54,12 @@ def sweep(name_or_path: str, vary: list[tuple[str, list]], base: dict, out_dir: 
         row["status"] = result.status
         row.update(result.metrics)
         rows.append(row)
-        print(", ".join(f"{k}={_fmt(v)}" for k, v in row.items()), flush=True)
+        tqdm.write(", ".join(f"{k}={_fmt(v)}" for k, v in row.items()))
+        bar.update(1)
+    bar.close()
     columns = list(dict.fromkeys(k for row in rows for k in row))
     with open(out_dir / "sweep.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=columns)
+        w = csv.DictWriter(f, fieldnames=columns, lineterminator="\n")  # LF, as every other output
         w.writeheader()
         for row in rows:
             w.writerow({k: ("" if v is None else v) for k, v in row.items()})
