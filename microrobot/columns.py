@@ -9,6 +9,7 @@ time-series files, the recorder's panels and the README's column table
   A.pos, A.vel, A.z, A.f_friction, A.f_ripple, A.current, A.f_motor      every axis
   A.pos_des, A.vel_des, A.acc_des, A.s, A.f_friction_est                 closed-loop runs
   f_contact                      N      the tip-wafer contact force (MuJoCo's solved force)
+  tip_gap                        m      the tip-wafer distance (MuJoCo's geom distance sensor)
   f_measured, f_desired          N      force control: what the force sensor gave the
                                         controller, and what it was asked for
 """
@@ -58,6 +59,8 @@ CONTROL_COLUMNS = (
     ColumnSpec("f_friction_est", "force", "control.out.f_hat", "the observer's friction estimate"),
 )
 CONTACT_COLUMN = ColumnSpec("f_contact", "N", "force_n", "tip-wafer contact force (MuJoCo's solved normal force)")
+GAP_COLUMN = ColumnSpec("tip_gap", "m", "gap_m", "tip-wafer gap: MuJoCo's distance between the tip and the wafer "
+                        "(negative: penetration)")
 MEASURED_COLUMN = ColumnSpec("f_measured", "N", "measured", "force-sensor reading the controller used (tared "
                              "once force control starts)")
 DESIRED_COLUMN = ColumnSpec("f_desired", "N", "control.force.desired_n", "desired contact force")
@@ -106,6 +109,8 @@ def for_run(axes, closed_loop: bool, force_axis: int | None, force_sensor: int |
                         index(AxisRecord, j, c.field)) for c in specs]
     cols.append(Column(CONTACT_COLUMN.key, "N", CONTACT_COLUMN.doc, "force", "", FLAT_CONTACTS,
                        index(ContactMonitorRecord, 0, CONTACT_COLUMN.field)))
+    cols.append(Column(GAP_COLUMN.key, "m", GAP_COLUMN.doc, "gap", "", FLAT_CONTACTS,
+                       index(ContactMonitorRecord, 0, GAP_COLUMN.field)))
     if force_axis is not None:
         cols.append(Column(MEASURED_COLUMN.key, "N", MEASURED_COLUMN.doc, "force", "", FLAT_SENSORS,
                            index(ForceSensorRecord, force_sensor, MEASURED_COLUMN.field)))
@@ -134,7 +139,7 @@ def reference_table() -> str:
         units = " / ".join(dict.fromkeys(UNITS[c.quantity].values()))
         scope = "" if c in AXIS_COLUMNS else " (closed loop)"
         lines.append(f"| `A.{c.key}` | {units} | {c.doc}{scope} |")
-    for c, scope in ((CONTACT_COLUMN, ""), (MEASURED_COLUMN, " (force control)"), (DESIRED_COLUMN, " (force control)"),
+    for c, scope in ((CONTACT_COLUMN, ""), (GAP_COLUMN, ""), (MEASURED_COLUMN, " (force control)"), (DESIRED_COLUMN, " (force control)"),
                      (GRIP_COLUMN, " (pick-and-place)")) + tuple((c, " (pick-and-place)") for c in PART_COLUMNS):
         lines.append(f"| `{c.key}` | {c.quantity} | {c.doc}{scope} |")
     return "\n".join(lines)

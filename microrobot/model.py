@@ -44,6 +44,8 @@ PARK_POS_M = (0.0, 0.0, -0.1)
 PART_RGBA = (0.85, 0.8, 0.3, 1.0)  # where the handled part waits, under the base, while no part is in play
 MICRO_SOLIMP = (0.9, 0.999, 1e-6, 0.5, 2)  # the `micro` default class's solimp (mjcf/robot.xml)
 TIP_CONTACT_SENSOR = "tip_wafer_contact"
+TIP_GAP_SENSOR = "tip_wafer_gap"
+TIP_GAP_CUTOFF_M = 0.5  # gaps beyond this read as this (far beyond any stage travel)
 FINGER_SLOTS = 4  # contacts a finger monitor reports (a box face on a box gives up to 4)
 
 
@@ -72,6 +74,7 @@ class BuiltModel:
     contact_stiffness_n_per_m: float  # the calibrated K, read back from the compiled model
     contact_damping_ns_per_m: float  # the contact damping B
     tip_contact_adr: int  # sensordata address of the tip-wafer contact sensor (one slot)
+    tip_gap_adr: int  # sensordata address of the tip-wafer distance sensor
     approach: np.ndarray  # unit vector: the direction the tip moves to press on the wafer
     # The tool's site force sensor (layout.tool.force_sensor = "site"): its sensordata address,
     # the pressing direction in its frame, its reading with the robot held still at home (the
@@ -349,6 +352,10 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     spec.add_sensor(name=TIP_CONTACT_SENSOR, type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
                     objname="tip", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="wafer",
                     intprm=[_contact_dataspec(), 1, 1])
+    # The tip-wafer distance at any gap (the contact sensor sees only touching pairs): the tip_gap
+    # column. A sensor, read after the step: it changes no dynamics (~0.3 % of a step's cost).
+    spec.add_sensor(name=TIP_GAP_SENSOR, type=mujoco.mjtSensor.mjSENS_GEOMDIST, objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                    objname="tip", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="wafer", cutoff=TIP_GAP_CUTOFF_M)
     if gripper is not None:  # each finger against whatever it touches (a part, the wafer)
         for side in ("left", "right"):
             spec.add_sensor(name=f"finger_{side}_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
@@ -407,6 +414,7 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
         model=model, layout=layout, axes=axes,
         contact_stiffness_n_per_m=contact.effective_stiffness(float(model.pair_solref[0, 0]), inv_weight),
         contact_damping_ns_per_m=B, tip_contact_adr=int(model.sensor(TIP_CONTACT_SENSOR).adr[0]),
+        tip_gap_adr=int(model.sensor(TIP_GAP_SENSOR).adr[0]),
         approach=approach,
         monitors=[(model.sensor(i).name.removesuffix("_contact"), int(model.sensor_adr[i]),
                    int(model.sensor_intprm[i, 2])) for i in range(model.nsensor)

@@ -11,6 +11,8 @@ physics step and keeps, at the physics rate rather than the row rate:
   losses              how often the force dropped back to 0 after a contact
   max_force_n         the largest force of the run [N]
   max_penetration_m   the deepest penetration of the run [m]
+  gap_m               the pair's distance from a geom-distance sensor at gap_adr (-1: none), at
+                      any distance up to the sensor's cutoff: negative is penetration [m]
 
 The statistic rules are the ones the bench always had; every contact pair of a
 layout (tip-wafer, finger-part, part-wafer, part-tray) is one more monitor.
@@ -44,6 +46,8 @@ class ContactMonitorRecord:
     in_contact: float = 0.0
     max_force_n: float = 0.0
     max_penetration_m: float = 0.0
+    gap_adr: int = -1  # sensordata address of the pair's geom-distance sensor (-1: none)
+    gap_m: float = 0.0
 
 
 @numba.njit(cache=True, inline="always")
@@ -59,6 +63,8 @@ def update(c, sensordata, t: float) -> float:
                 pen = -sensordata[a + SLOT_DIST]
     c.force_n = f
     c.penetration_m = pen
+    if c.gap_adr >= 0:
+        c.gap_m = sensordata[c.gap_adr]
     if pen > c.max_penetration_m:
         c.max_penetration_m = pen
     if f > 0.0:

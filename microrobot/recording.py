@@ -21,6 +21,7 @@ Signals (one scalar series per column, SeriesLines name carries the unit)
   force/<name>                       plain columns in newtons (f_contact, f_measured,
                                      f_desired), shown in uN: the one display scaling;
                                      timeseries.csv stays SI
+  gap/tip_wafer                      the tip_gap column (m), shown in um
   signals/<name>                     any other plain column, SI
 
 Events
@@ -97,6 +98,7 @@ SCENE = "scene"
 AXES = "axes"
 FORCE = "force"
 GAP = "gap/tip_wafer"
+GAP_COLUMN = "tip_gap"  # logged under GAP, in um
 SIGNALS = "signals"
 EVENTS = "events"
 
@@ -168,9 +170,18 @@ def entity_path(column: str, unit: str = "") -> str:
     if "." in column:
         axis, quantity = column.split(".", 1)
         return f"{AXES}/{_part(axis)}/{_part(quantity)}"
+    if column == GAP_COLUMN:
+        return GAP
     if unit == "N":
         return f"{FORCE}/{_part(column)}"
     return f"{SIGNALS}/{_part(column)}"
+
+
+def _display_scale(path: str) -> float:
+    """The one display scaling of each panel: uN for forces, um for the gap, SI otherwise."""
+    if path.startswith(FORCE + "/"):
+        return UN_PER_N
+    return UM_PER_M if path == GAP else 1.0
 
 
 def _time_column(t_s: np.ndarray) -> rr.TimeColumn:
@@ -267,12 +278,6 @@ class _Scene:
             moving[b] = own or moving[m.body_parentid[b]]
         self.moving = np.flatnonzero(moving)
         self.tip_path = self._find_tip()
-        # The tip-wafer gap along the approach, from the kinematics of each posed row.
-        approach = getattr(built, "approach", None)  # None: a model with no tool and wafer
-        tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "tip")
-        wafer = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "wafer")
-        self.approach = np.asarray(approach if approach is not None else np.zeros(3), dtype=np.float64)
-        self.gap_geoms = (tip, wafer) if tip >= 0 and wafer >= 0 and approach is not None else None
         # The tip frame's world rotation at qpos0, for the close-up camera (before poses()
         # reuses self.data).
         if self.tip_path is not None:
@@ -413,30 +418,14 @@ class _Scene:
         # instead of ~3 us with fancy indexing per row.
         xpos = np.empty((n, m.nbody, 3))
         xquat = np.empty((n, m.nbody, 4))
-        gap = np.empty(n)
         qp, xp, xq, kinematics = d.qpos, d.xpos, d.xquat, mujoco.mj_kinematics
         for i in range(n):
             qp[:] = qpos[i]
             kinematics(m, d)
             xpos[i] = xp
             xquat[i] = xq
-            if self.gap_geoms is not None:
-                gap[i] = self._gap_m()
         xpos, xquat = xpos[:, self.moving], xquat[:, self.moving]
-        return xpos, xquat[..., [1, 2, 3, 0]], gap  # MuJoCo wxyz -> Rerun xyzw
-
-    def _gap_m(self) -> float:
-        """Tip-wafer gap along the approach at the current kinematics [m] (negative: penetration):
-        the wafer's face towards the tip minus the tip sphere's lowest point."""
-        m, d, a = self.model, self.data, self.approach
-        tip, wafer = self.gap_geoms
-        size = m.geom_size[wafer]
-        local = d.geom_xmat[wafer].reshape(3, 3).T @ a  # the approach in the wafer's frame
-        if m.geom_type[wafer] == mujoco.mjtGeom.mjGEOM_CYLINDER:
-            half = abs(local[2]) * size[1]
-        else:
-            half = float(np.abs(local) @ size)
-        return float(a @ (d.geom_xpos[wafer] - d.geom_xpos[tip])) - half - float(m.geom_size[tip][0])
+        return xpos, xquat[..., [1, 2, 3, 0]]  # MuJoCo wxyz -> Rerun xyzw
 
     def closeup_eye(self) -> tuple[list[float], list[float]]:
         """Close-up camera position and up vector in the tip frame [mm], from a world-axes
@@ -507,10 +496,8 @@ class Recorder:
         self._contact_events = 0
         self._contact_col = self.columns.index("f_contact") if "f_contact" in self.columns else None
 
-        self.series = [
-            _Series(i, entity_path(c, u), UN_PER_N if entity_path(c, u).startswith(FORCE + "/") else 1.0)
-            for i, (c, u) in enumerate(zip(self.columns, self.units)) if i > 0
-        ]
+        self.series = [_Series(i, entity_path(c, u), _display_scale(entity_path(c, u)))
+                       for i, (c, u) in enumerate(zip(self.columns, self.units)) if i > 0]
         self._value_cols = np.array([s.column for s in self.series], dtype=np.int64)
         self.scene = _Scene(built, self.columns, free_qpos_adr) if built is not None else None
         self.focus_axis = focus_axis
@@ -524,7 +511,6 @@ class Recorder:
         n = len(self.series)
         self._lo, self._hi = np.full(n, np.inf), np.full(n, -np.inf)
         self._nonzero = np.zeros(n, dtype=bool)
-        self._gap_range = [np.inf, -np.inf]
         self._n_events = 0
 
         # A fresh recording id per run: runs streamed to one viewer stay separate.
@@ -550,7 +536,9 @@ class Recorder:
 
     def _series_name(self, s: _Series) -> str:
         column, unit = self.columns[s.column], self.units[s.column]
-        if s.scale == UN_PER_N:
+        if s.path == GAP:
+            return f"{column} [um]"
+        if s.path.startswith(FORCE + "/"):
             return f"{FORCE_LABEL.get(column, column)} [uN]"
         return f"{column} [{unit}]"
 
@@ -561,9 +549,6 @@ class Recorder:
             rr.log(s.path, rr.SeriesLines(names=self._series_name(s), **style), static=True, recording=self.stream)
         if self.scene is not None:
             self.scene.log_static(self.stream)
-            if self.scene.gap_geoms is not None:
-                rr.log(GAP, rr.SeriesLines(names="tip-wafer gap [um]", colors=[_BLUE]), static=True,
-                       recording=self.stream)
 
     def _blueprint(self, final: bool = False) -> rrb.Blueprint:
         """Default layout: 3D left (whole robot, tip close-up), plots right (force, gap, axes, events).
@@ -588,11 +573,13 @@ class Recorder:
         if forces:
             right.append(self._plot("Contact force [uN]", forces, final))
             shares.append(3)
-        if self.scene is not None and self.scene.gap_geoms is not None:
-            lo, hi = self._gap_range
+        gaps = [k for k, x in enumerate(self.series) if x.path == GAP]
+        if gaps:
+            k = gaps[0]
+            lo, hi = self._lo[k] * UM_PER_M, self._hi[k] * UM_PER_M
             # GAP_VIEW_SPAN_UM above the closest approach: its last micrometres, not the millimetres of travel.
             axis_y = _y_axis(lo, min(hi, max(lo, 0.0) + GAP_VIEW_SPAN_UM), 1e-3, 0.0) if final and lo <= hi else None
-            right.append(rrb.TimeSeriesView(name="Tip-wafer gap [um]", origin=GAP, axis_y=axis_y,
+            right.append(rrb.TimeSeriesView(name="Tip-wafer gap [um]", contents=[f"/{GAP}"], axis_y=axis_y,
                                             plot_legend=rrb.PlotLegend(visible=False)))
             shares.append(2)
         axis_panels = [self._axis_panel(axis, final) for axis in self._axis_names()]
@@ -717,16 +704,13 @@ class Recorder:
                             columns=rr.Scalars.columns(scalars=v), recording=self.stream)
         if self.scene is not None and len(self.scene.moving):
             first = rows[starts]
-            xpos, xquat, gap = self.scene.poses(first)
+            xpos, xquat = self.scene.poses(first)
             index = [_time_column(first[:, 0])]
             for j, b in enumerate(self.scene.moving):
                 rr.send_columns(self.scene.body_paths[b], indexes=index,
                                 columns=rr.Transform3D.columns(translation=xpos[:, j], quaternion=xquat[:, j]),
                                 recording=self.stream)
-            if self.scene.gap_geoms is not None:
-                um = gap * UM_PER_M
-                self._gap_range = [min(self._gap_range[0], float(um.min())), max(self._gap_range[1], float(um.max()))]
-                rr.send_columns(GAP, indexes=index, columns=rr.Scalars.columns(scalars=um), recording=self.stream)
+
 
     def _detect_contact(self, rows: np.ndarray) -> None:
         """First contact / contact lost / regained, from f_contact at full row rate.

@@ -78,8 +78,9 @@ class Simulation:
         self.force_axis = self.axis_names.index(force_axis) if force_axis else None
         self.axes = records.array_of(AxisRecord, [self._axis(a) for a in self.built.axes])
         self.monitor_names = [name for name, _, _ in self.built.monitors]
-        self.contacts = records.array_of(ContactMonitorRecord, [ContactMonitorRecord(adr=adr, num=num)
-                                                                for _, adr, num in self.built.monitors])
+        self.contacts = records.array_of(ContactMonitorRecord, [
+            ContactMonitorRecord(adr=adr, num=num, gap_adr=self.built.tip_gap_adr if name == "tip_wafer" else -1)
+            for name, adr, num in self.built.monitors])
         self.sensor_names = ["tool"]
         sensors = [self._tool_force_sensor()]
         if "finger_left" in self.monitor_names:  # the grip-force sensor on the left finger
@@ -218,7 +219,7 @@ class Simulation:
         from microrobot.monitors import ContactMonitorRecord
 
         i = self.monitor_names.index(name)
-        keep = {k: self.contacts[i][k] for k in ("adr", "num", "peak_window_s")}
+        keep = {k: self.contacts[i][k] for k in ("adr", "num", "peak_window_s", "gap_adr")}
         records.fill(self.contacts[i], ContactMonitorRecord(**{k: v.item() for k, v in keep.items()}))
 
     def request_tare(self, sensor: int) -> None:

@@ -158,8 +158,10 @@ def _run(tmp: Path, name: str, sets: list[str]) -> Run:
 
 
 def series(run: Run, k: int) -> tuple[str, float]:
-    """Entity path and display scale of column k (newton plain columns are shown in uN)."""
+    """Entity path and display scale of column k (newton plain columns are shown in uN, the gap in um)."""
     path = "/" + rec_mod.entity_path(run.columns[k], run.units[k])
+    if path == "/" + rec_mod.GAP:
+        return path, rec_mod.UM_PER_M
     return path, (rec_mod.UN_PER_N if path.startswith("/force/") else 1.0)
 
 
@@ -235,7 +237,8 @@ def test_every_column_has_a_series_named_with_its_unit(contact):
         path, scale = series(contact, k)
         assert path in contact.rrd.temporal, path
         name = contact.rrd.static_value(path, "SeriesLines:names")[0]
-        assert name.startswith(column) and name.endswith("[uN]" if scale != 1 else f"[{contact.units[k]}]"), name
+        shown = {"N": "[uN]", "m": "[um]"}[contact.units[k]] if scale != 1 else f"[{contact.units[k]}]"
+        assert name.startswith(column) and name.endswith(shown), name
     assert "/axes/x/pos" in contact.rrd.paths and "/force/f_contact" in contact.rrd.paths
 
 
