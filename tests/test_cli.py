@@ -154,6 +154,24 @@ def test_plot_writes_figures(tmp_path, run_scenario):
     assert cli("plot", str(tmp_path / "nowhere"), cwd=tmp_path).returncode == 2
 
 
+def _png_size(path) -> tuple[int, int]:
+    head = path.read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def test_plot_of_the_robot_shows_the_force_axis_and_every_moving_axis(tmp_path, run_scenario):
+    r = run_scenario("robot_corners_gantry", **{"duration_s": 8.0})  # x, y, z and theta have all moved
+    out = cli("plot", str(r.out_dir), cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    width, height = _png_size(r.out_dir / "motion.png")
+    assert height >= 5 * 2.2 * 110 * 0.95, "one row per moving axis (x, y, z, theta and the gripper's drift)"
+    r = run_scenario("robot_touchdown_wafer_stage", **{"duration_s": 0.5})
+    out = cli("plot", str(r.out_dir), cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert _png_size(r.out_dir / "force.png")[1] >= 3 * 2.6 * 110 * 0.95, "force, z position, tip-wafer gap"
+
+
 @pytest.mark.parametrize("sets, words", [
     (["control.estimator.tau=1e-9"], ["--set", "control.estimator.tau", "tau >="]),
     (["record.every_n_steps=99999999999999999"], ["--set", "record.every_n_steps", "<="]),
