@@ -172,7 +172,12 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+ANALYZE_DEFAULT = "robot_touchdown_gantry"  # the robot's force loop (the default run is not a force scenario)
+
+
 def _cmd_analyze(args) -> int:
+    if args.scenario is None:
+        args.scenario = ANALYZE_DEFAULT
     scenario = _load_scenario(args)
     if scenario is None:
         return 2
@@ -349,7 +354,7 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("analyze", help="linearized in-contact closed-loop poles and stability of a force scenario")
-    p.add_argument("scenario", nargs="?", help="scenario file path or shipped scenario name")
+    p.add_argument("scenario", nargs="?", help=f"scenario file path or shipped scenario name (default: {ANALYZE_DEFAULT})")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
     p.add_argument("--max-period", type=float, default=2e-3,
                    help="largest sample period [s] searched for the stability limit (default 2e-3)")

@@ -63,7 +63,8 @@ GAP_COLUMN = ColumnSpec("tip_gap", "m", "gap_m", "tip-wafer gap: MuJoCo's distan
                         "(negative: penetration)")
 MEASURED_COLUMN = ColumnSpec("f_measured", "N", "measured", "force-sensor reading the controller used (tared "
                              "once force control starts)")
-DESIRED_COLUMN = ColumnSpec("f_desired", "N", "control.force.desired_n", "desired contact force")
+DESIRED_COLUMN = ColumnSpec("f_desired", "N", "control.force.desired_n", "desired contact force (0 while force "
+                            "control is off)")
 GRIP_COLUMN = ColumnSpec("f_grip", "N", "measured", "grip-force sensor reading (a gripper; tared before each grasp)")
 # A pick-and-place run's handled part: the true contact forces on it (contact monitors).
 PART_COLUMNS = (ColumnSpec("f_part_wafer", "N", "force_n", "part-wafer contact force (MuJoCo's, true)"),
@@ -140,6 +141,6 @@ def reference_table() -> str:
         scope = "" if c in AXIS_COLUMNS else " (closed loop)"
         lines.append(f"| `A.{c.key}` | {units} | {c.doc}{scope} |")
     for c, scope in ((CONTACT_COLUMN, ""), (GAP_COLUMN, ""), (MEASURED_COLUMN, " (force control)"), (DESIRED_COLUMN, " (force control)"),
-                     (GRIP_COLUMN, " (pick-and-place)")) + tuple((c, " (pick-and-place)") for c in PART_COLUMNS):
+                     (GRIP_COLUMN, " (pick-and-place)")) + tuple((c, " (pick-and-place runs only)") for c in PART_COLUMNS):
         lines.append(f"| `{c.key}` | {c.quantity} | {c.doc}{scope} |")
     return "\n".join(lines)

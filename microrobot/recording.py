@@ -136,7 +136,7 @@ FORCE_LABEL = {"f_contact": "f_contact (true)"}
 # Series colours, so that lines sharing a view differ: true values blue, desired green,
 # estimates orange, measured red, the motor force purple; other columns get Rerun's own.
 _BLUE, _GREEN, _ORANGE, _RED, _PURPLE = (31, 119, 180), (44, 160, 44), (255, 127, 14), (214, 39, 40), (148, 103, 189)
-_COLOURS = {"f_measured": _RED, "f_desired": _GREEN, "f_motor": _PURPLE}
+_COLOURS = {"f_measured": _RED, "f_desired": _GREEN, "f_motor": _PURPLE, "tip_gap": _BLUE}
 _COLOUR_NAMES = {_BLUE: "blue", _GREEN: "green", _ORANGE: "orange", _RED: "red", _PURPLE: "purple"}
 _TRUE_QUANTITIES = ("pos", "vel", "z", "f_friction", "f_ripple", "current", "s", "f_contact")
 

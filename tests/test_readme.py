@@ -6,7 +6,7 @@ import tomllib
 from conftest import REPO, cli
 from microrobot.cli import keys_reference
 from microrobot.columns import (AXIS_COLUMNS, CONTACT_COLUMN, CONTROL_COLUMNS, DESIRED_COLUMN, GRIP_COLUMN,
-                                MEASURED_COLUMN, PART_COLUMNS)
+                                MEASURED_COLUMN, PART_COLUMNS, reference_table)
 
 README = (REPO / "README.md").read_text()
 
@@ -19,6 +19,8 @@ def test_every_column_is_documented():
     assert all(f"`A.{c.key}`" in README for c in AXIS_COLUMNS + CONTROL_COLUMNS)
     assert all(f"`{c.key}`" in README for c in (CONTACT_COLUMN, MEASURED_COLUMN, DESIRED_COLUMN, GRIP_COLUMN,
                                                  *PART_COLUMNS))
+    for line in reference_table().splitlines():  # README's table is `microrobot columns`, row for row
+        assert f"  {line}" in README, line
 
 
 def test_readme_gives_the_two_commands_ci_runs():
@@ -26,7 +28,8 @@ def test_readme_gives_the_two_commands_ci_runs():
     setup = "python3 -m venv .venv && .venv/bin/pip install -e '.[dev]' && .venv/bin/microrobot run"
     test = ".venv/bin/python -m pytest"
     assert setup in README and test in README
-    assert test in ci
+    assert setup in ci and test in ci
+    assert "rm -rf" not in ci.replace('rm -rf "$ci"', ""), ".ci/run deletes nothing but its own temporary copy"
 
 
 def _merge(base: dict, top: dict) -> dict:
