@@ -26,6 +26,7 @@ import re
 
 from microrobot.params import ScenarioError, param, section
 from microrobot.physics.contact import ContactParams
+from microrobot.physics.geometric_errors import MAX_COEFFICIENTS, GeometricErrorParams
 from microrobot.physics.lugre import LuGreParams
 from microrobot.physics.motor import MotorParams
 from microrobot.physics.ripple import RippleParams
@@ -64,6 +65,8 @@ class StageParams:
     friction: LuGreParams = section(LuGreParams, "LuGre friction of the guide (N, m; N*m, rad on a rotary stage)")
     ripple: RippleParams = section(RippleParams, "force ripple (cogging) of the motor")
     motor: MotorParams = section(MotorParams, "motor and amplifier")
+    errors: GeometricErrorParams = section(GeometricErrorParams, "geometric errors of a linear stage: "
+                                           "straightness and tilts as polynomials of its position (off when empty)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -246,6 +249,7 @@ def check(layout: LayoutParams, origin) -> LayoutParams:
         if st.friction.F_s < st.friction.F_c:
             raise ScenarioError(origin(key + ".friction.F_s"), key + ".friction.F_s", f">= F_c = {st.friction.F_c}",
                                 st.friction.F_s)
+        _check_errors(st, key + ".errors", origin)
     t = layout.tool
     if t.force_sensor == "flexure" and not (t.kind == "gripper" and t.stiffness_n_per_m > 0):
         key = "layout.tool.force_sensor"
@@ -260,3 +264,26 @@ def check(layout: LayoutParams, origin) -> LayoutParams:
         raise ScenarioError(origin("layout.parts.rows"), "layout.parts.rows",
                             f"rows * cols <= {MAX_PARTS} parts", n_parts)
     return layout
+
+
+ERROR_LIMITS = {"m": 1e-4, "rad": 1e-2}  # |coefficient| beyond this is no precision stage (0.1 mm, 10 mrad)
+
+
+def _check_errors(st: StageParams, key: str, origin) -> None:
+    """Geometric errors: on linear stages only, at most five coefficients, no straightness along the travel."""
+    for f in dataclasses.fields(GeometricErrorParams):
+        c = getattr(st.errors, f.name)
+        k = f"{key}.{f.name}"
+        if not c:
+            continue
+        if st.kind != LINEAR:
+            raise ScenarioError(origin(k), k, f"geometric errors on linear stages only (this one is {st.kind})", c)
+        if len(c) > MAX_COEFFICIENTS:
+            raise ScenarioError(origin(k), k, f"at most {MAX_COEFFICIENTS} coefficients c0..c4", c)
+        if f.name == f"straightness_{st.direction}_m":
+            raise ScenarioError(origin(k), k, f"a cross axis: straightness along the {st.direction} stage's own "
+                                "travel is a positioning error, which its encoder measures", c)
+        limit = ERROR_LIMITS[f.metadata["unit"]]
+        if any(abs(v) > limit for v in c):
+            raise ScenarioError(origin(k), k, f"coefficients within +-{limit:g} {f.metadata['unit']} "
+                                "(a precision stage's errors)", c)

@@ -34,7 +34,7 @@ import numpy as np
 
 from microrobot.layout import APPROACH_VECTORS, LayoutParams
 from microrobot import structure
-from microrobot.physics import contact
+from microrobot.physics import contact, geometric_errors
 from microrobot.resources import mjcf_dir
 from microrobot.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, StageKind, box_inertia, set_inertial
 
@@ -43,6 +43,7 @@ GRIPPER_BODY_HALF = (0.004, 0.004, 0.0025)  # m
 PARK_POS_M = (0.0, 0.0, -0.1)
 PART_RGBA = (0.85, 0.8, 0.3, 1.0)  # where the handled part waits, under the base, while no part is in play
 MICRO_SOLIMP = (0.9, 0.999, 1e-6, 0.5, 2)  # the `micro` default class's solimp (mjcf/robot.xml)
+ERROR_ARMATURE = {"slide": 1e-3, "hinge": 1e-6}  # kg, kg*m^2 on a geometric error's joint (see _add_errors)
 TIP_CONTACT_SENSOR = "tip_wafer_contact"
 TIP_GAP_SENSOR = "tip_wafer_gap"
 TIP_GAP_CUTOFF_M = 0.5  # gaps beyond this read as this (far beyond any stage travel)
@@ -91,6 +92,8 @@ class BuiltModel:
     # The compliant fingers' grip-force sensor: the left fingertip flexure's jointpos sensor.
     fingertip_sensor_adr: int = -1
     finger_stiffness_n_per_m: float = 0.0
+    # The geometric errors' joints (qpos addresses): what a planner's nominal kinematics sets to 0.
+    error_qpos_adr: list[int] = dataclasses.field(default_factory=list)
     # Contact monitors (monitors.py): (name, sensordata address, slots), the tip-wafer pair first.
     monitors: list[tuple[str, int, int]] = dataclasses.field(default_factory=list)
 
@@ -113,6 +116,42 @@ def tip_reach(layout: LayoutParams) -> float:
 def finger_reach(layout: LayoutParams) -> float:
     """Distance from the tool body's origin to the finger ends, along the approach [m]."""
     return 2 * GRIPPER_BODY_HALF[2] + layout.tool.finger_length_m
+
+
+def _add_errors(spec, stage_body, name: str, st, guide, dt: float):
+    """A linear stage's geometric errors (physics/geometric_errors.py): a body between the stage and
+    what it carries, with one joint per error (slides along, hinges about the stage frame's axes; the
+    hinges pivot at the carriage's guide), each held by a joint equality to its polynomial of the
+    stage's joint. Returns the body that carries the rest of the chain (the stage's own without errors)."""
+    terms = st.errors.terms()
+    if not terms:
+        return stage_body
+    body = stage_body.add_body(name=f"{name}_errors")
+    set_inertial(body, 1e-6, [1e-12, 1e-12, 1e-12])  # what it carries gives its joints their inertia
+    half_travel = (st.max_pos - st.min_pos) / 2
+    for kind, axis, coefficients in terms:
+        joint = f"{name}_{'straightness' if kind == 'slide' else 'angle'}_{axis}"
+        # Armature: these joints move what another stage's joint may move along the same axis (the
+        # joint-space inertia would be singular); the error's own accelerations are tiny, so is its effect.
+        body.add_joint(name=joint, type=mujoco.mjtJoint.mjJNT_SLIDE if kind == "slide" else mujoco.mjtJoint.mjJNT_HINGE,
+                       axis=list(DIRECTION_VECTORS[axis]), pos=list(guide) if kind == "hinge" else [0, 0, 0],
+                       armature=ERROR_ARMATURE[kind])
+        eq = spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=joint, name2=name,
+                               data=geometric_errors.polycoef(coefficients, half_travel) + [0.0] * 7)
+        eq.solref = [2 * dt, 1.0]  # as stiff as the time step allows: the error follows the polynomial
+    return body
+
+
+def satisfy_joint_equalities(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Set every joint-equality follower (a second finger, a geometric error) to what its polynomial of
+    its lead gives, MuJoCo's rule q1 - q1_0 = poly(q2 - q2_0): a state that starts on its constraints."""
+    for e in range(model.neq):
+        if model.eq_type[e] != mujoco.mjtEq.mjEQ_JOINT or model.eq_obj2id[e] < 0:
+            continue
+        a1, a2 = int(model.jnt_qposadr[model.eq_obj1id[e]]), int(model.jnt_qposadr[model.eq_obj2id[e]])
+        dq = data.qpos[a2] - model.qpos0[a2]
+        c = model.eq_data[e, :5]
+        data.qpos[a1] = model.qpos0[a1] + c[0] + dq * (c[1] + dq * (c[2] + dq * (c[3] + dq * c[4])))
 
 
 def _add_tool(spec, parent, layout: LayoutParams, approach: np.ndarray):
@@ -318,10 +357,12 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     parent = tool_mount
     for name in tool_chain:
         parent = layout.kind(name).add_body(parent, name, layout.axes[name], offsets[name])
+        parent = _add_errors(spec, parent, name, layout.axes[name], offsets[name], dt)
     tool_body = _add_tool(spec, parent, layout, approach)
     parent = spec.body("work_mount")
     for name in work_chain:
         parent = layout.kind(name).add_body(parent, name, layout.axes[name], offsets[name])
+        parent = _add_errors(spec, parent, name, layout.axes[name], offsets[name], dt)
     if layout.tool.approach == "-z":
         _add_chuck(spec, parent, layout, parts_as_geoms)
     else:
@@ -395,7 +436,10 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
     gripper = layout.gripper_axis
     if gripper is not None:  # the second finger mirrors the first (a joint equality)
         data.qpos[model.jnt_qposadr[model.joint(f"{gripper}_follower").id]] = layout.axes[gripper].home
+    # qpos0 = home for the stages and the second finger; a geometric error's joint keeps 0 there, its
+    # polynomial (c0 at home) being measured from that (MuJoCo's joint equality uses qpos0).
     model.qpos0[:] = data.qpos
+    satisfy_joint_equalities(model, data)
     mujoco.mj_forward(model, data)
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)
@@ -419,6 +463,8 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
         monitors=[(model.sensor(i).name.removesuffix("_contact"), int(model.sensor_adr[i]),
                    int(model.sensor_intprm[i, 2])) for i in range(model.nsensor)
                   if model.sensor_type[i] == mujoco.mjtSensor.mjSENS_CONTACT])
+    built.error_qpos_adr = [int(model.jnt_qposadr[j]) for j in range(model.njnt)
+                            if model.body(model.jnt_bodyid[j]).name.endswith("_errors")]
     if "part" in [model.body(b).name for b in range(model.nbody)]:
         built.handled_part = model.body("part").id
         built.handled_part_qpos_adr = int(model.jnt_qposadr[model.body_jntadr[built.handled_part]])

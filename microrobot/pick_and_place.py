@@ -639,6 +639,9 @@ class PickAndPlaceTask:
 
         def residual(qq):
             d.qpos[:] = sim.data.qpos
+            # The planner's kinematics is the nominal one: it knows the layout, not the stages'
+            # geometric errors (a real controller sees its encoders only).
+            d.qpos[sim.built.error_qpos_adr] = 0.0
             for n, v in qq.items():
                 d.qpos[sim.built.axis(n).qpos_adr] = v
             mujoco.mj_kinematics(m, d)

@@ -21,7 +21,7 @@ from microrobot.control.sliding_mode import switching_bounds
 from microrobot.control.open_loop import KINDS as DRIVE_KINDS
 from microrobot.kernel import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNING, NON_FINITE, WHAT, AxisRecord,
                                RunRecord, StopRecord, run_until)
-from microrobot.model import BuiltModel, build
+from microrobot.model import BuiltModel, build, satisfy_joint_equalities
 from microrobot.monitors import ContactMonitorRecord, summary
 from microrobot.physics.sensors import CONTACT, FLEXURE, SITE, SPRING, ForceSensorRecord, seed_state
 from microrobot.scenario import Scenario
@@ -126,6 +126,7 @@ class Simulation:
         self._no_free = np.zeros(0, dtype=np.int64)
         self._no_free_rows = np.zeros((1, 0))
         self.data.qpos[[a.qpos_adr for a in self.built.axes]] = [s.layout.axes[a.name].home for a in self.built.axes]
+        satisfy_joint_equalities(self.model, self.data)  # geometric errors start on their polynomials
         mujoco.mj_forward(self.model, self.data)
         d = self.data
         self._mj = (d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, d.warning.number)
