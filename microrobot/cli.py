@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
 import signal
 import sys
@@ -195,9 +196,73 @@ def _cmd_analyze(args) -> int:
     return 0
 
 
+def _cmd_sweep_file(args) -> int:
+    """`microrobot sweep SWEEP_FILE`: a sweep file's cases, in parallel, resumable (sweeps/)."""
+    from microrobot.sweeps import driver, spec as spec_mod
+
+    if args.vary or args.set:
+        print("error: --vary/--set: a sweep file says what it varies ([grid], [sample], [set]); they go with a "
+              "scenario", file=sys.stderr)
+        return 2
+    if args.jobs is not None and not 1 <= args.jobs <= 256:
+        print(f"error: --jobs: expected an integer in [1, 256], got {args.jobs}", file=sys.stderr)
+        return 2
+    if args.executor == "dask":
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            print("error: --executor dask: needs Dask's distributed scheduler: pip install -e '.[distributed]'",
+                  file=sys.stderr)
+            return 2
+    elif args.scheduler:
+        print("error: --scheduler: goes with --executor dask", file=sys.stderr)
+        return 2
+    try:
+        spec = spec_mod.load(Path(args.scenario))
+        out_dir = Path(args.out) if args.out else Path("runs") / f"sweep_{spec.name}"
+        jobs = args.jobs or min(2, os.cpu_count() or 1)
+        result = driver.run_sweep(spec, out_dir, jobs=jobs, executor=args.executor, scheduler=args.scheduler)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except driver.SweepDirError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    from microrobot.sweeps.store import Store
+
+    store = Store(out_dir)
+    _, rows = store.table()
+    store.close()
+    failed = sum(r["status"] != "ok" for r in rows)
+    line = (f"{spec.name}: {len(rows)}/{result.cases} cases in {out_dir / 'results.sqlite'} ({result.ran} run now "
+            f"with {jobs} job(s) in {result.wall_s:.1f} s, {result.cases_per_minute:.2f} cases/min; "
+            f"{result.skipped} already there; {failed} failed)")
+    if spec.criteria:
+        passed = sum(r["passed"] == 1 for r in rows)
+        line += f"; passed {passed}/{len(rows)}"
+    print(line)
+    print(f"-> {out_dir / 'sweep.csv'}; report: microrobot compare {out_dir}")
+    if result.interrupted:
+        print(f"interrupted: run the same command again to finish the {result.cases - len(rows)} missing cases",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
 def _cmd_sweep(args) -> int:
     from microrobot.sweep import parse_vary, sweep
+    from microrobot.sweeps.spec import is_sweep_file
 
+    if is_sweep_file(args.scenario):
+        return _cmd_sweep_file(args)
+    if not args.vary:
+        print(f"error: {args.scenario}: expected a sweep file (a .toml with scenarios = [...]) or a scenario with "
+              "--vary KEY=V1,V2,...", file=sys.stderr)
+        return 2
+    if args.jobs is not None or args.executor != "local" or args.scheduler:
+        print("error: --jobs/--executor/--scheduler: go with a sweep file (the --vary grid runs in this process)",
+              file=sys.stderr)
+        return 2
     try:
         vary = parse_vary(args.vary)
         base = scenario_mod.parse_set(args.set or [])
@@ -289,6 +354,24 @@ def _cmd_view(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    try:
+        import matplotlib  # noqa: F401
+        import SALib  # noqa: F401
+    except ImportError:
+        print("error: compare needs matplotlib and SALib: pip install -e '.[report]'", file=sys.stderr)
+        return 2
+    from microrobot.sweeps.report import ReportError, write_report
+
+    try:
+        path = write_report([Path(d) for d in args.dirs], Path(args.out) if args.out else None)
+    except ReportError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
 def _toml_literal(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -360,13 +443,24 @@ def main(argv: list[str] | None = None) -> int:
                    help="largest sample period [s] searched for the stability limit (default 2e-3)")
     p.set_defaults(func=_cmd_analyze)
 
-    p = sub.add_parser("sweep", help="run a scenario over a grid of values; writes sweep.csv")
-    p.add_argument("scenario", help="scenario file path or shipped scenario name")
-    p.add_argument("--vary", action="append", required=True, metavar="KEY=V1,V2,...",
-                   help="a grid axis: dotted key and comma-separated values (repeatable)")
+    p = sub.add_parser("sweep", help="run a sweep file's cases in parallel into a results store (resumable); "
+                                     "or a scenario over a --vary grid")
+    p.add_argument("scenario", help="a sweep file (scenarios/sweeps/), or a scenario file path or shipped name")
+    p.add_argument("--vary", action="append", metavar="KEY=V1,V2,...",
+                   help="with a scenario: a grid axis, dotted key and comma-separated values (repeatable)")
+    p.add_argument("--jobs", type=int, help="sweep file: worker processes (default: 2, or the CPU count if smaller)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="sweep file: local processes, or a Dask cluster (pip install -e '.[distributed]')")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="with --executor dask: a running scheduler, e.g. "
+                                                          "tcp://10.0.0.5:8786 (default: a local cluster)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
     p.add_argument("--out", help="output directory (default: runs/sweep_<scenario name>/)")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("compare", help="a report (report.md with PNG plots) of one or more sweep directories")
+    p.add_argument("dirs", nargs="+", metavar="DIR", help="sweep output directories (with results.sqlite)")
+    p.add_argument("--out", help="where report.md and its plots go (default: the first DIR)")
+    p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("plot", help="PNG figures of a run in the style of the paper (needs matplotlib)")
     p.add_argument("run_dir", help="a run directory (with timeseries.parquet and scenario.json)")

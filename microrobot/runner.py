@@ -83,7 +83,8 @@ class SetupError(Exception):
 
 
 def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool = False,
-        connect_url: str | None = None, progress: bool = True, viewer: str | None = None) -> RunResult:
+        connect_url: str | None = None, progress: bool = True, viewer: str | None = None,
+        built=None) -> RunResult:
     """Simulate `scenario`, writing outputs to out_dir.
 
     Raises SetupError before anything is written if the model does not build or out_dir cannot be
@@ -94,7 +95,7 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
     s = scenario
     setup_start = time.perf_counter()
     try:
-        sim = Simulation(s)
+        sim = Simulation(s, built)  # built: a model compiled before for this layout and dt (a sweep's reuse)
     except ValueError as exc:  # MuJoCo's compiler rejected the model
         raise SetupError(f"{s.name}: the model does not build: {exc}") from None
     sim.load_kernel()

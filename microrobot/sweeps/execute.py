@@ -1,0 +1,132 @@
+"""Running a sweep's cases: in this process, in parallel local processes, or on a Dask cluster.
+
+Every executor runs the same function, `run_case`, so a case gives the same metrics wherever it
+runs (a case is deterministic: its scenario and its seed). The parent process alone writes the
+results store, each case the moment it finishes; a sweep started again skips the cases the store
+has (finished or failed) and runs the rest.
+
+- `local` (default): `--jobs N` worker processes (concurrent.futures, forkserver); N = 1 runs in
+  this process. Workers ignore Ctrl-C: the parent stops them and keeps what finished.
+- `dask`: a Dask distributed cluster (`pip install -e '.[distributed]'`). With `--scheduler
+  tcp://HOST:8786` the sweep runs on that cluster (each worker needs this package installed, at the
+  same version, and the scenario files at the same paths); without it, on a local cluster of `--jobs`
+  worker processes started for the sweep. Dask rather than Ray: it installs as a small pure-Python
+  extra, runs plain functions on a scheduler one starts with `dask scheduler` / `dask worker`
+  (or on Kubernetes, SLURM and cloud VMs through dask-jobqueue and dask-kubernetes), and its
+  `as_completed` hands results to the one writer here.
+
+Model reuse: a worker keeps the compiled models it built, keyed by everything in the layout that
+the MuJoCo model depends on (not friction, ripple or controller gains, which live in the kernel's
+records), and gives each case a copy (a pick-and-place run changes its model's part settings).
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import copy
+import dataclasses
+import multiprocessing
+import signal
+import tempfile
+import time
+from pathlib import Path
+
+from microrobot import model as model_mod
+from microrobot import scenario as scenario_mod
+from microrobot.physics.lugre import LuGreParams
+from microrobot.physics.ripple import RippleParams
+
+MODEL_CACHE_SIZE = 8  # compiled models a worker keeps
+_models: dict[str, model_mod.BuiltModel] = {}
+stats = {"built": 0, "reused": 0}  # this process's model cache counts
+
+
+def model_key(s) -> str:
+    """What the compiled model depends on: the layout without its friction and ripple, and dt."""
+    axes = {n: dataclasses.replace(st, friction=LuGreParams(), ripple=RippleParams()) for n, st in s.layout.axes.items()}
+    return repr((dataclasses.replace(s.layout, axes=axes), s.dt_s))
+
+
+def _built(s) -> model_mod.BuiltModel:
+    key = model_key(s)
+    built = _models.get(key)
+    if built is None:
+        built = model_mod.build(s.layout, s.dt_s)
+        if len(_models) >= MODEL_CACHE_SIZE:
+            _models.pop(next(iter(_models)))
+        _models[key] = built
+        stats["built"] += 1
+    else:
+        stats["reused"] += 1
+    return dataclasses.replace(built, model=copy.copy(built.model))
+
+
+def run_case(case, reuse_models: bool = True, keep_dir: str | None = None) -> dict:
+    """Run one case; returns {case_id, status, message, metrics, wall_s}. Never raises for a run that
+    fails: a divergence, a bad value found only at run time, a model that does not build are its
+    status 'failed' and message. 'interrupted' (Ctrl-C, SIGTERM) means: not done, run it again."""
+    from microrobot.runner import SetupError, run
+
+    start = time.perf_counter()
+    try:
+        s = scenario_mod.load(case.variant, case.overrides())
+        s = dataclasses.replace(s, record=dataclasses.replace(s.record, timeseries=keep_dir is not None, csv=False))
+        built = _built(s) if reuse_models else None
+        with tempfile.TemporaryDirectory(prefix="microrobot-case-") as tmp:
+            out = Path(keep_dir) / case.case_id if keep_dir else Path(tmp) / "run"
+            r = run(s, out, record=False, progress=False, built=built)
+        metrics = {**r.metrics, **r.summary}
+        if s.control.mode == "force":
+            from microrobot.control.analysis import analyze
+
+            metrics["analysis_stable"] = 1.0 if analyze(s).stable else 0.0
+        status, message = r.status, r.message
+    except SetupError as exc:
+        status, message, metrics = "failed", str(exc), {}
+    except Exception as exc:  # a bug in one case must not lose the sweep: recorded as that case's failure
+        status, message, metrics = "failed", f"internal error: {exc!r}", {}
+    return {"case_id": case.case_id, "status": status, "message": message, "metrics": metrics,
+            "wall_s": time.perf_counter() - start}
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_local(cases, jobs: int, on_result, reuse_models: bool = True, keep_dir: str | None = None) -> None:
+    """Run cases in `jobs` processes (1: this one), calling on_result(case, result) in this process."""
+    if jobs == 1:
+        for case in cases:
+            on_result(case, run_case(case, reuse_models, keep_dir))
+        return
+    ctx = multiprocessing.get_context("forkserver")
+    pool = concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint)
+    try:
+        futures = {pool.submit(run_case, c, reuse_models, keep_dir): c for c in cases}
+        for fut in concurrent.futures.as_completed(futures):
+            on_result(futures[fut], fut.result())
+    except BaseException:
+        for p in list(getattr(pool, "_processes", {}).values()):  # stop the cases in flight now
+            p.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def run_dask(cases, jobs: int, on_result, scheduler: str | None = None, reuse_models: bool = True) -> None:
+    """Run cases on a Dask cluster: the one at `scheduler`, or a local one of `jobs` worker processes."""
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    try:
+        futures = {client.submit(run_case, c, reuse_models, key=f"case-{c.case_id}", pure=False): c for c in cases}
+        for fut in as_completed(list(futures)):
+            on_result(futures[fut], fut.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
