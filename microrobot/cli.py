@@ -20,6 +20,7 @@ from pathlib import Path
 
 from microrobot import scenario as scenario_mod
 from microrobot.params import ScenarioError, iter_keys
+from microrobot.rundir import RunDirError
 
 
 def _load_scenario(args):
@@ -225,7 +226,7 @@ def _cmd_sweep_file(args) -> int:
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except driver.SweepDirError as exc:
+    except RunDirError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from microrobot.sweeps.store import Store

@@ -31,46 +31,46 @@ class RunDirError(Exception):
     """The run directory cannot be used: the message says why, in one line (exit 2, nothing written)."""
 
 
+def claim(path: Path, marker: str, what: str) -> int:
+    """Check `path` (a directory, not a file on the way; empty or holding `marker`), create it and take
+    an exclusive lock on its marker; returns the lock's file descriptor (closing it releases the lock).
+    what: "run" or "sweep", for the messages. RunDirError (one line) when it cannot be used."""
+    p = Path(path)
+    try:
+        for parent in [p, *p.parents]:
+            if parent.exists() and not parent.is_dir():
+                raise RunDirError(f"{p}: {parent} is a file, not a directory; choose another --out")
+        if p.is_dir() and any(p.iterdir()) and not (p / marker).is_file():
+            raise RunDirError(f"{p}: the directory is not empty and holds no earlier {what} (no {marker}); "
+                              f"choose another --out or empty it")
+    except OSError as exc:  # a name too long, a permission denied on the way
+        raise RunDirError(f"{p}: cannot use it as the {what} directory ({exc.strerror})") from None
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        fd = os.open(p / marker, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise RunDirError(f"{p}: cannot create the {what} directory ({exc.strerror})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        os.close(fd)
+        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+            raise RunDirError(f"{p}: another {what} is writing into this directory; wait for it to end or "
+                              f"choose another --out") from None
+        raise RunDirError(f"{p}: cannot lock the {what} directory ({exc.strerror})") from None
+    return fd
+
+
 class RunDir:
     """Claim `path` for one run: checked, locked, emptied of an earlier run, metrics.json reserved."""
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self._lock_fd: int | None = None
-        self._claim()
+        self._lock_fd: int | None = claim(self.path, MARKER, "run")
+        self._clear()
 
-    def _claim(self) -> None:
-        try:
-            self._check()
-        except OSError as exc:  # a name too long, a permission denied on the way
-            raise RunDirError(f"{self.path}: cannot use it as the run directory ({exc.strerror})") from None
-        self._lock()
-
-    def _check(self) -> None:
-        p = self.path
-        for parent in [p, *p.parents]:
-            if parent.exists() and not parent.is_dir():
-                raise RunDirError(f"{p}: {parent} is a file, not a directory; choose another --out")
-        if p.is_dir() and any(p.iterdir()) and not (p / MARKER).is_file():
-            raise RunDirError(f"{p}: the directory is not empty and holds no earlier run (no {MARKER}); "
-                              f"choose another --out or empty it")
-
-    def _lock(self) -> None:
-        p = self.path
-        try:
-            p.mkdir(parents=True, exist_ok=True)
-            fd = os.open(p / MARKER, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise RunDirError(f"{p}: cannot create the run directory ({exc.strerror})") from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            os.close(fd)
-            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
-                raise RunDirError(f"{p}: another run is writing into this directory; wait for it to end or "
-                                  f"choose another --out") from None
-            raise RunDirError(f"{p}: cannot lock the run directory ({exc.strerror})") from None
-        self._lock_fd = fd
+    def _clear(self) -> None:
+        p, fd = self.path, self._lock_fd
         try:
             for entry in p.iterdir():  # the earlier run's files (we hold the lock: no run is writing them)
                 if entry.name == MARKER:

@@ -155,3 +155,21 @@ def test_the_report_has_pass_rates_distributions_a_pass_map_and_a_ranking(tmp_pa
     assert "dist_x.peak_abs_pos_m.png" in report and (tmp_path / "out" / "dist_x.peak_abs_pos_m.png").is_file()
     assert "`layout.axes.x.friction.sigma_0`" in report and "delta" in report
     assert cli("compare", str(tmp_path / "nowhere"), cwd=tmp_path).returncode == 2
+
+
+def test_a_sweep_refuses_a_foreign_directory_and_a_busy_one(tmp_path):
+    path = _write(tmp_path, SMALL)
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    r = cli("sweep", str(path), "--out", str(foreign), cwd=tmp_path)
+    assert r.returncode == 2 and "holds no earlier sweep" in r.stderr
+    assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
+    from microrobot.rundir import claim
+
+    fd = claim(tmp_path / "busy", driver.MARKER, "sweep")  # another sweep holds it
+    try:
+        r = cli("sweep", str(path), "--out", str(tmp_path / "busy"), cwd=tmp_path)
+        assert r.returncode == 2 and "another sweep is writing" in r.stderr
+    finally:
+        os.close(fd)

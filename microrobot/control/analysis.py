@@ -15,7 +15,9 @@ The model is the loop as implemented, linearized about a resting contact:
   of the weight on z - the true zdot is (1 -+ z/g) v and the friction damping
   differs: the verdicts of the shipped scenarios are checked against simulation),
   ripple slope k_r = d f_r/dx at the contact point, contact stiffness
-  K and damping B (the calibrated MuJoCo contact), and the force sensor
+  K and damping B (the calibrated MuJoCo contact; with a compliant gripper
+  whose flexure is the sensor, the flexure in series with it, quasi-static:
+  force_path), and the force sensor
   register f = K x + B v of the step just taken (its one-step latency); the
   robot's site sensor also feels the mass below it, f = K x + B v + m_sub a;
 - controller, every sample period T = N dt, exactly the sampled update of
@@ -85,7 +87,9 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
     x0 = s.layout.pressing_direction(axis) * s.layout.tool.clearance_m
     slope = on * rp.omega * (rp.A_r1 * math.cos(rp.omega * x0) - rp.A_r2 * math.sin(rp.omega * x0))
     k_r_plant, k_r_nominal = scale * slope, slope
-    K, B = s.layout.contact.stiffness_n_per_m, s.layout.contact.damping
+    K, B = force_path(s)
+    if force_path_is_flexure(s):
+        sensor_mass = 0.0  # the flexure's deflection reads the force below it, not the mass above
     g = s.control.gains_of(axis)
     lam, phi, eps, eta = g.lambda_, g.phi, g.eps, g.eta
     bound = 1.0 + s.control.parameter_bound
@@ -126,6 +130,23 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
     # the inertia of the mass below it (f_c + m_sub*a along the pressing direction).
     P[FS] = K * _unit(X) + B * _unit(V) + sensor_mass * acc
     return np.linalg.matrix_power(P, steps) @ C
+
+
+def force_path_is_flexure(s: Scenario) -> bool:
+    t = s.layout.tool
+    return t.force_sensor == "flexure" and t.kind == "gripper" and t.stiffness_n_per_m > 0
+
+
+def force_path(s: Scenario) -> tuple[float, float]:
+    """(Stiffness [N/m], damping [N*s/m]) from the force axis's motion to the force its sensor reads:
+    the calibrated contact; with a compliant gripper whose flexure is the sensor, the flexure in
+    series with the contact, taken quasi-static (the flexure's own resonance, kHz, lies far above
+    the force loop) and with the flexure's damping."""
+    K, B = s.layout.contact.stiffness_n_per_m, s.layout.contact.damping
+    if force_path_is_flexure(s):
+        k_f = s.layout.tool.stiffness_n_per_m
+        return k_f * K / (k_f + K), s.layout.tool.damping_ns_per_m
+    return K, B
 
 
 def _force_axis_plant(s: Scenario):
@@ -173,10 +194,11 @@ def report(s: Scenario, max_period_s: float = 2e-3) -> str:
     plant = _force_axis_plant(s)
     a = analyze(s, plant_axis=plant)
     g = s.control.gains_of(s.force_axis)
-    K = s.layout.contact.stiffness_n_per_m
+    K, _ = force_path(s)
+    what = "flexure in series with the contact" if force_path_is_flexure(s) else "contact stiffness"
     lines = [
         f"scenario {s.name}: in-contact force loop, linearized (see microrobot/control/analysis.py)",
-        f"  dt = {s.dt_s:g} s, sample period = {a.sample_period_s:g} s, contact stiffness = {K:.4g} N/m",
+        f"  dt = {s.dt_s:g} s, sample period = {a.sample_period_s:g} s, {what} = {K:.4g} N/m",
         f"  force loop gain K_p*K/(phi*lambda) = {g.K_p * K / (g.phi * g.lambda_):.4g}",
         f"  estimator tau = {s.control.estimator.tau:g} s, feedforward = {str(s.control.estimator.feedforward).lower()}",
         "  poles (z-plane |z|, and s = ln(z)/T: rad/s, damping ratio), slowest-decaying first:",

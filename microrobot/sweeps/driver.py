@@ -9,23 +9,19 @@ to start over).
 from __future__ import annotations
 
 import dataclasses
-import fcntl
 import os
 import time
 from pathlib import Path
 
 from tqdm import tqdm
 
+from microrobot.rundir import claim
 from microrobot.sweeps import execute
 from microrobot.sweeps.spec import SweepSpec
 from microrobot.sweeps.store import Store
 
 MARKER = ".microrobot-sweep"
 EXECUTORS = ("local", "dask")
-
-
-class SweepDirError(Exception):
-    """The output directory cannot hold this sweep (one line, exit 2)."""
 
 
 @dataclasses.dataclass
@@ -44,32 +40,12 @@ class SweepResult:
         return 60.0 * self.ran / self.wall_s if self.wall_s > 0 else 0.0
 
 
-def _claim(out_dir: Path) -> int:
-    for parent in [out_dir, *out_dir.parents]:
-        if parent.exists() and not parent.is_dir():
-            raise SweepDirError(f"{out_dir}: {parent} is a file, not a directory; choose another --out")
-    if out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / MARKER).is_file():
-        raise SweepDirError(f"{out_dir}: the directory is not empty and holds no sweep (no {MARKER}); "
-                            "choose another --out")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        fd = os.open(out_dir / MARKER, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as exc:
-        raise SweepDirError(f"{out_dir}: cannot create the sweep directory ({exc.strerror})") from None
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        os.close(fd)
-        raise SweepDirError(f"{out_dir}: another sweep is writing into this directory") from None
-    return fd
-
-
 def run_sweep(spec: SweepSpec, out_dir: Path, jobs: int = 1, executor: str = "local",
               scheduler: str | None = None, progress: bool = True, reuse_models: bool = True) -> SweepResult:
     """Run the sweep's missing cases; returns counts and timing. KeyboardInterrupt (and the CLI's
     SIGTERM) stop it with every finished case kept: SweepResult.interrupted."""
     cases = spec.cases()  # validated before anything is created
-    fd = _claim(out_dir)
+    fd = claim(out_dir, MARKER, "sweep")  # RunDirError (one line) if it cannot hold this sweep
     store = Store(out_dir)
     try:
         store.set_info(name=spec.name, file=str(spec.path), text=spec.text)

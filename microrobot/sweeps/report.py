@@ -175,33 +175,34 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
     grid = list(dict.fromkeys(g for r in rows for g in r["grid"]))
     if criteria and len(grid) >= 2:
         gx, gy = grid[0], grid[1]
-        lines += ["", f"## Pass/fail map over `{gx}` × `{gy}`", "",
-                  "Each cell: the fraction of its cases that pass (over every other swept value and sample)."]
+        facet = grid[2] if len(grid) >= 3 else None
+        predicted = any("analysis_stable" in r["metrics"] for r in rows)
+        lines += ["", f"## Pass/fail map over `{gx}` × `{gy}`" + (f", one per `{facet}`" if facet else ""), "",
+                  "Each cell: the fraction of its cases that pass (over every other swept value and sample)."
+                  + (" Cells the linearized analysis (`microrobot analyze`) calls unstable are hatched: where "
+                     "they pass, or fail without it, the simulation differs from the linear prediction "
+                     "(encoder quantization, saturation, the nonlinear friction)." if predicted else "")]
         for v in variants:
             vr = [r for r in rows if r["variant"] == v]
-            xs = sorted({_num(r["params"].get(gx)) for r in vr})
-            ys = sorted({_num(r["params"].get(gy)) for r in vr})
-            frac = np.full((len(ys), len(xs)), np.nan)
-            for i, yv in enumerate(ys):
-                for j, xv in enumerate(xs):
-                    cell = [r for r in vr if _num(r["params"].get(gx)) == xv and _num(r["params"].get(gy)) == yv]
-                    if cell:
-                        frac[i, j] = sum(r["passed"] == 1 for r in cell) / len(cell)
-            fig, ax = plt.subplots(figsize=(6, 4))
-            im = ax.imshow(frac, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
-            ax.set_xticks(range(len(xs)), [f"{x:.3g}" for x in xs], rotation=30)
-            ax.set_yticks(range(len(ys)), [f"{y:.3g}" for y in ys])
-            for i in range(len(ys)):
-                for j in range(len(xs)):
-                    if np.isfinite(frac[i, j]):
-                        ax.text(j, i, f"{frac[i, j]:.0%}", ha="center", va="center", fontsize=8)
-            ax.set(xlabel=gx, ylabel=gy, title=f"{v}: pass fraction")
-            fig.colorbar(im, ax=ax)
-            fig.tight_layout()
+            facets = sorted({_num(r["params"].get(facet)) for r in vr}) if facet else [None]
             name = f"passmap_{_safe(v)}.png"
+            fig, axes = plt.subplots(1, len(facets), figsize=(4.2 * len(facets) + 1, 3.8), squeeze=False)
+            for ax, fv in zip(axes[0], facets):
+                fr = [r for r in vr if fv is None or _num(r["params"].get(facet)) == fv]
+                _pass_map(ax, fr, gx, gy, predicted)
+                ax.set_title(f"{v}" + (f"\n{facet} = {fv:g}" if facet else ""), fontsize=9)
+            fig.tight_layout()
             fig.savefig(out / name, dpi=100)
             plt.close(fig)
             lines.append(f"![pass map {v}]({name})")
+            if facet:
+                lines += ["", f"| {v}: {facet} | pass rate | analysis stable |", "|---|---|---|"]
+                for fv in facets:
+                    fr = [r for r in vr if _num(r["params"].get(facet)) == fv]
+                    k = sum(r["passed"] == 1 for r in fr)
+                    st = [r["metrics"].get("analysis_stable") for r in fr if r["metrics"].get("analysis_stable")
+                          is not None]
+                    lines.append(f"| {fv:g} | {k}/{len(fr)} | " + (f"{int(sum(st))}/{len(st)}" if st else "–") + " |")
 
     # --- sensitivity ---------------------------------------------------------------------------
     lines += ["", "## Which parameters matter", ""]
@@ -242,12 +243,47 @@ def sensitivity_lines(rows, variants, metrics_shown) -> list[str]:
             # SALib >= 1.5 gives the bias-corrected ("balanced") estimate; older versions one "delta".
             d_key = "delta_balanced" if "delta_balanced" in res else "delta"
             res = {"delta": res[d_key], "delta_conf": res[f"{d_key}_conf"], "S1": res["S1"], "S1_conf": res["S1_conf"]}
+            if not np.isfinite(res["delta"]).all():
+                lines.append(f"- {v}, `{m}`: the estimator found too few distinct values (a metric that takes "
+                             f"{len(np.unique(y[ok]))} values over {ok.sum()} cases): no ranking")
+                continue
             order = np.argsort(res["delta"])[::-1]
             lines += ["", f"**{v}, `{m}`**", "", "| parameter | delta ± | S1 ± |", "|---|---|---|"]
             for i in order:
                 lines.append(f"| `{keys[i]}` | {res['delta'][i]:.3f} ± {res['delta_conf'][i]:.3f} | "
                              f"{res['S1'][i]:.3f} ± {res['S1_conf'][i]:.3f} |")
     return lines
+
+
+def _pass_map(ax, rows, gx: str, gy: str, predicted: bool) -> None:
+    xs = sorted({_num(r["params"].get(gx)) for r in rows})
+    ys = sorted({_num(r["params"].get(gy)) for r in rows})
+    frac = np.full((len(ys), len(xs)), np.nan)
+    unstable = np.zeros((len(ys), len(xs)), dtype=bool)
+    for i, yv in enumerate(ys):
+        for j, xv in enumerate(xs):
+            cell = [r for r in rows if _num(r["params"].get(gx)) == xv and _num(r["params"].get(gy)) == yv]
+            if cell:
+                frac[i, j] = sum(r["passed"] == 1 for r in cell) / len(cell)
+                unstable[i, j] = predicted and any(r["metrics"].get("analysis_stable") == 0.0 for r in cell)
+    ax.imshow(frac, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+    ax.set_xticks(range(len(xs)), [f"{x:.3g}" for x in xs], rotation=30, fontsize=8)
+    ax.set_yticks(range(len(ys)), [f"{y:.3g}" for y in ys], fontsize=8)
+    for i in range(len(ys)):
+        for j in range(len(xs)):
+            if unstable[i, j]:
+                ax.add_patch(matplotlib_patches().Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="//",
+                                                            edgecolor="k", lw=0))
+            if np.isfinite(frac[i, j]):
+                ax.text(j, i, f"{frac[i, j]:.0%}", ha="center", va="center", fontsize=8)
+    ax.set_xlabel(gx, fontsize=8)
+    ax.set_ylabel(gy, fontsize=8)
+
+
+def matplotlib_patches():
+    import matplotlib.patches
+
+    return matplotlib.patches
 
 
 def _num(v) -> float:

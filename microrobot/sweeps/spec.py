@@ -9,6 +9,7 @@ A sweep file is TOML (shipped ones in scenarios/sweeps/):
     [grid]                                             # every combination of these
     "control.gains.K_p" = [1.0, 3.0]                   # values ...
     "control.sample_period_s" = {from = 1e-4, to = 1e-3, count = 3, log = true}   # ... or a range
+    "control.gains.K_i" = {scale = [0.5, 1.0, 2.0]}    # ... or factors on each variant's own value
     [sample]                                           # random draws, the same draws for every variant
     count = 16
     seed = 1
@@ -113,7 +114,9 @@ class SweepSpec:
     def cases(self) -> list[Case]:
         """Every case, validated: each one's scenario loads (errors name the sweep file and the key)."""
         out = []
-        combos = list(itertools.product(*self.grid.values())) if self.grid else [()]
+        axes = [v["scale"] if isinstance(v, dict) else v for v in self.grid.values()]
+        scaled = {k for k, v in self.grid.items() if isinstance(v, dict)}
+        combos = list(itertools.product(*axes)) if self.grid else [()]
         samples = range(self.sample_count) if self.sample_count else [-1]
         n = len(self.scenarios) * len(combos) * len(samples)
         if n > MAX_CASES:
@@ -125,7 +128,11 @@ class SweepSpec:
             for combo in combos:
                 for k in samples:
                     values = dict(self.fixed)
-                    values.update(zip(self.grid, combo))
+                    for key, v in zip(self.grid, combo):
+                        if key in scaled and key not in flat:
+                            raise ScenarioError(str(self.path), f"grid.{key}", f"a numeric key of {variant} to scale",
+                                                key)
+                        values[key] = float(flat[key] * v) if key in scaled else v
                     if k >= 0:
                         for key in sampled:
                             if key not in self.grid:
@@ -263,7 +270,12 @@ def _values(spec, key: str, src: str) -> list:
             return [float(a)]
         vals = np.geomspace(a, b, n) if log else np.linspace(a, b, n)
         return [float(v) for v in vals]
-    raise ScenarioError(src, key, "an array of values or {from, to, count[, log]}", spec)
+    if isinstance(spec, dict) and set(spec) == {"scale"}:
+        f = spec["scale"]
+        if isinstance(f, list) and f and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                             and math.isfinite(v) for v in f):
+            return {"scale": [float(v) for v in f]}
+    raise ScenarioError(src, key, "an array of values, {from, to, count[, log]} or {scale = [factors]}", spec)
 
 
 def _distribution(dist, key: str, src: str) -> dict:
