@@ -6,9 +6,10 @@ the bridge (gantry) or column (wafer stage) that carries the tool chain, the rot
 the hanger that carries the gripper from the stage above it, the force sensor between them, and the
 pedestal or stages under the chuck.
 
-Every geom added here is in STRUCTURE_GROUP with contype = conaffinity = 0 and density 0: no
-contact and no mass (tests/test_structure.py runs a scenario with and without it and compares every
-output bit for bit). Where a carriage is drawn is free as well: a stage body sits at its parent's
+Stages are drawn by what their joint does: a rotary stage as a rotor under its stator, any other
+(a linear stage, or a kind added later) as a carriage on a rail. Every geom added here is in
+STRUCTURE_GROUP with contype = conaffinity = 0 and density 0: no contact and no mass
+(tests/test_structure.py runs a scenario with and without it and compares every output bit for bit). Where a carriage is drawn is free as well: a stage body sits at its parent's
 origin (stage_kinds.py) and weighs its own carriage_mass_kg whatever its geoms, so `carriage_offsets`
 stacks the carriages like a real machine's: the tool chain upwards from the gripper (horizontal
 carriages hang under their rails, a vertical one stands in front of its rail), the work chain
@@ -21,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from microrobot.stage_kinds import CARRIAGE_HALF_M as HORIZONTAL_CARRIAGE_HALF
-from microrobot.stage_kinds import DIRECTION_VECTORS, GEOM, LINEAR, ROTARY
+from microrobot.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, ROTARY
 from microrobot.stage_kinds import VERTICAL_CARRIAGE_HALF_M as VERTICAL_CARRIAGE_HALF
 
 STRUCTURE_GROUP = 2  # shown by MuJoCo's viewer and the recorder (groups 0-2), apart from the stages (1)
@@ -46,13 +47,13 @@ SENSOR_RGBA = (0.85, 0.2, 0.2, 1)
 
 
 def _vertical(st) -> bool:
-    return st.kind == LINEAR and st.direction == "z"
+    return st.kind != ROTARY and st.direction == "z"
 
 
 def carriage_offsets(layout) -> dict[str, tuple[float, float, float]]:
     """Where each stage's carriage (or rotor) is drawn, in its body's frame [m] (see module doc)."""
     offsets: dict[str, tuple[float, float, float]] = {}
-    tool = [n for n in layout.stack.tool if layout.axes[n].kind in (LINEAR, ROTARY)]
+    tool = [n for n in layout.stack.tool if layout.axes[n].kind != GRIPPER]
     if layout.tool.approach != "-z":  # the bench: carriages stacked under the tool arm, each on its rail
         for k, name in enumerate(tool + list(layout.stack.work)):
             offsets[name] = (0.0, 0.0, -BENCH_ARM_CLEARANCE - HORIZONTAL_CARRIAGE_HALF[2] - 0.016 * k)
@@ -143,14 +144,14 @@ def add(spec, layout, offsets: dict[str, tuple[float, float, float]], tool_body_
     for chain, first in ((layout.stack.tool, "tool_mount"), (layout.stack.work, "work_mount")):
         parent = first
         for name in chain:
-            if layout.axes[name].kind in (LINEAR, ROTARY):
+            if layout.axes[name].kind != GRIPPER:
                 parents[name] = parent
                 parent = f"{name}_stage"
     if layout.tool.approach != "-z":  # the bench: a rail under each linear carriage, a riser under the rails
         bottom = 0.0
         for name, parent in parents.items():
             st = layout.axes[name]
-            if st.kind == LINEAR:
+            if st.kind != ROTARY:
                 face, _ = _rail(spec.body(parent), name, st, np.array(offsets[name]), below=True)
                 bottom = min(bottom, face)
         base_top = -layout.wafer.diameter_m / 2 - 1e-3  # the wafer stands on the base
@@ -213,7 +214,7 @@ def _carrier(spec, layout, first: str, offsets, top_face: float, reach: float, f
     to the first stage (a wafer stage's Z). floor: the base top in this frame."""
     mount = spec.body("tool_mount")
     st = layout.axes[first]
-    if st.kind == LINEAR and not _vertical(st):
+    if st.kind != ROTARY and not _vertical(st):
         d = np.array(DIRECTION_VECTORS[st.direction])
         span = reach + 0.02
         beam_z = top_face + BEAM_HALF[1]
