@@ -7,10 +7,10 @@ Reads each sweep directory's results.sqlite (store.py) and writes, into the firs
   with its 95 % Wilson confidence interval, and every pass/fail metric's mean, spread and range;
 - distributions: one histogram per pass/fail metric, the variants overlaid (dist_<metric>.png);
 - a pass/fail map over the first two grid parameters (passmap_<variant>.png);
-- which parameters matter most for each pass/fail metric: a global sensitivity analysis over every
-  varied parameter, Borgonovo's moment-independent delta (SALib's `delta`, its bias-corrected estimate, which takes the sweep's
-  own random or grid samples, where Sobol and Morris need designs of their own); with its bootstrap
-  confidence interval, and first-order Sobol indices from the same estimator.
+- which parameters matter most for each pass/fail metric, over every varied parameter: Spearman's
+  rank correlation (scipy) with its p-value, and Borgonovo's moment-independent delta (SALib's
+  `delta`, which takes the sweep's own random or grid samples, where Sobol and Morris need sampling
+  designs of their own) where there are enough cases for it.
 
 Needs matplotlib and SALib (`pip install -e '.[report]'`, in `dev`). Values in SI; plots show um,
 uN and ms where the metric's unit says m, N or s.
@@ -29,6 +29,7 @@ import numpy as np
 from microrobot.sweeps.store import FILE
 
 MIN_SENSITIVITY_CASES = 8  # fewer successful cases than this: no sensitivity ranking (too few to say)
+MIN_DELTA_CASES = 30  # SALib's delta bins the samples (>= 10 per bin, 3 bins): fewer and it cannot estimate
 Z95 = 1.959963984540054
 
 
@@ -213,14 +214,17 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
 
 
 def sensitivity_lines(rows, variants, metrics_shown) -> list[str]:
-    from SALib.analyze import delta
+    """Per variant and metric, the varied parameters ranked by Spearman's rank correlation |rho| (scipy;
+    monotone effects, meaningful from a few tens of cases), with its p-value, and Borgonovo's delta
+    (SALib; any shape of effect) where there are enough cases for its density estimate."""
+    from scipy.stats import spearmanr
 
-    lines = ["Borgonovo's delta (0: the metric does not depend on the parameter; larger: more), with its 95 % "
-             "bootstrap half-width, and the first-order Sobol index S1, estimated by SALib from the sweep's cases. "
-             f"Parameters that take one value only are left out; at least {MIN_SENSITIVITY_CASES} finished cases "
-             "per variant are needed. With few cases delta is biased upwards (even a parameter that does nothing "
-             "gets ~0.1 from 20 cases): read the ranking, and the gap to the confidence half-width, not the level.",
-             ""]
+    lines = [f"Parameters ranked by Spearman's rank correlation with the metric (|rho|: 0 none, 1 a monotone "
+             f"function of the parameter), with its p-value (* below 0.05), and Borgonovo's moment-independent "
+             f"delta with its 95 % bootstrap half-width (SALib; it needs >= {MIN_DELTA_CASES} cases, its density "
+             "estimate bins the samples; – where it is not above its own confidence half-width) for effects of any "
+             "shape. Parameters that take one value are left out. "
+             "With 24 cases only |rho| above ~0.4 stands out from chance.", ""]
     for v in variants:
         vr = [r for r in rows if r["variant"] == v and r["status"] == "ok"]
         keys = sorted({k for r in vr for k, val in r["params"].items() if isinstance(val, (int, float))})
@@ -229,8 +233,6 @@ def sensitivity_lines(rows, variants, metrics_shown) -> list[str]:
             lines.append(f"- {v}: {len(vr)} finished cases, {len(keys)} varied parameters: no ranking")
             continue
         X = np.array([[float(r["params"][k]) for k in keys] for r in vr])
-        problem = {"num_vars": len(keys), "names": keys,
-                   "bounds": [[float(X[:, i].min()), float(X[:, i].max())] for i in range(len(keys))]}
         for m in metrics_shown:
             y = np.array([r["metrics"].get(m) if isinstance(r["metrics"].get(m), (int, float)) else np.nan for r in vr],
                          float)
@@ -238,21 +240,32 @@ def sensitivity_lines(rows, variants, metrics_shown) -> list[str]:
             if ok.sum() < MIN_SENSITIVITY_CASES or np.ptp(y[ok]) == 0:
                 lines.append(f"- {v}, `{m}`: constant or too few values: no ranking")
                 continue
-            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-                res = delta.analyze(problem, X[ok], y[ok], num_resamples=50, seed=1, print_to_console=False)
-            # SALib >= 1.5 gives the bias-corrected ("balanced") estimate; older versions one "delta".
-            d_key = "delta_balanced" if "delta_balanced" in res else "delta"
-            res = {"delta": res[d_key], "delta_conf": res[f"{d_key}_conf"], "S1": res["S1"], "S1_conf": res["S1_conf"]}
-            if not np.isfinite(res["delta"]).all():
-                lines.append(f"- {v}, `{m}`: the estimator found too few distinct values (a metric that takes "
-                             f"{len(np.unique(y[ok]))} values over {ok.sum()} cases): no ranking")
-                continue
-            order = np.argsort(res["delta"])[::-1]
-            lines += ["", f"**{v}, `{m}`**", "", "| parameter | delta ± | S1 ± |", "|---|---|---|"]
+            rho = [spearmanr(X[ok, i], y[ok]) for i in range(len(keys))]
+            d = _delta(keys, X[ok], y[ok]) if ok.sum() >= MIN_DELTA_CASES else None
+            order = sorted(range(len(keys)), key=lambda i: -abs(np.nan_to_num(rho[i][0])))
+            lines += ["", f"**{v}, `{m}`** ({ok.sum()} cases)", "", "| parameter | Spearman rho (p) | delta ± |",
+                      "|---|---|---|"]
             for i in order:
-                lines.append(f"| `{keys[i]}` | {res['delta'][i]:.3f} ± {res['delta_conf'][i]:.3f} | "
-                             f"{res['S1'][i]:.3f} ± {res['S1_conf'][i]:.3f} |")
+                r_, p_ = rho[i]
+                resolved = d is not None and np.isfinite(d[0][i]) and d[0][i] > d[1][i]  # above its own noise
+                dcell = f"{d[0][i]:.3f} ± {d[1][i]:.3f}" if resolved else "–"
+                lines.append(f"| `{keys[i]}` | {r_:+.2f} ({p_:.3f}){' *' if p_ < 0.05 else ''} | {dcell} |")
     return lines
+
+
+def _delta(keys, X, y):
+    """SALib's bias-corrected delta and its confidence half-width (NaN where it cannot be estimated)."""
+    from SALib.analyze import delta
+
+    problem = {"num_vars": len(keys), "names": keys,
+               "bounds": [[float(X[:, i].min()), float(X[:, i].max())] for i in range(len(keys))]}
+    try:
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            res = delta.analyze(problem, X, y, num_resamples=50, seed=1, print_to_console=False, method="delta")
+    except (ValueError, np.linalg.LinAlgError):  # a metric of a few values: no density to estimate
+        return None
+    key = "delta_balanced" if "delta_balanced" in res else "delta"  # SALib >= 1.5: the bias-corrected one
+    return np.asarray(res[key], float), np.asarray(res[f"{key}_conf"], float)
 
 
 def _pass_map(ax, rows, gx: str, gy: str, predicted: bool) -> None:
