@@ -70,12 +70,13 @@ def _cmd_run(args) -> int:
             print(f"error: --spawn: no Rerun viewer beside {sys.executable} or on PATH (it comes with rerun-sdk; "
                   f"or write the recording and open it with `rerun FILE.rrd`)", file=sys.stderr)
             return 2
-    from microrobot.runner import RunInterrupted, SetupError, run  # imports numba/mujoco: input is good
+    from microrobot.runner import SetupError, run  # imports numba/mujoco: input is good
+    from microrobot.task import RunInterrupted, request_stop
 
-    def on_sigterm(signum, frame):
-        raise RunInterrupted("SIGTERM")
-
-    signal.signal(signal.SIGTERM, on_sigterm)
+    # Ctrl-C and SIGTERM only ask the run to stop; it stops at its next kernel-call boundary (< 1 s),
+    # where nothing is half written, and says so in metrics.json.
+    previous = {sig: signal.signal(sig, lambda signum, frame: request_stop(signal.Signals(signum).name))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
     try:
         result = run(scenario, out_dir, record=not args.no_record, spawn=args.spawn, connect_url=args.connect,
@@ -84,9 +85,12 @@ def _cmd_run(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, RunInterrupted) as exc:  # before the run began: nothing was written
-        name = "SIGTERM" if isinstance(exc, RunInterrupted) else "SIGINT"
+        name = exc.signal_name if isinstance(exc, RunInterrupted) else "SIGINT"
         print(f"interrupted by {name} before the run began; nothing written", file=sys.stderr)
         return EXIT_CODES[name]
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if result.status != "ok":
         print(f"{'interrupted' if result.status == 'interrupted' else 'error'}: {scenario.name}: {result.message}",
               file=sys.stderr)

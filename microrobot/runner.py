@@ -20,7 +20,7 @@ from microrobot.model import tray_parts
 from microrobot.rundir import RunDir, RunDirError
 from microrobot.scenario import Scenario
 from microrobot.sim import MUJOCO_WARNINGS, Simulation, SimulationError
-from microrobot.task import drive, make_task, signals_deferred
+from microrobot.task import RunInterrupted, drive, make_task, signals_deferred
 
 CHUNK_ROWS = 5000  # rows per kernel call at most: the batch size for files, metrics and Rerun
 CHUNK_STEPS = 50_000  # physics steps per kernel call at most (~1 s), so that progress and signals are seen
@@ -66,15 +66,6 @@ class _Progress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
-
-
-class RunInterrupted(BaseException):
-    """The run was asked to stop (SIGTERM; SIGINT arrives as KeyboardInterrupt). A BaseException, as
-    KeyboardInterrupt is: libraries that catch Exception (Rerun logs and swallows those) let it by."""
-
-    def __init__(self, signal_name: str):
-        super().__init__(signal_name)
-        self.signal_name = signal_name
 
 
 class SetupError(Exception):

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from microrobot import scenario
 from microrobot.output import read_timeseries
 
 FINE = {"dt_s": 1e-6, "record.every_n_steps": 100}  # 10x smaller step, same sample times
@@ -72,7 +73,9 @@ def test_outputs_have_the_documented_columns(run_scenario):
     r = run_scenario("openloop_presliding")
     cols, rows = read_timeseries(r.out_dir)
     assert cols == ["t", "x.pos", "x.vel", "x.z", "x.f_friction", "x.f_ripple", "x.current", "x.f_motor",
-                    "f_contact"]
+                    "f_contact", "tip_gap"]
+    assert rows[0, cols.index("tip_gap")] == pytest.approx(scenario.load("openloop_presliding").layout.tool.clearance_m,
+                                                           rel=1e-9)
     assert rows.shape == (50_000, len(cols))  # 5 s / (10 * 1e-5 s)
     assert np.allclose(np.diff(rows[:, 0]), 1e-4)
     # f_motor = K_f * current

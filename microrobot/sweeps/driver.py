@@ -19,6 +19,7 @@ from microrobot.rundir import claim
 from microrobot.sweeps import execute
 from microrobot.sweeps.spec import SweepSpec
 from microrobot.sweeps.store import Store
+from microrobot.task import RunInterrupted
 
 MARKER = ".microrobot-sweep"
 EXECUTORS = ("local", "dask")
@@ -76,11 +77,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, jobs: int = 1, executor: str = "lo
             else:
                 execute.run_local(todo, jobs, on_result, reuse_models, str(out_dir / "runs") if spec.keep_runs
                                   else None)
-        except KeyboardInterrupt:
-            interrupted = True
-        except BaseException as exc:
-            if type(exc).__name__ != "RunInterrupted":  # the CLI's SIGTERM
-                raise
+        except (KeyboardInterrupt, RunInterrupted):
             interrupted = True
         finally:
             bar.close()
