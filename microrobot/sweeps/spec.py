@@ -16,6 +16,7 @@ A sweep file is TOML (shipped ones in scenarios/sweeps/):
     [sample.uniform]                                   # key (a * matches any part) -> distribution
     "layout.axes.*.friction.*" = {relative = 0.05}     # base value times U(0.95, 1.05)
     "layout.parts.friction" = {low = 0.4, high = 0.6}  # U(0.4, 0.6)
+    "sensors.seed" = {seed = true}                     # an integer noise seed of its own per sample
     [pass]                                             # what a case must meet (metric -> bound)
     "worst_placement_error_x_m" = {max = 1e-6}
     "successes" = {min = 4}
@@ -23,8 +24,10 @@ A sweep file is TOML (shipped ones in scenarios/sweeps/):
 Cases: every variant x every grid combination x every sample (one sample of nothing when
 `sample.count` is 0). Sample k draws each key from its own generator, seeded by (seed, k, the key),
 so a variant sees the same friction draw as the other variants (a paired comparison) and adding
-a key does not change the others' draws. A case's id is a hash of its variant and its values: a
-resumed sweep recognises the cases it has.
+a key does not change the others' draws. `{seed = true}` draws an integer in [0, 2^31) the same
+way: with `sensors.seed` each sample gets a noise realization of its own (the same on every
+variant), so the sensor noise averages out over the samples instead of adding one fixed offset.
+A case's id is a hash of its variant and its values: a resumed sweep recognises the cases it has.
 
 Metrics a criterion can name: the run's metrics (README, Outputs) and, for pick-and-place, its
 summary (`successes`, `worst_placement_error_x_m`, ...), and `analysis_stable` (1/0: the linearized
@@ -50,6 +53,7 @@ from microrobot.params import ScenarioError
 
 TOP_KEYS = ("name", "description", "scenarios", "set", "grid", "sample", "pass", "keep_runs")
 MAX_CASES = 100_000
+SEED_RANGE = 1 << 31  # {seed = true} draws an integer in [0, SEED_RANGE)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,6 +152,8 @@ class SweepSpec:
         pattern = next(p for p in self.uniform if fnmatch.fnmatchcase(key, p))
         dist = self.uniform[pattern]
         rng = np.random.default_rng([self.seed, k, zlib.crc32(key.encode())])
+        if "seed" in dist:
+            return int(rng.integers(0, SEED_RANGE))
         u = float(rng.uniform(0.0, 1.0))
         if "relative" in dist:
             r = dist["relative"]
@@ -279,6 +285,8 @@ def _values(spec, key: str, src: str) -> list:
 
 
 def _distribution(dist, key: str, src: str) -> dict:
+    if isinstance(dist, dict) and set(dist) == {"seed"} and dist["seed"] is True:
+        return {"seed": True}
     if isinstance(dist, dict) and set(dist) == {"relative"}:
         r = dist["relative"]
         if isinstance(r, (int, float)) and not isinstance(r, bool) and 0 < r < 1:
@@ -287,7 +295,8 @@ def _distribution(dist, key: str, src: str) -> dict:
         a, b = dist["low"], dist["high"]
         if all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (a, b)) and a < b:
             return {"low": float(a), "high": float(b)}
-    raise ScenarioError(src, key, "{relative = r} with 0 < r < 1, or {low = a, high = b} with a < b", dist)
+    raise ScenarioError(src, key, "{relative = r} with 0 < r < 1, {low = a, high = b} with a < b, or {seed = true}",
+                        dist)
 
 
 def metric_names(s) -> set[str]:
