@@ -8,6 +8,10 @@ single-stage bench by default), and may override any layout key under
 non-finite numbers and out-of-range values are errors that name the file (or
 `--set`), the dotted key and what was expected; a key that a redesign replaced
 names the key that replaces it.
+
+`base = "pick_and_place_gantry"` (a shipped name, or a path relative to the file)
+builds a scenario on another: the file then holds only the keys that differ
+(read_with_bases; docs/scenarios.md).
 """
 from __future__ import annotations
 
@@ -184,12 +188,57 @@ def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = Non
 
     labels: what to call the source of an override in messages (default "--set"; a sweep says "--vary")."""
     path = resolve_path(name_or_path)
-    raw = read_toml(path)
+    raw, sources = read_with_bases(path)
     overrides = overrides or {}
     for key, value in overrides.items():
         _apply_override(raw, key, value, (labels or {}).get(key, "--set"))
     raw.setdefault("name", path.stem)
-    return from_raw(raw, str(path), set(overrides), base_dir=path.parent, labels=labels)
+    return from_raw(raw, str(path), set(overrides), base_dir=path.parent, labels=labels, key_sources=sources)
+
+
+def resolve_base(base: str, here: Path, source: str) -> Path:
+    """The file a `base = ...` names: a path (relative ones from `here`, the directory of the file
+    that names it) or the name of a shipped scenario; a ScenarioError on `source`'s key `base` if none."""
+    path = Path(base)
+    candidate = path if path.is_absolute() else here / path
+    if _is_file(candidate):
+        return candidate
+    shipped = shipped_scenarios()
+    if path.suffix != ".toml" and path.name == base and base in shipped:
+        return shipped[base]
+    raise ScenarioError(source, "base", f"a shipped scenario ({', '.join(shipped)}) or a scenario file (a relative "
+                        f"path from {here.absolute()})", base)
+
+
+def read_with_bases(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict[str, Any], dict[str, str]]:
+    """A scenario file's raw table on top of its base's (and the base's base's ...), deep-merged:
+    tables merge key by key, anything else (a value, an array, an array of tables such as [[moves]]
+    or [[task.parts]]) replaces the base's as a whole. `name` is never inherited (it defaults to the
+    file's own name); a relative layout.file of a base keeps resolving from the base's directory.
+
+    Returns (raw, sources): sources maps each dotted key to the file that set it, for messages."""
+    raw = read_toml(path)
+    src = str(path)
+    own = {k: src for k in _flat_keys(raw, "") if k != "base"}
+    if "base" not in raw:
+        return raw, own
+    base = raw.pop("base")
+    if not isinstance(base, str) or not base:
+        raise ScenarioError(src, "base", "a shipped scenario name or a scenario file path", base)
+    base_path = resolve_base(base, path.parent, src)
+    chain = chain + (path.resolve(),)
+    if base_path.resolve() in chain:
+        loop = " -> ".join(str(p) for p in chain[chain.index(base_path.resolve()):] + (base_path.resolve(),))
+        raise ScenarioError(src, "base", f"a base that does not lead back to this file (a cycle: {loop})", base)
+    base_raw, sources = read_with_bases(base_path, chain)
+    base_raw.pop("name", None)
+    layout = base_raw.get("layout")
+    if isinstance(layout, dict) and isinstance(layout.get("file"), str):
+        file = Path(layout["file"])
+        if not file.is_absolute() and _is_file(base_path.parent / file):  # the base's own layout file
+            base_raw["layout"] = {**layout, "file": str(base_path.parent / file)}
+    sources = {k: v for k, v in sources.items() if k != "name"}
+    return _deep_merge(base_raw, raw), {**sources, **own}
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -236,10 +285,12 @@ def _deep_merge(base: dict, top: dict) -> dict:
 
 
 def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str] = frozenset(),
-             base_dir: Path | None = None, labels: dict[str, str] | None = None) -> Scenario:
+             base_dir: Path | None = None, labels: dict[str, str] | None = None,
+             key_sources: dict[str, str] | None = None) -> Scenario:
     """Validate a raw mapping (as read from TOML) into a Scenario.
 
     base_dir: where relative paths in the scenario (layout.file) are looked up first.
+    key_sources: the file each dotted key came from (a scenario built on a base); others: source.
     """
     def origin(key: str) -> str:
         key = re.sub(r"\[\d+\]", "", key)  # moves[2].to.x comes from whoever set "moves"
@@ -250,6 +301,10 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
             return (labels or {}).get(setters[0], "--set")
         if key.startswith("layout.") and key not in scenario_layout_keys:
             return layout_source
+        if key_sources:
+            for i in range(len(parts), 0, -1):
+                if ".".join(parts[:i]) in key_sources:
+                    return key_sources[".".join(parts[:i])]
         return source
 
     # The layout file underneath, the scenario's [layout] table and --set on top of it.
