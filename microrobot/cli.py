@@ -1,4 +1,4 @@
-"""Command line: microrobot run | list | bench | analyze | sweep | plot | keys | columns.
+"""Command line: microrobot run | list | bench | analyze | sweep | compare | plot | model | view | keys | columns.
 
 Exit codes (README, "Commands"): 0 done; 1 the simulation failed (diverged, joint
 limit, crash, MuJoCo instability; outputs kept); 2 bad input or an unusable output
@@ -151,12 +151,14 @@ def _cmd_columns(args) -> int:
 
 
 def _cmd_list(args) -> int:
-    for name, path in scenario_mod.shipped_scenarios().items():
+    shipped = scenario_mod.shipped_scenarios()
+    width = max(map(len, shipped), default=0)  # one column for any name length
+    for name, path in shipped.items():
         try:
             description = tomllib.loads(path.read_text()).get("description", "")
         except tomllib.TOMLDecodeError:
             description = "(unreadable)"
-        print(f"{name:28s} {description}")
+        print(f"{name:{width}s}  {description}".rstrip())
     return 0
 
 
@@ -327,7 +329,7 @@ def _cmd_model(args) -> int:
     if s is None:
         return 2
     if args.xml is None:
-        print(standalone.summary(s))
+        print(standalone.summary(s, gains=not standalone.is_layout(args.target)))
         return 0
     path = Path(args.xml)
     if path.is_dir() or not path.parent.is_dir():
@@ -471,7 +473,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("run_dir", help="a run directory (with timeseries.parquet and scenario.json)")
     p.set_defaults(func=_cmd_plot)
 
-    p = sub.add_parser("model", help="the compiled model of a layout or scenario: a summary, or a standalone MJCF file")
+    p = sub.add_parser("model", help="the compiled model of a layout or scenario: a summary (bodies, each motor's "
+                                     "nominal moved mass, a scenario's gains per axis), or a standalone MJCF file")
     p.add_argument("target", help="a layout (shipped name or file) or a scenario (shipped name or file)")
     p.add_argument("--xml", metavar="FILE", help="write the model as a standalone MJCF file that plain MuJoCo loads")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (repeatable)")
@@ -488,6 +491,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("columns", help="print the time-series column reference (Markdown)")
     p.set_defaults(func=_cmd_columns)
 
+    # The description lists every command there is (a command added above is listed without editing it).
+    parser.description = f"{__doc__.splitlines()[0].split(':')[0]}: microrobot {' | '.join(sub.choices)}."
     args = parser.parse_args(argv)
     return args.func(args)
 

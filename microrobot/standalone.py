@@ -28,18 +28,27 @@ from microrobot.resources import scenarios_dir
 LAYOUT_TABLES = ("stack", "axes")  # top-level tables that only a layout file has
 
 
+def is_layout(target: str) -> bool:
+    """TARGET names a layout (a shipped layout's name, or a file with a layout's [stack]/[axes]),
+    not a scenario."""
+    shipped_layouts = {p.stem for p in (scenarios_dir() / "layouts").glob("*.toml")}
+    path = Path(target)
+    if target in shipped_layouts:
+        return True
+    if path.suffix == ".toml" and path.is_file():
+        try:
+            return any(k in tomllib.loads(path.read_text()) for k in LAYOUT_TABLES)
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            return False  # the scenario loader gives the one-line error
+    return False
+
+
 def target_scenario(target: str, sets: dict | None = None) -> scenario.Scenario:
     """The scenario whose layout TARGET names (see module doc); ScenarioError if it is neither."""
     sets = sets or {}
     shipped_layouts = {p.stem for p in (scenarios_dir() / "layouts").glob("*.toml")}
     path = Path(target)
-    is_layout = target in shipped_layouts
-    if not is_layout and path.suffix == ".toml" and path.is_file():
-        try:
-            is_layout = any(k in tomllib.loads(path.read_text()) for k in LAYOUT_TABLES)
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-            is_layout = False  # the scenario loader gives the one-line error
-    if is_layout:
+    if is_layout(target):
         file = target if target in shipped_layouts else str(path.resolve())
         raw = {"layout": {"file": file}}
         for key, value in sets.items():  # dotted --set keys into the raw table
@@ -72,9 +81,36 @@ def write_xml(s: scenario.Scenario, path: Path) -> Path:
     return path
 
 
-def summary(s: scenario.Scenario) -> str:
-    """Bodies, joints and masses of the compiled model, one line each (SI)."""
-    m = model.build(s.layout, s.dt_s).model
+def mass_unit(kind) -> str:
+    """The unit of what a motor of this stage kind moves: a mass on a slide, an inertia on a hinge."""
+    return "kg" if kind.unit == "m" else "kg*m^2"
+
+
+GAIN_FIELDS = (("phi", "phi"), ("lambda", "lambda_"), ("eps", "eps"), ("eta", "eta"), ("k", "k"), ("K_p", "K_p"),
+               ("K_i", "K_i"))
+
+
+def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
+    """Aligned columns: numbers right-aligned, words left-aligned."""
+    def numeric(i: int) -> bool:
+        try:
+            [float(r[i]) for r in rows]
+        except ValueError:
+            return False
+        return True
+
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    right = [numeric(i) for i in range(len(head))]
+    return ["  " + "  ".join(c.rjust(w) if rj else c.ljust(w) for c, w, rj in zip(r, widths, right)).rstrip()
+            for r in [head, *rows]]
+
+
+def summary(s: scenario.Scenario, gains: bool = False) -> str:
+    """Bodies, joints and masses of the compiled model, one line each (SI); then each motor's nominal
+    moved mass (inertia on a rotary stage), read from the compiled model as the controller gets it;
+    gains: also the controller gains the scenario gives each axis."""
+    built = model.build(s.layout, s.dt_s)
+    m = built.model
     lines = [f"layout {s.layout.name}: {m.nbody - 1} bodies, {m.njnt} joints, {m.ngeom} geoms, {m.nu} motors, "
              f"timestep {m.opt.timestep:g} s"]
     for b in range(1, m.nbody):
@@ -83,6 +119,19 @@ def summary(s: scenario.Scenario) -> str:
         parent = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.body_parentid[b]) or "world"
         lines.append(f"  {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b):<16} on {parent:<16} "
                      f"mass {m.body_mass[b]:.6g} kg  joints: {', '.join(joints) or '-'}")
+    lines.append("motors: the nominal mass (inertia) each one moves, the joint-space inertia at home (the "
+                 "controller's plant mass), and the static load it holds")
+    lines += _table(("axis", "kind", "moved mass", "unit", "load", "unit"),
+                    [(a.name, a.kind.name, f"{a.moving_mass:.6g}", mass_unit(a.kind), f"{a.load:.6g}",
+                      a.kind.force_unit) for a in built.axes])
+    if gains:
+        c = s.control
+        lines.append(f"gains of scenario {s.name} (control.mode = {c.mode}, sample period {c.sample_period_s:g} s; "
+                     f"K_p, K_i: the force law, used where an axis is under force control)")
+        lines += _table(("axis", *(k for k, _ in GAIN_FIELDS), "from"),
+                        [(a.name, *(f"{getattr(c.gains_of(a.name), f):g}" for _, f in GAIN_FIELDS),
+                          f"control.axes.{a.name}.gains" if a.name in c.axes else "control.gains")
+                         for a in built.axes])
     return "\n".join(lines)
 
 
@@ -117,4 +166,4 @@ def view(s: scenario.Scenario) -> None:
             time.sleep(1 / 60)
 
 
-__all__ = ["target_scenario", "write_xml", "summary", "display_problem", "view", "ScenarioError"]
+__all__ = ["is_layout", "target_scenario", "write_xml", "summary", "display_problem", "view", "ScenarioError"]
