@@ -16,11 +16,34 @@ def test_docs_keys_is_the_generated_key_reference():
 
 
 def test_every_column_is_documented():
-    assert all(f"`A.{c.key}`" in README for c in AXIS_COLUMNS + CONTROL_COLUMNS)
-    assert all(f"`{c.key}`" in README for c in (CONTACT_COLUMN, MEASURED_COLUMN, DESIRED_COLUMN, GRIP_COLUMN,
-                                                 *PART_COLUMNS))
-    for line in reference_table().splitlines():  # README's table is `microrobot columns`, row for row
-        assert f"  {line}" in README, line
+    outputs = (REPO / "docs" / "outputs.md").read_text()
+    assert all(f"`A.{c.key}`" in outputs for c in AXIS_COLUMNS + CONTROL_COLUMNS)
+    assert all(f"`{c.key}`" in outputs for c in (CONTACT_COLUMN, MEASURED_COLUMN, DESIRED_COLUMN, GRIP_COLUMN,
+                                                  *PART_COLUMNS))
+    for line in reference_table().splitlines():  # the reference's table is `microrobot columns`, row for row
+        assert f"  {line}" in outputs, line
+
+
+def test_every_metrics_json_key_is_documented(run_scenario):
+    """docs/outputs.md describes every key a run writes to metrics.json (a short run of each kind)."""
+    import json
+
+    outputs = (REPO / "docs" / "outputs.md").read_text()
+    for name, sets in (("openloop_presliding", {"duration_s": 1.0}), ("force_servo_10khz", {"duration_s": 5.5}),
+                       ("pick_and_place_gantry", {"sensors.ideal": True})):  # runs other tests make too
+        record = json.loads((run_scenario(name, **sets).out_dir / "metrics.json").read_text())
+        keys = set(record) | set(record["metrics"]) | set(record.get("summary", {}))
+        keys |= {k for p in record.get("parts", []) for k in p}
+        keys |= {k for c in record["contacts"].values() for k in c} | set(record["contacts"])
+        keys |= {k for e in record["events"] for k in e}
+        undocumented = sorted(k for k in keys if f"`{k}`" not in outputs
+                              and f"`{k.split('.', 1)[-1]}`" not in outputs.replace("`A.", "`"))
+        assert not undocumented, (name, undocumented)
+
+
+def test_readme_links_to_files_that_exist():
+    for target in re.findall(r"\]\(((?:docs|scenarios|scripts)/[^)#]+)", README):
+        assert (REPO / target).exists(), target
 
 
 def test_readme_gives_the_two_commands_ci_runs():

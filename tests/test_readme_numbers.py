@@ -1,0 +1,52 @@
+"""README's numbers stay true: every number it quotes from a run is a claim in
+scripts/readme_numbers.toml (with the command and the spread it is quoted to); each claim's text is
+on the page, and the fast claims are rerun here (the rest by `scripts/readme_numbers.py`)."""
+import importlib.util
+import sys
+
+import pytest
+
+from conftest import REPO
+
+_spec = importlib.util.spec_from_file_location("readme_numbers", REPO / "scripts" / "readme_numbers.py")
+readme_numbers = sys.modules["readme_numbers"] = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(readme_numbers)
+
+CLAIMS = readme_numbers.load_claims()
+README = (REPO / "README.md").read_text()
+
+
+def test_every_claim_is_quoted_on_the_page():
+    assert CLAIMS
+    missing = [c.text for c in CLAIMS if c.text not in README]
+    assert not missing, missing
+
+
+def test_claims_say_what_they_check():
+    for c in CLAIMS:
+        assert c.metric and c.scenario, c.text
+        assert c.value is not None or c.max is not None or c.min is not None or c.is_null, c.text
+        if c.value is not None:  # a quoted spread, not an exact float from one machine
+            assert c.tolerance > 0, c.text
+
+
+def test_a_claim_that_the_run_does_not_reproduce_fails():
+    c = readme_numbers.Claim(text="x", metric="metrics.a", scenario="s", value=1.0, tolerance=0.1)
+    assert c.judge(1.05) and not c.judge(1.2) and not c.judge(None)
+    assert readme_numbers.Claim(text="x", metric="m", scenario="s", is_null=True).judge(None)
+    assert not readme_numbers.Claim(text="x", metric="m", scenario="s", max=1.0).judge(1.5)
+
+
+FAST = [c for c in CLAIMS if c.fast]
+
+
+@pytest.mark.parametrize("claim", FAST, ids=[c.text for c in FAST])
+def test_fast_claim_is_reproduced(run_scenario, claim):
+    r = run_scenario(claim.scenario, **dict(claim.set))
+    record = {"metrics": r.metrics, "summary": r.summary}
+    if claim.metric.startswith("contacts."):
+        import json
+
+        record = json.loads((r.out_dir / "metrics.json").read_text())
+    got = readme_numbers._lookup(record, claim.metric)
+    assert claim.judge(got), f"{claim.text!r}: {claim.metric} = {got!r}, quoted {claim.quoted()}"
