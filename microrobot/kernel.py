@@ -19,7 +19,10 @@ Each physics step k (time t = k*dt), in this fixed order:
   4. sensors: every force sensor's register from the step just taken;
   5. contact monitors: forces and full-rate statistics (monitors.py);
   6. every `every_n` steps, one row: each column gathered from the records
-     (columns.py), into a preallocated buffer.
+     (columns.py), into a preallocated buffer;
+  7. every step, one metrics row (t, the step's length h, then the few columns
+     the run's metrics need, gathered the same way) into a second buffer, so
+     that the metrics (metrics.py) see the physics rate whatever `every_n` is.
 Between events nothing Python runs, nothing is allocated, nothing is looked up by name.
 """
 from __future__ import annotations
@@ -116,6 +119,7 @@ class RunRecord:
     status: int = RUNNING
     event: int = -1  # EVENT: the stop condition that held
     rows: int = 0  # rows written by the latest call
+    metric_rows: int = 0  # metrics rows written by the latest call (one per step)
     fail_index: int = 0  # NON_FINITE / JOINT_LIMIT: the axis (-1: a contact monitor, -2: a free body)
     fail_what: int = 0  # which quantity (WHAT), or the MuJoCo warning
     fail_value: float = 0.0
@@ -160,7 +164,7 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
     """
     qpos, qvel, ctrl, qfrc, sensordata, warnings = mj
     axes, sensors, contacts, stops, runs = records
-    rows, col_src, flats, free_adr, free_rows = recording
+    rows, col_src, flats, free_adr, free_rows, mrows, mcol_src = recording
     run = runs[0]
     n_fatal = FATAL_WARNINGS.shape[0]
     warnings_before = np.empty(n_fatal, dtype=np.int64)
@@ -168,9 +172,12 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
         warnings_before[w] = warnings[FATAL_WARNINGS[w]]
     n_axes, n_sensors, n_contacts = axes.shape[0], sensors.shape[0], contacts.shape[0]
     n_cols, capacity = col_src.shape[0], rows.shape[0]
+    n_mcols, mcapacity = mcol_src.shape[0], mrows.shape[0]
     dt, every_n, sps = run.dt, run.every_n, run.steps_per_sample
     row = 0
+    mrow = 0
     run.rows = 0
+    run.metric_rows = 0
     for i in range(max_steps + 1):
         k = run.step
         t = k * dt
@@ -183,7 +190,7 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
                 run.status = EVENT
                 return EVENT
         record = (k % every_n) == 0
-        if record and row >= capacity:
+        if (record and row >= capacity) or mrow >= mcapacity:
             run.status = ROWS_FULL
             return ROWS_FULL
         if i == max_steps:
@@ -221,10 +228,9 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
             au = abs(u)
             if au > run.max_abs_current_a:
                 run.max_abs_current_a = au
-            if record:
-                o = a.out
-                o.pos, o.vel, o.z, o.f_friction, o.f_ripple, o.current, o.f_motor = \
-                    x, v, a.z, f_fric, f_rip, u, a.K_f * u
+            o = a.out  # every step: the metrics rows read these too
+            o.pos, o.vel, o.z, o.f_friction, o.f_ripple, o.current, o.f_motor = \
+                x, v, a.z, f_fric, f_rip, u, a.K_f * u
             a.z = z_next
         if record:
             rows[row, 0] = t
@@ -252,5 +258,11 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
                 rows[row, col] = flats[col_src[col, 0]][col_src[col, 1]]
             row += 1
             run.rows = row
+        mrows[mrow, 0] = t
+        mrows[mrow, 1] = dt
+        for col in range(2, n_mcols):
+            mrows[mrow, col] = flats[mcol_src[col, 0]][mcol_src[col, 1]]
+        mrow += 1
+        run.metric_rows = mrow
     run.status = BUDGET_SPENT
     return BUDGET_SPENT

@@ -1,7 +1,14 @@
-"""Summary numbers of a run, accumulated online from its rows (SI units; memory flat in run length).
+"""Summary numbers of a run, accumulated online at the physics rate (SI units; memory flat in run length).
 
-The runner feeds every chunk of rows to the accumulator of the scenario's
-control mode as it comes out of the kernel; nothing of the time series is kept.
+The kernel writes one metrics row per physics step (t, the step's length h,
+and the few columns the run's control mode needs: `RunMetrics.columns`),
+whatever `record.every_n_steps` is; the simulation feeds every chunk of them to
+the accumulator of the scenario's control mode as it comes out of the kernel
+(sim.Simulation.run_until), and nothing of them is kept. Decimating the time
+series (`record.*`) therefore changes what is written, never a metric.
+Averages and fractions are time-weighted by each step's h (with a fixed step
+every row weighs the same); extremes are over every step. The "last step" below
+is the start time of the run's last physics step, (n_steps - 1) * dt_s.
 
 Open loop (per axis A; units follow the stage kind, m or rad), over the drive's full cycles:
   A.peak_abs_pos_m            max |x - x(0)|
@@ -9,17 +16,17 @@ Open loop (per axis A; units follow the stage kind, m or rad), over the drive's 
   A.loop_area_last_cycle_j    closed integral of f_motor dx over the last full cycle
                               (energy the motor put in = friction losses) [J]
   A.drift_per_cycle_m         (mean x over the last cycle - mean x over the first) / (cycles - 1)
-  A.stuck_fraction            fraction of rows with |v| < v_s (the axis's Stribeck velocity)
+  A.stuck_fraction            fraction of the time with |v| < v_s (the axis's Stribeck velocity)
   A.mean_half_cycle_stroke_m  mean over half cycles of (max x - min x) within the half cycle
   peak_contact_force_n, drive_cycles
 Force control (tip-wafer contact force from MuJoCo):
   first_contact_s, peak_force_n (largest within 50 ms of first contact), max_force_n,
   contact_losses, max_current_a (full-rate, from the kernel's monitors);
   settle_time_s (from then on within +-5 % of the desired force; None if never),
-  steady_force_mean_n, steady_force_std_n (over the last 0.2 s of the scenario's duration).
+  steady_force_mean_n, steady_force_std_n (over the last 0.2 s before the last step).
 Motion control (per axis, e1 = pos - pos_des):
-  A.max_abs_tracking_error_m, A.max_abs_tracking_error_late_m (second half of the
-  duration), A.rms_tracking_error_m; max_current_a, max_force_n.
+  A.max_abs_tracking_error_m, A.max_abs_tracking_error_late_m (from half the last
+  step's time on), A.rms_tracking_error_m; max_current_a, max_force_n.
 """
 from __future__ import annotations
 
@@ -31,6 +38,7 @@ from microrobot.scenario import Scenario
 
 SETTLE_BAND = 0.05  # settle_time_s: within +-5 % of the desired force from then on
 STEADY_WINDOW_S = 0.2  # steady_force_*: statistics over the last 0.2 s
+TIME, STEP = "t", "h"  # the first two columns of every metrics row: time and the step's length [s]
 
 
 def _suffix(unit: str) -> tuple[str, str]:
@@ -38,57 +46,69 @@ def _suffix(unit: str) -> tuple[str, str]:
     return f"_{unit}", f"_{unit}_per_s"
 
 
-def last_row_time(s: Scenario) -> float:
-    """Time of the last row a complete run writes [s] (the same arithmetic as the kernel's)."""
-    every = s.record.every_n_steps
-    return ((s.n_steps - 1) // every * every) * s.dt_s
+def last_step_time(s: Scenario) -> float:
+    """Start time of a complete run's last physics step [s]."""
+    return (s.n_steps - 1) * s.dt_s
 
 
 class _Moments:
-    """Count, mean and sum of squared deviations, merged chunk by chunk (Chan et al.): exact
-    enough for a std 1e-4 of the mean, where a running sum of squares is not."""
+    """Weight, weighted mean and weighted sum of squared deviations, merged chunk by chunk (Chan et
+    al.): exact enough for a std 1e-4 of the mean, where a running sum of squares is not."""
 
     def __init__(self):
-        self.n, self.mean, self.m2 = 0, 0.0, 0.0
+        self.w, self.mean, self.m2 = 0.0, 0.0, 0.0
 
-    def add(self, x: np.ndarray) -> None:
+    def add(self, x: np.ndarray, w: np.ndarray) -> None:
         if not len(x):
             return
-        n_b, mean_b = len(x), float(np.mean(x))
-        m2_b = float(np.sum((x - mean_b) ** 2))
-        n = self.n + n_b
+        w_b = float(np.sum(w))
+        mean_b = float(np.dot(w, x)) / w_b
+        m2_b = float(np.dot(w, (x - mean_b) ** 2))
+        total = self.w + w_b
         delta = mean_b - self.mean
-        self.mean += delta * n_b / n
-        self.m2 += m2_b + delta * delta * self.n * n_b / n
-        self.n = n
+        self.mean += delta * w_b / total
+        self.m2 += m2_b + delta * delta * self.w * w_b / total
+        self.w = total
 
     @property
     def std(self) -> float:
-        return math.sqrt(self.m2 / self.n)
+        return math.sqrt(self.m2 / self.w)
+
+
+def _segments(labels: np.ndarray):
+    """(label, start, stop) of each run of equal labels in the non-decreasing array `labels`."""
+    cuts = np.flatnonzero(labels[1:] != labels[:-1]) + 1
+    starts = np.r_[0, cuts]
+    stops = np.r_[cuts, len(labels)]
+    return [(int(labels[a]), int(a), int(b)) for a, b in zip(starts, stops)]
 
 
 class OpenLoopMetrics:
     """Open-loop drive metrics (module doc), per axis, over full drive cycles."""
 
+    @staticmethod
+    def columns(axes) -> list[str]:
+        return ["f_contact"] + [f"{name}.{q}" for name, *_ in axes for q in ("pos", "vel", "f_motor")]
+
     def __init__(self, s: Scenario, columns: list[str], axes: list[tuple[str, str, float]]):
         """axes: (name, unit m or rad, Stribeck velocity v_s) per axis."""
         self.period = 1.0 / s.drive.frequency_hz
-        self.row_dt = s.dt_s * s.record.every_n_steps
         col = {c: i for i, c in enumerate(columns)}
-        self.t_col, self.f_col = col["t"], col["f_contact"]
+        self.t_col, self.h_col, self.f_col = col[TIME], col[STEP], col["f_contact"]
         self.axes = [(name, unit, v_s, col[f"{name}.pos"], col[f"{name}.vel"], col[f"{name}.f_motor"])
                      for name, unit, v_s in axes]
         n = len(axes)
         self.x0 = np.full(n, np.nan)
         self.peak = np.zeros(n)
         self.vmax = np.zeros(n)
-        self.stuck = np.zeros(n)
+        self.stuck = np.zeros(n)  # time with |v| < v_s [s]
         self.rows = 0
-        self.t_last = None
+        self.time = 0.0  # total weight [s]
+        self.t_end = None  # end of the latest row's step
         self.peak_contact = -np.inf
         self.prev = None  # the previous row's (cycle, f, x) per axis, for pairs across chunks
-        # Per axis: {cycle: [sum x, n, integral, f_first, x_first, f_last, x_last]} for cycle 0 and the
-        # latest two; per half cycle: [min x, max x] of the latest two; the older halves' stroke sum.
+        # Per axis: {cycle: [sum h*x, sum h, integral, f_first, x_first, f_last, x_last]} for cycle 0 and
+        # the latest two; per half cycle: [min x, max x] of the latest two; the older halves' stroke sum.
         self.cycles = [dict() for _ in axes]
         self.halves = [dict() for _ in axes]
         self.stroke_sum = np.zeros(n)
@@ -97,26 +117,29 @@ class OpenLoopMetrics:
     def add(self, rows: np.ndarray) -> None:
         if not len(rows):
             return
-        t = rows[:, self.t_col]
-        self.t_last = float(t[-1])
+        t, h = rows[:, self.t_col], rows[:, self.h_col]
+        self.t_end = float(t[-1] + h[-1])
         self.peak_contact = max(self.peak_contact, float(np.max(rows[:, self.f_col])))
         cycle = np.floor(t / self.period + 1e-9).astype(np.int64)
         half = np.floor(2.0 * t / self.period + 1e-9).astype(np.int64)
+        cycle_segments, half_segments = _segments(cycle), _segments(half)
         prev = []
         for a, (_, _, v_s, ci, vi, fi) in enumerate(self.axes):
             x, v, f = rows[:, ci], rows[:, vi], rows[:, fi]
             if self.rows == 0:
                 self.x0[a] = x[0]
             self.peak[a] = max(self.peak[a], float(np.max(np.abs(x - self.x0[a]))))
-            self.vmax[a] = max(self.vmax[a], float(np.max(np.abs(v))))
-            self.stuck[a] += float(np.count_nonzero(np.abs(v) < v_s))
-            self._cycles(a, cycle, x, f)
-            self._halves(a, half, x)
+            av = np.abs(v)
+            self.vmax[a] = max(self.vmax[a], float(np.max(av)))
+            self.stuck[a] += float(np.sum(h[av < v_s]))
+            self._cycles(a, cycle, cycle_segments, x, f, h)
+            self._halves(a, half_segments, x)
             prev.append((int(cycle[-1]), float(f[-1]), float(x[-1])))
         self.prev = prev
         self.rows += len(rows)
+        self.time += float(np.sum(h))
 
-    def _cycles(self, a: int, cycle: np.ndarray, x: np.ndarray, f: np.ndarray) -> None:
+    def _cycles(self, a: int, cycle: np.ndarray, segments, x: np.ndarray, f: np.ndarray, h: np.ndarray) -> None:
         stats = self.cycles[a]
         if self.prev is not None:  # the pair across the chunk boundary
             c0, f0, x0 = self.prev[a]
@@ -125,30 +148,29 @@ class OpenLoopMetrics:
             cc, ff, xx = cycle, f, x
         terms = 0.5 * (ff[1:] + ff[:-1]) * np.diff(xx)
         pair_cycle = np.where(cc[1:] == cc[:-1], cc[1:], -1)
-        for c in np.unique(cycle):
-            sel = cycle == c
-            xs, fs = x[sel], f[sel]
-            st = stats.get(int(c))
+        for c, lo, hi in segments:
+            xs, hs = x[lo:hi], h[lo:hi]
+            st = stats.get(c)
             if st is None:
-                st = stats[int(c)] = [0.0, 0, 0.0, float(fs[0]), float(xs[0]), 0.0, 0.0]
-            st[0] += float(np.sum(xs))
-            st[1] += len(xs)
+                st = stats[c] = [0.0, 0.0, 0.0, float(f[lo]), float(x[lo]), 0.0, 0.0]
+            st[0] += float(np.dot(hs, xs))
+            st[1] += float(np.sum(hs))
             st[2] += float(np.sum(terms[pair_cycle == c]))
-            st[5], st[6] = float(fs[-1]), float(xs[-1])
+            st[5], st[6] = float(f[hi - 1]), float(x[hi - 1])
         latest = sorted(stats)[-2:]
         for c in list(stats):
             if c != 0 and c not in latest:
                 del stats[c]
 
-    def _halves(self, a: int, half: np.ndarray, x: np.ndarray) -> None:
+    def _halves(self, a: int, segments, x: np.ndarray) -> None:
         hs = self.halves[a]
-        for h in np.unique(half):
-            xs = x[half == h]
+        for h, lo_i, hi_i in segments:
+            xs = x[lo_i:hi_i]
             lo, hi = float(np.min(xs)), float(np.max(xs))
-            if int(h) in hs:
-                hs[int(h)] = [min(hs[int(h)][0], lo), max(hs[int(h)][1], hi)]
+            if h in hs:
+                hs[h] = [min(hs[h][0], lo), max(hs[h][1], hi)]
             else:
-                hs[int(h)] = [lo, hi]
+                hs[h] = [lo, hi]
         for h in sorted(hs)[:-2]:  # older halves are complete: their stroke goes to the sum
             lo, hi = hs.pop(h)
             self.stroke_sum[a] += hi - lo
@@ -158,12 +180,12 @@ class OpenLoopMetrics:
         out: dict[str, float | None] = {}
         if not self.rows:
             return out
-        full = int(math.floor((self.t_last + self.row_dt) / self.period + 1e-9))
+        full = int(math.floor(self.t_end / self.period + 1e-9))
         for a, (name, unit, *_rest) in enumerate(self.axes):
             pos, vel = _suffix(unit)
             out[f"{name}.peak_abs_pos{pos}"] = float(self.peak[a])
             out[f"{name}.max_abs_vel{vel}"] = float(self.vmax[a])
-            out[f"{name}.stuck_fraction"] = self.stuck[a] / self.rows
+            out[f"{name}.stuck_fraction"] = self.stuck[a] / self.time
             st = self.cycles[a]
             last = st.get(full - 1)
             if full >= 1 and last is not None:
@@ -188,35 +210,38 @@ class OpenLoopMetrics:
 class ForceMetrics:
     """Force-control metrics (module doc)."""
 
+    @staticmethod
+    def columns(axes) -> list[str]:
+        return ["f_contact"]
+
     def __init__(self, s: Scenario, columns: list[str]):
         col = {c: i for i, c in enumerate(columns)}
-        self.t_col, self.f_col = col["t"], col["f_contact"]
+        self.t_col, self.h_col, self.f_col = col[TIME], col[STEP], col["f_contact"]
         self.f_d = s.force.desired_n
-        self.window_start = last_row_time(s) - STEADY_WINDOW_S
+        self.window_start = last_step_time(s) - STEADY_WINDOW_S
         self.steady = _Moments()
         self.rows = 0
         self.first_t = None
-        self.settle_t = None  # the row after the latest row outside the band (None: that row is still to come)
+        self.settle_t = None  # the end of the latest step outside the band
         self.ever_outside = False
         self.last_outside = False
 
     def add(self, rows: np.ndarray) -> None:
         if not len(rows):
             return
-        t, fc = rows[:, self.t_col], rows[:, self.f_col]
+        t, h, fc = rows[:, self.t_col], rows[:, self.h_col], rows[:, self.f_col]
         if self.first_t is None:
             self.first_t = float(t[0])
-        if self.last_outside:  # the previous chunk ended outside the band: its next row is this one
-            self.settle_t = float(t[0])
-        outside = np.nonzero(np.abs(fc - self.f_d) > SETTLE_BAND * self.f_d)[0]
+        outside = np.flatnonzero(np.abs(fc - self.f_d) > SETTLE_BAND * self.f_d)
         if len(outside):
             self.ever_outside = True
             last = int(outside[-1])
             self.last_outside = last == len(t) - 1
-            self.settle_t = float(t[last + 1]) if not self.last_outside else None
+            self.settle_t = float(t[last] + h[last])
         else:
             self.last_outside = False
-        self.steady.add(fc[t >= self.window_start])
+        steady = t >= self.window_start
+        self.steady.add(fc[steady], h[steady])
         self.rows += len(rows)
 
     def result(self, stats: dict) -> dict[str, float | None]:
@@ -226,37 +251,45 @@ class ForceMetrics:
             out["settle_time_s"] = None
         else:
             out["settle_time_s"] = self.settle_t if self.ever_outside else self.first_t
-        out["steady_force_mean_n"] = self.steady.mean if self.steady.n else None
-        out["steady_force_std_n"] = self.steady.std if self.steady.n else None
+        out["steady_force_mean_n"] = self.steady.mean if self.steady.w else None
+        out["steady_force_std_n"] = self.steady.std if self.steady.w else None
         return out
 
 
 class MotionMetrics:
     """Motion-control metrics (module doc): tracking error e1 = pos - pos_des per axis."""
 
+    @staticmethod
+    def columns(axes) -> list[str]:
+        return [f"{name}.{q}" for name, *_ in axes for q in ("pos", "pos_des")]
+
     def __init__(self, s: Scenario, columns: list[str], axes: list[tuple[str, str]]):
         col = {c: i for i, c in enumerate(columns)}
-        self.t_col = col["t"]
-        self.late_start = last_row_time(s) / 2
+        self.t_col, self.h_col = col[TIME], col[STEP]
+        self.late_start = last_step_time(s) / 2
         self.axes = [(name, unit, col[f"{name}.pos"], col[f"{name}.pos_des"]) for name, unit in axes]
         n = len(axes)
         self.max_e = np.zeros(n)
         self.max_late = np.full(n, np.nan)
-        self.sum_sq = np.zeros(n)
+        self.sum_sq = np.zeros(n)  # integral of e^2 dt
         self.rows = 0
+        self.time = 0.0
 
     def add(self, rows: np.ndarray) -> None:
         if not len(rows):
             return
+        h = rows[:, self.h_col]
         late = rows[:, self.t_col] >= self.late_start
+        any_late = bool(late[-1])  # t is increasing
         for a, (_, _, pi, di) in enumerate(self.axes):
             e = np.abs(rows[:, pi] - rows[:, di])
             self.max_e[a] = max(self.max_e[a], float(np.max(e)))
-            if np.any(late):
+            if any_late:
                 m = float(np.max(e[late]))
                 self.max_late[a] = m if np.isnan(self.max_late[a]) else max(self.max_late[a], m)
-            self.sum_sq[a] += float(np.sum(e * e))
+            self.sum_sq[a] += float(np.dot(h, e * e))
         self.rows += len(rows)
+        self.time += float(np.sum(h))
 
     def result(self, stats: dict) -> dict[str, float | None]:
         # A motion run should not touch anything: any contact force is a crash into the wafer.
@@ -267,15 +300,24 @@ class MotionMetrics:
             out[f"{name}.max_abs_tracking_error_{unit}"] = float(self.max_e[a])
             late = self.max_late[a]
             out[f"{name}.max_abs_tracking_error_late_{unit}"] = None if np.isnan(late) else float(late)
-            out[f"{name}.rms_tracking_error_{unit}"] = math.sqrt(self.sum_sq[a] / self.rows)
+            out[f"{name}.rms_tracking_error_{unit}"] = math.sqrt(self.sum_sq[a] / self.time)
         return out
+
+
+_KINDS = {"force": ForceMetrics, "motion": MotionMetrics, "open_loop": OpenLoopMetrics}
 
 
 class RunMetrics:
     """The accumulator that fits the scenario's control mode."""
 
+    @staticmethod
+    def columns(s: Scenario, axes) -> list[str]:
+        """The columns of the metrics rows a run of `s` needs: t, h, then the mode's (axes as below)."""
+        return [TIME, STEP] + _KINDS[s.control.mode].columns(axes)
+
     def __init__(self, s: Scenario, columns: list[str], axes):
-        """axes: (name, unit, Stribeck velocity v_s) per axis."""
+        """columns: those of the rows add() gets (they include `columns(s, axes)`); axes: (name, unit,
+        Stribeck velocity v_s) per axis."""
         self.mode = s.control.mode
         if self.mode == "force":
             self.acc = ForceMetrics(s, columns)

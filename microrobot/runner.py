@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 
 from microrobot import output
-from microrobot.metrics import RunMetrics
 from microrobot.model import tray_parts
 from microrobot.rundir import RunDir, RunDirError
 from microrobot.scenario import Scenario
@@ -119,8 +118,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
                                 spawn=spawn, connect_url=connect_url, recording_name=s.name, built=sim.built,
                                 free_qpos_adr=sim.free_qpos_adr, viewer=viewer,
                                 focus_axis=sim.axis_names[sim.force_axis] if sim.force_axis is not None else None)
-        metrics = RunMetrics(s, names, [(a.name, a.kind.unit, s.layout.axes[a.name].friction.v_s)
-                                        for a in sim.built.axes])
+        metrics = sim.metrics  # fed by the simulation at the physics rate (metrics.py), not from the rows
         rows = np.empty((CHUNK_ROWS, len(names)))
         # The micro-parts' poses with each row, for the recording only (not in the time series).
         free_rows = np.empty((CHUNK_ROWS, len(sim.free_qpos_adr))) if recorder is not None else None
@@ -130,12 +128,15 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
             for name, pose in (task.initial_parts() if hasattr(task, "initial_parts") else tray_parts(s.layout)):
                 recorder.log_part(0.0, name, pose, part_half)
 
+        t_column = names.index("t")
+
         def flush(done: np.ndarray) -> None:
             nonlocal logged, parts_logged
             # Signals wait until the block is done: a write is never cut between rows.
             with signals_deferred():
                 writer.append(done)
-                metrics.add(done)
+                if len(done):  # what a crashed run's directory reports as its last row (rundir.read_status)
+                    rundir.note_progress(float(done[-1, t_column]))
                 if recorder is not None:
                     recorder.log_rows(done, free_rows[: len(done)])
                     for event in task.events[logged:]:

@@ -19,8 +19,9 @@ from microrobot.control.estimator import discretize
 from microrobot.control.registry import FORCE, MODES, MOTION, OPEN_LOOP
 from microrobot.control.sliding_mode import switching_bounds
 from microrobot.control.open_loop import KINDS as DRIVE_KINDS
-from microrobot.kernel import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNING, NON_FINITE, WHAT, AxisRecord,
-                               RunRecord, StopRecord, run_until)
+from microrobot.kernel import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNING, NON_FINITE, ROWS_FULL, WHAT,
+                               AxisRecord, RunRecord, StopRecord, run_until)
+from microrobot.metrics import RunMetrics
 from microrobot.model import BuiltModel, build, satisfy_joint_equalities
 from microrobot.monitors import ContactMonitorRecord, summary
 from microrobot.physics.sensors import CONTACT, FLEXURE, SITE, SPRING, ForceSensorRecord, seed_state
@@ -30,6 +31,9 @@ FORCE_SENSOR = 0  # index of the tool's force sensor (the one force control uses
 TIP_WAFER = 0  # index of the tip-wafer contact monitor
 # How far a free body may go before it counts as having left the workspace [m], around the base.
 WORKSPACE_MARGIN_M = 0.05
+# Metrics rows (one per physics step) the kernel writes before they go to the metrics: ~1 ms of
+# Python per call against the steps' ~0.1 s.
+METRIC_ROWS = 32768
 
 
 # MuJoCo's warnings come here instead of stderr and MUJOCO_LOG.TXT in the user's directory (the
@@ -112,6 +116,15 @@ class Simulation:
         self.columns = [c.name for c in self.column_registry]  # the rows' columns, in order
         self.units = [c.unit for c in self.column_registry]
         self._col_src = columns_mod.sources(self.column_registry)
+        # The metrics, fed at the physics rate from their own rows (t, h, then the columns they need).
+        metric_axes = [(a.name, a.kind.unit, s.layout.axes[a.name].friction.v_s) for a in self.built.axes]
+        self.metric_columns = RunMetrics.columns(s, metric_axes)
+        self.metrics = RunMetrics(s, self.metric_columns, metric_axes)
+        by_name = {c.name: c for c in self.column_registry}
+        self._mcol_src = np.array([[-1, 0], [-1, 0]] + [[by_name[c].flat, by_name[c].index]
+                                                        for c in self.metric_columns[2:]], dtype=np.int64)
+        self._mrows = np.empty((METRIC_ROWS, len(self.metric_columns)))
+        self._rows_written = 0
         self._flats = (records.flat(self.axes), records.flat(self.sensors), records.flat(self.contacts))
         # qpos addresses recorded beside the rows for the recording's 3D scene: the free bodies'
         # (micro-parts, 7 each) and every joint that is no stage's (the flexures, the second finger),
@@ -255,10 +268,23 @@ class Simulation:
         # start from 0 so that a second instability is seen as a change too.
         d.warning.number[:] = 0
         free_adr = self.free_qpos_adr if free_rows is not None else self._no_free
-        status = run_until(self.model._address, d._address, self._mj,
-                           (self.axes, self.sensors, self.contacts, self.stops, self.run),
-                           (rows, self._col_src, self._flats, free_adr,
-                            free_rows if free_rows is not None else self._no_free_rows), max_steps)
+        run, written, left = self.run[0], 0, max_steps
+        while True:
+            # A full metrics buffer goes to the metrics and the kernel goes on, the rows continuing
+            # where they stopped: to the caller a call ends only as it always did.
+            start = int(run["step"])
+            status = run_until(self.model._address, d._address, self._mj,
+                               (self.axes, self.sensors, self.contacts, self.stops, self.run),
+                               (rows[written:], self._col_src, self._flats, free_adr,
+                                free_rows[written:] if free_rows is not None else self._no_free_rows,
+                                self._mrows, self._mcol_src), left)
+            written += int(run["rows"])
+            n_metric = int(run["metric_rows"])
+            self.metrics.add(self._mrows[:n_metric])
+            left -= int(run["step"]) - start
+            if not (status == ROWS_FULL and n_metric == METRIC_ROWS):
+                break
+        self._rows_written = written
         if status in (NON_FINITE, JOINT_LIMIT, MUJOCO_WARNING):
             raise SimulationError(self._describe(status), self.time_s)
         return status
@@ -276,7 +302,8 @@ class Simulation:
 
     @property
     def rows_written(self) -> int:
-        return int(self.run[0]["rows"])
+        """Rows the latest run_until wrote, from rows[0]."""
+        return self._rows_written
 
     def rows_for(self, n_steps: int) -> int:
         """Rows that n_steps steps from the current step index will write."""

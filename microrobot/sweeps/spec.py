@@ -302,14 +302,13 @@ def _distribution(dist, key: str, src: str) -> dict:
 def metric_names(s) -> set[str]:
     """The metric names a run of scenario s reports (its mode's metrics, a pick-and-place summary,
     analysis_stable for force scenarios), found by running the metric accumulators on two blank rows."""
-    from microrobot.metrics import RunMetrics
     from microrobot.sim import Simulation
     from microrobot.task import make_task
 
     sim = Simulation(s)
-    m = RunMetrics(s, sim.columns, [(a.name, a.kind.unit, s.layout.axes[a.name].friction.v_s) for a in sim.built.axes])
-    rows = np.zeros((2, len(sim.columns)))
-    rows[1, 0] = s.dt_s
+    m = sim.metrics
+    rows = np.zeros((2, len(sim.metric_columns)))  # t, h, then the metrics' columns
+    rows[1, 0] = rows[:, 1] = s.dt_s
     m.add(rows)
     names = set(m.result(sim.contact_stats()))
     task = make_task(s, sim)
