@@ -3,17 +3,29 @@
 Reads each sweep directory's results.sqlite (store.py) and writes, into the first directory (or
 --out):
 
-- per variant (a base scenario: a layout on a task), the number of cases, failures, the pass rate
-  with its 95 % Wilson confidence interval, and every pass/fail metric's mean, spread and range;
-- distributions: one histogram per pass/fail metric, the variants overlaid (dist_<metric>.png);
+- per variant (a base scenario: a layout on a task; named as in sweep.csv, store.variant_labels),
+  the number of cases, failures, the pass rate with its 95 % Wilson confidence interval, and every
+  pass/fail metric's mean, spread and range;
+- against the swept values: for every grid key, a table and a plot (vs_<key>.png) of each pass/fail
+  metric against the key's values, per variant: mean and [min, max] over the samples (and every
+  other grid value), how many cases meet the metric's bound and how many pass;
+- the variants compared, paired case by case (the same draws): the ratio of their means and a
+  Wilcoxon signed-rank test of the paired differences;
+- distributions: one plot per pass/fail metric, the variants side by side (dist_<metric>.png):
+  counts as bars at integer positions for a metric of whole numbers, histograms on common bins
+  otherwise, and a note where a variant's values do not spread;
 - a pass/fail map over the first two grid parameters (passmap_<variant>.png);
-- which parameters matter most for each pass/fail metric, over every varied parameter: Spearman's
-  rank correlation (scipy) with its p-value, and Borgonovo's moment-independent delta (SALib's
-  `delta`, which takes the sweep's own random or grid samples, where Sobol and Morris need sampling
-  designs of their own) where there are enough cases for it.
+- which parameters matter for each pass/fail metric, over every varied parameter: Spearman's rank
+  correlation with a permutation p-value, corrected for testing every parameter (Holm), and a
+  verdict: the parameters that can be told from chance, or that none can; Borgonovo's
+  moment-independent delta (SALib's `delta`, which takes the sweep's own random or grid samples,
+  where Sobol and Morris need sampling designs of their own) where there are enough cases for it.
 
-Needs matplotlib and SALib (`pip install -e '.[report]'`, in `dev`). Values in SI; plots show um,
-uN and ms where the metric's unit says m, N or s.
+Seeds (a key whose last part is `seed`, such as `sensors.seed`) are realizations, not a quantity:
+they are neither ranked nor tabulated against their values.
+
+Needs matplotlib, scipy and SALib (`pip install -e '.[report]'`, in `dev`). Values in SI; tables
+and plots show um, uN, ms and mrad where the metric's unit says m, N, s or rad.
 """
 from __future__ import annotations
 
@@ -26,11 +38,15 @@ from pathlib import Path
 
 import numpy as np
 
-from microrobot.sweeps.store import FILE
+from microrobot.sweeps.store import FILE, variant_labels
 
 MIN_SENSITIVITY_CASES = 8  # fewer successful cases than this: no sensitivity ranking (too few to say)
 MIN_DELTA_CASES = 30  # SALib's delta bins the samples (>= 10 per bin, 3 bins): fewer and it cannot estimate
 Z95 = 1.959963984540054
+ALPHA = 0.05  # family-wise error rate of the "told from chance" verdicts (Holm over a table's parameters)
+PERMUTATIONS = 9999  # permutation test of Spearman's rho: p resolves 1e-4
+PERMUTATION_SEED = 20261218  # the report is reproducible: the same permutations every time
+CHANCE = "cannot be told from chance"
 
 
 class ReportError(Exception):
@@ -54,7 +70,8 @@ def _read(d: Path) -> dict:
     db = sqlite3.connect(path)
     try:
         info = dict(db.execute("SELECT key, value FROM sweep"))
-        cases = db.execute("SELECT case_id, variant, sample, status, message, passed FROM cases ORDER BY idx").fetchall()
+        cases = db.execute("SELECT case_id, variant, sample, status, message, passed, idx FROM cases "
+                           "ORDER BY idx").fetchall()
         params, metrics = {}, {}
         for cid, name, value in db.execute("SELECT case_id, name, value FROM params"):
             params.setdefault(cid, {})[name] = value
@@ -66,12 +83,19 @@ def _read(d: Path) -> dict:
         db.close()
     import tomllib
 
-    spec = tomllib.loads(info.get("text", ""))
+    try:
+        spec = tomllib.loads(info.get("text", ""))
+    except tomllib.TOMLDecodeError as exc:
+        raise ReportError(f"{path}: the stored sweep file is not TOML ({exc})") from None
     return {"dir": d, "info": info, "spec": spec, "cases": cases, "params": params, "metrics": metrics}
 
 
-def _label(variant: str) -> str:
-    return Path(variant).stem if variant.endswith(".toml") else variant
+def _cases_per_variant(spec: dict) -> int:
+    """Grid combinations x samples: how many cases each variant has (case idx = variant * this + j)."""
+    n = 1
+    for v in spec.get("grid", {}).values():
+        n *= len(v) if isinstance(v, list) else len(v["scale"]) if "scale" in v else int(v.get("count", 1))
+    return n * max(1, int(spec.get("sample", {}).get("count", 0) or 0))
 
 
 def _display(metric: str) -> tuple[float, str]:
@@ -90,6 +114,30 @@ def _criteria(spec: dict) -> list[tuple[str, float | None, float | None]]:
     return [(m, b.get("min"), b.get("max")) for m, b in spec.get("pass", {}).items()]
 
 
+def is_seed(key: str) -> bool:
+    """A seed (a realization of noise or draws): no order, so neither ranked nor tabulated."""
+    return key.rsplit(".", 1)[-1] == "seed"
+
+
+def _within(value, lo, hi) -> bool:
+    return (isinstance(value, (int, float)) and math.isfinite(value) and (lo is None or value >= lo)
+            and (hi is None or value <= hi))
+
+
+def _values(rows, m: str) -> np.ndarray:
+    """Metric m of the rows that have a finite value of it, in SI."""
+    vals = np.array([r["metrics"][m] for r in rows if isinstance(r["metrics"].get(m), (int, float))], float)
+    return vals[np.isfinite(vals)]
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def _mark(k: int, n: int) -> str:
+    return f"{k}/{n}" + (" all pass" if n and k == n else " all fail" if n and k == 0 else "")
+
+
 def write_report(dirs: list[Path], out: Path | None = None) -> Path:
     """Write report.md and its PNGs; returns the report's path."""
     import matplotlib
@@ -101,18 +149,23 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
     out = Path(out) if out else Path(dirs[0])
     out.mkdir(parents=True, exist_ok=True)
     criteria = list(dict.fromkeys(c for s in sweeps for c in _criteria(s["spec"])))
-    metrics_shown = [c[0] for c in criteria]
+    metrics_shown = list(dict.fromkeys(c[0] for c in criteria))
     if not metrics_shown:  # no criteria: the first few metrics the cases have
         names = list(dict.fromkeys(n for s in sweeps for d in s["metrics"].values() for n in d))
         metrics_shown = names[:6]
-    # Rows: one per case, with its variant label (and the sweep's name when several are compared).
+    bounds = {m: (lo, hi) for m, lo, hi in criteria}
+    # Rows: one per case, with its variant label as sweep.csv names it (and the sweep's name when
+    # several are compared) and its pairing key (the same grid values and draws on every variant).
     rows = []
-    for s in sweeps:
-        for cid, variant, sample, status, message, passed in s["cases"]:
-            label = _label(variant) if len(sweeps) == 1 else f"{s['info'].get('name', s['dir'].name)}: {_label(variant)}"
+    for si, s in enumerate(sweeps):
+        labels = variant_labels(c[1] for c in s["cases"])
+        per = _cases_per_variant(s["spec"])
+        for cid, variant, sample, status, message, passed, idx in s["cases"]:
+            label = labels[variant] if len(sweeps) == 1 else f"{s['info'].get('name', s['dir'].name)}: {labels[variant]}"
             rows.append({"variant": label, "status": status, "message": message, "passed": passed,
                          "params": s["params"].get(cid, {}), "metrics": s["metrics"].get(cid, {}),
-                         "grid": list(s["spec"].get("grid", {}))})
+                         "grid": list(s["spec"].get("grid", {})), "sample": sample,
+                         "pair": (si, int(idx) % per if per else int(idx))})
     variants = list(dict.fromkeys(r["variant"] for r in rows))
     lines = [f"# Sweep report: {', '.join(s['info'].get('name', s['dir'].name) for s in sweeps)}", ""]
     for s in sweeps:
@@ -124,6 +177,8 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
         lines += ["", "Pass/fail: " + "; ".join(
             f"`{m}`" + (f" >= {lo:g}" if lo is not None else "") + (f" <= {hi:g}" if hi is not None else "")
             for m, lo, hi in criteria) + " (and the run ends ok)."]
+    lines += ["", "Values are shown in um, uN, ms and mrad where a metric's name ends in _m, _n, _s or _rad "
+              "(the stores and sweep.csv keep SI)."]
 
     # --- per variant ---------------------------------------------------------------------------
     lines += ["", "## Per variant", "", "| variant | cases | failed runs | passed | pass rate (95 % CI) |"
@@ -137,9 +192,8 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
         cells = []
         for m in metrics_shown:
             scale, unit = _display(m)
-            vals = np.array([r["metrics"][m] for r in vr if isinstance(r["metrics"].get(m), (int, float))], float)
-            vals = vals[np.isfinite(vals)] * scale
-            cells.append(f"{vals.mean():.4g} ± {vals.std():.2g} [{vals.min():.4g}, {vals.max():.4g}] {unit}"
+            vals = _values(vr, m) * scale
+            cells.append(f"{_fmt(vals.mean())} ± {vals.std():.2g} [{_fmt(vals.min())}, {_fmt(vals.max())}] {unit}"
                          if len(vals) else "–")
         rate = f"{k / n:.0%} ({lo:.0%}–{hi:.0%})" if criteria else "–"
         lines.append(f"| {v} | {n} | {failed} | {k if criteria else '–'} | {rate} |" + "".join(f" {c} |" for c in cells))
@@ -147,36 +201,30 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
     if fails:
         lines += ["", "Failed runs (first 10):", ""] + [f"- {r['variant']}: {r['message']}" for r in fails[:10]]
 
+    # --- against the swept values --------------------------------------------------------------
+    grid = list(dict.fromkeys(g for r in rows for g in r["grid"]))
+    if grid:
+        lines += ["", "## Against the swept values"]
+        for g in grid:
+            lines += grid_key_lines(rows, variants, g, metrics_shown, bounds, sweeps, out, plt)
+
+    # --- the variants compared -----------------------------------------------------------------
+    if len(variants) >= 2:
+        lines += ["", "## The variants compared, case by case", ""] + paired_lines(rows, variants, metrics_shown)
+
     # --- distributions -------------------------------------------------------------------------
     lines += ["", "## Distributions", ""]
     for m in metrics_shown:
-        scale, unit = _display(m)
-        fig, ax = plt.subplots(figsize=(7, 3.2))
-        for v in variants:
-            vals = np.array([r["metrics"][m] for r in rows if r["variant"] == v
-                             and isinstance(r["metrics"].get(m), (int, float))], float)
-            vals = vals[np.isfinite(vals)] * scale
-            if len(vals):
-                ax.hist(vals, bins=min(20, max(5, len(vals) // 2)), alpha=0.55, label=f"{v} (n = {len(vals)})")
-        for cm, lo, hi in criteria:
-            if cm == m:
-                for bound in (lo, hi):
-                    if bound is not None:
-                        ax.axvline(bound * scale, color="k", ls="--", lw=1, label="pass bound")
-        ax.set(xlabel=f"{m} [{unit}]" if unit else m, ylabel="cases", title=m)
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
-        name = f"dist_{_safe(m)}.png"
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=100)
-        plt.close(fig)
+        name, notes = _distribution_plot(rows, variants, m, bounds.get(m), out, plt)
         lines.append(f"![{m}]({name})")
+        lines += [""] + notes if notes else []
+        lines.append("")
 
     # --- pass/fail map -------------------------------------------------------------------------
-    grid = list(dict.fromkeys(g for r in rows for g in r["grid"]))
-    if criteria and len(grid) >= 2:
-        gx, gy = grid[0], grid[1]
-        facet = grid[2] if len(grid) >= 3 else None
+    mapped = [g for g in grid if not is_seed(g)]
+    if criteria and len(mapped) >= 2:
+        gx, gy = mapped[0], mapped[1]
+        facet = mapped[2] if len(mapped) >= 3 else None
         predicted = any("analysis_stable" in r["metrics"] for r in rows)
         lines += ["", f"## Pass/fail map over `{gx}` × `{gy}`" + (f", one per `{facet}`" if facet else ""), "",
                   "Each cell: the fraction of its cases that pass (over every other swept value and sample)."
@@ -213,21 +261,246 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
     return path
 
 
-def sensitivity_lines(rows, variants, metrics_shown) -> list[str]:
-    """Per variant and metric, the varied parameters ranked by Spearman's rank correlation |rho| (scipy;
-    monotone effects, meaningful from a few tens of cases), with its p-value, and Borgonovo's delta
-    (SALib; any shape of effect) where there are enough cases for its density estimate."""
-    from scipy.stats import spearmanr
+def _key_value(v):
+    """A parameter's stored value -> (a sortable number or NaN, its label)."""
+    x = _num(v)
+    if np.isfinite(x):
+        return x, f"{x:g}"
+    return x, str(v)
 
-    lines = [f"Parameters ranked by Spearman's rank correlation with the metric (|rho|: 0 none, 1 a monotone "
-             f"function of the parameter), with its p-value (* below 0.05), and Borgonovo's moment-independent "
-             f"delta with its 95 % bootstrap half-width (SALib; it needs >= {MIN_DELTA_CASES} cases, its density "
-             "estimate bins the samples; – where it is not above its own confidence half-width) for effects of any "
-             "shape. Parameters that take one value are left out. "
-             "With 24 cases only |rho| above ~0.4 stands out from chance.", ""]
+
+def grid_key_lines(rows, variants, g: str, metrics_shown, bounds, sweeps, out: Path, plt) -> list[str]:
+    """One grid key: the table of every shown metric against its values, per variant, and its plot."""
+    lines = ["", f"### `{g}`", ""]
+    if is_seed(g):
+        vals = {r["params"].get(g) for r in rows if g in r["params"]}
+        return lines + [f"{len(vals)} seeds: realizations of the noise (or draws), not a quantity with an order; "
+                        "their spread is in the per-variant table and the distributions."]
+    scaled = [s["spec"]["grid"][g]["scale"] for s in sweeps if isinstance(s["spec"].get("grid", {}).get(g), dict)
+              and "scale" in s["spec"]["grid"][g]]
+    lines.append("Each row: the cases with that value, over every sample" + (" and every other grid value" if
+                 len({k for r in rows for k in r["grid"]}) > 1 else "") + ": each metric's mean [min, max], and "
+                 "how many of the cases meet its bound (`within`); `passed`: the cases that pass every "
+                 "criterion and end ok." + (f" The values are factors {scaled[0]} on each variant's own value, "
+                                             "shown as the values they give." if scaled else ""))
+    head = f"| variant | `{g}` | cases | passed |"
+    for m in metrics_shown:
+        unit = _display(m)[1]
+        head += f" `{m}`{f' [{unit}]' if unit else ''} mean [min, max] |" + (" within |" if m in bounds else "")
+    lines += ["", head, "|---|---|---|---|" + "".join("---|---|" if m in bounds else "---|" for m in metrics_shown)]
+    series = {}  # variant -> [(x, label, rows)]
+    for v in variants:
+        vr = [r for r in rows if r["variant"] == v and g in r["params"]]
+        groups = {}
+        for r in vr:
+            x, label = _key_value(r["params"][g])
+            groups.setdefault(label, (x, []))[1].append(r)
+        order = sorted(groups.items(), key=lambda kv: (not np.isfinite(kv[1][0]), kv[1][0], kv[0]))
+        series[v] = [(x, label, rs) for label, (x, rs) in order]
+        for x, label, rs in series[v]:
+            k = sum(r["passed"] == 1 for r in rs)
+            cells = f"| {v} | {label} | {len(rs)} | {_mark(k, len(rs)) if bounds else '–'} |"
+            for m in metrics_shown:
+                scale, _ = _display(m)
+                vals = _values(rs, m) * scale
+                cells += (f" {_fmt(vals.mean())} [{_fmt(vals.min())}, {_fmt(vals.max())}] |" if len(vals) else " – |")
+                if m in bounds:
+                    kin = sum(_within(r["metrics"].get(m), *bounds[m]) for r in rs)
+                    cells += f" {_mark(kin, len(rs))} |"
+            lines.append(cells)
+    name = f"vs_{_safe(g)}.png"
+    _grid_key_plot(series, g, metrics_shown, bounds, out / name, plt)
+    lines += ["", f"![{g}]({name})"]
+    return lines
+
+
+def _grid_key_plot(series, g: str, metrics_shown, bounds, path: Path, plt) -> None:
+    """Each metric against the key's values: per variant the mean (line), the range over the samples
+    (bar), every case (o: passes every criterion, x: fails), the bounds dashed."""
+    numeric = all(np.isfinite(x) for pts in series.values() for x, _, _ in pts)
+    xs_all = sorted({x for pts in series.values() for x, _, _ in pts}) if numeric else []
+    logx = numeric and len(xs_all) >= 3 and xs_all[0] > 0 and xs_all[-1] / xs_all[0] >= 20
+    labels = list(dict.fromkeys(label for pts in series.values() for _, label, _ in pts))
+    fig, axes = plt.subplots(len(metrics_shown), 1, figsize=(7.5, 2.6 * len(metrics_shown) + 0.6), sharex=True,
+                             squeeze=False)
+    for ax, m in zip(axes[:, 0], metrics_shown):
+        scale, unit = _display(m)
+        for j, (v, pts) in enumerate(series.items()):
+            colour = f"C{j % 10}"
+            xs, means, lows, highs = [], [], [], []
+            for x, label, rs in pts:
+                pos = x if numeric else labels.index(label) + 0.08 * (j - (len(series) - 1) / 2)
+                vals = _values(rs, m) * scale
+                if not len(vals):
+                    continue
+                xs.append(pos)
+                means.append(vals.mean())
+                lows.append(vals.mean() - vals.min())
+                highs.append(vals.max() - vals.mean())
+                for r in rs:
+                    val = r["metrics"].get(m)
+                    if isinstance(val, (int, float)) and math.isfinite(val):
+                        ok = r["passed"] == 1
+                        ax.plot(pos, val * scale, "o" if ok else "x", ms=3.5, alpha=0.45, color=colour,
+                                mfc=colour if ok else "none")
+            if xs:
+                ax.errorbar(xs, means, yerr=[lows, highs], color=colour, marker="s", ms=5, capsize=4, lw=1.2,
+                            label=f"{v}: mean, [min, max]")
+        if m in bounds:
+            for b in bounds[m]:
+                if b is not None:
+                    ax.axhline(b * scale, color="k", ls="--", lw=0.9, label="pass bound")
+        ax.plot([], [], "o", color="grey", ms=3.5, label="a case that passes")
+        ax.plot([], [], "x", color="grey", ms=3.5, label="a case that fails")
+        ax.set_ylabel(f"{m} [{unit}]" if unit else m, fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    last = axes[-1, 0]
+    if logx:
+        last.set_xscale("log")
+    if numeric:
+        last.set_xticks(xs_all, [f"{x:.3g}" for x in xs_all], rotation=30 if len(xs_all) > 6 else 0)
+        last.minorticks_off()
+    else:
+        last.set_xticks(range(len(labels)), labels, rotation=30 if len(labels) > 6 else 0)
+    last.set_xlabel(g)
+    axes[0, 0].set_title(f"against {g}", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def paired_lines(rows, variants, metrics_shown) -> list[str]:
+    """Each variant against the first, case by case (the same grid values and draws): the ratio of
+    the means and a Wilcoxon signed-rank test of the paired differences."""
+    from scipy.stats import wilcoxon
+
+    ref = variants[0]
+    lines = [f"Each variant against `{ref}`, over the pairs of cases with the same grid values and draws "
+             "(both ended ok): the mean of each, their ratio, and the two-sided Wilcoxon signed-rank test of "
+             f"the paired differences (p < {ALPHA:g}: the difference can be told from chance).", "",
+             f"| variant | metric | pairs | mean ({ref}) | mean (variant) | {ref} / variant | Wilcoxon p | verdict |",
+             "|---|---|---|---|---|---|---|---|"]
+    by = {(r["variant"], r["pair"]): r for r in rows if r["status"] == "ok"}
+    for v in variants[1:]:
+        for m in metrics_shown:
+            scale, unit = _display(m)
+            pairs = []
+            for (var, key), r in by.items():
+                other = by.get((ref, key)) if var == v else None
+                if other is None:
+                    continue
+                a, b = other["metrics"].get(m), r["metrics"].get(m)
+                if all(isinstance(x, (int, float)) and math.isfinite(x) for x in (a, b)):
+                    pairs.append((a, b))
+            if not pairs:
+                lines.append(f"| {v} | `{m}` | 0 | – | – | – | – | no pairs |")
+                continue
+            a, b = (np.array(x) for x in zip(*pairs))
+            ratio = f"{a.mean() / b.mean():.3g}" if b.mean() != 0 else "–"
+            d = a - b
+            if len(pairs) < 6 or np.all(d == 0):
+                p, verdict = None, "equal in every pair" if np.all(d == 0) else "too few pairs"
+            else:
+                p = float(wilcoxon(a, b).pvalue)
+                verdict = (f"{ref} higher" if np.median(d) > 0 else f"{v} higher") if p < ALPHA else CHANCE
+            lines.append(f"| {v} | `{m}` | {len(pairs)} | {_fmt(a.mean() * scale)} {unit} | {_fmt(b.mean() * scale)} "
+                         f"{unit} | {ratio} | {'–' if p is None else f'{p:.2g}'} | {verdict} |")
+    return lines
+
+
+def _distribution_plot(rows, variants, m: str, bound, out: Path, plt) -> tuple[str, list[str]]:
+    """The variants' values of m side by side; returns the PNG's name and notes for the report."""
+    scale, unit = _display(m)
+    data = {v: _values([r for r in rows if r["variant"] == v], m) for v in variants}
+    data = {v: vals for v, vals in data.items() if len(vals)}
+    notes = []
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    allv = np.concatenate(list(data.values())) if data else np.array([])
+    discrete = len(allv) > 0 and np.all(allv == np.round(allv)) and np.ptp(allv) <= 50
+    width = 0.8 / max(1, len(data))
+    if discrete:  # counts at integer positions, the variants side by side
+        ints = np.arange(int(allv.min()), int(allv.max()) + 1)
+        for j, (v, vals) in enumerate(data.items()):
+            counts = [(vals == i).sum() for i in ints]
+            ax.bar(ints + (j - (len(data) - 1) / 2) * width, counts, width=width, alpha=0.8, color=f"C{j % 10}",
+                   label=f"{v} (n = {len(vals)})")
+        ax.set_xticks(ints)
+        ax.set_xlim(ints[0] - 0.6, ints[-1] + 0.6)
+    elif len(allv):
+        edges = np.histogram_bin_edges(allv * scale, bins=min(20, max(6, len(allv) // 4)))
+        for j, (v, vals) in enumerate(data.items()):
+            ax.hist(vals * scale, bins=edges, alpha=0.5, color=f"C{j % 10}", edgecolor=f"C{j % 10}",
+                    label=f"{v} (n = {len(vals)})")
+    for j, (v, vals) in enumerate(data.items()):
+        if np.ptp(vals) == 0:
+            text = f"{v}: no spread, all {len(vals)} cases {_fmt(vals[0] * scale)}{f' {unit}' if unit else ''}"
+            notes.append(f"- `{m}`: {text}")
+            ax.text(0.01, 0.97 - 0.08 * j, text, transform=ax.transAxes, fontsize=7, va="top", color=f"C{j % 10}")
+    if bound:
+        lo, hi = bound
+        for b in (lo, hi):
+            if b is not None:
+                ax.axvline(b * scale, color="k", ls="--", lw=1, label="pass bound")
+    ax.set(xlabel=f"{m} [{unit}]" if unit else m, ylabel="cases", title=m)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(alpha=0.3)
+    name = f"dist_{_safe(m)}.png"
+    fig.tight_layout()
+    fig.savefig(out / name, dpi=100)
+    plt.close(fig)
+    return name, notes
+
+
+def holm(p) -> np.ndarray:
+    """Holm's step-down adjusted p-values (family-wise error rate across the tests)."""
+    p = np.asarray(p, float)
+    order = np.argsort(p)
+    adj = np.empty_like(p)
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, (len(p) - rank) * p[i])
+        adj[i] = min(1.0, running)
+    return adj
+
+
+def spearman_permutation(X: np.ndarray, y: np.ndarray, n: int = PERMUTATIONS,
+                         seed: int = PERMUTATION_SEED) -> tuple[np.ndarray, np.ndarray]:
+    """Spearman's rho of each column of X with y, and its two-sided permutation p-value (y's ranks
+    shuffled n times, the same shuffles for every column): p = (1 + #|rho*| >= |rho|) / (1 + n)."""
+    from scipy.stats import rankdata
+
+    rx = np.column_stack([rankdata(X[:, i]) for i in range(X.shape[1])])
+    ry = rankdata(y)
+    rx = (rx - rx.mean(0)) / np.where(rx.std(0) > 0, rx.std(0), 1.0)
+    ry = (ry - ry.mean()) / (ry.std() or 1.0)
+    rho = rx.T @ ry / len(y)
+    rng = np.random.default_rng(seed)
+    exceed = np.zeros(X.shape[1])
+    for start in range(0, n, 1000):  # in chunks: memory flat in the number of cases
+        perms = rng.permuted(np.tile(ry, (min(1000, n - start), 1)), axis=1)
+        exceed += (np.abs(perms @ rx / len(y)) >= np.abs(rho) - 1e-12).sum(0)
+    return rho, (1 + exceed) / (1 + n)
+
+
+def sensitivity_lines(rows, variants, metrics_shown) -> list[str]:
+    """Per variant and metric, the varied parameters ranked by |Spearman's rho|, each with a permutation
+    p-value and that p corrected over the table's parameters (Holm); the verdict names the parameters
+    that can be told from chance at ALPHA, or says that none can. Borgonovo's delta (SALib; any shape
+    of effect) where there are enough cases for its density estimate."""
+    lines = ["Parameters ranked by Spearman's rank correlation with the metric (|rho|: 0 none, 1 a monotone "
+             f"function of the parameter). Its p-value is a permutation test ({PERMUTATIONS} shuffles), and "
+             "`Holm p` corrects it for testing every parameter of the table (Holm's step-down: the chance that "
+             f"any of them looks this strong by luck alone). A parameter is named as mattering only where its "
+             f"Holm p is below {ALPHA:g}; otherwise the table's ranking {CHANCE}, whatever its order. Borgonovo's "
+             "moment-independent delta with its 95 % bootstrap half-width (SALib; it needs "
+             f">= {MIN_DELTA_CASES} cases, its density estimate bins the samples; – where it is not above its "
+             "own confidence half-width) catches effects of any shape. Parameters that take one value, and "
+             "seeds, are left out.", ""]
     for v in variants:
         vr = [r for r in rows if r["variant"] == v and r["status"] == "ok"]
-        keys = sorted({k for r in vr for k, val in r["params"].items() if isinstance(val, (int, float))})
+        keys = sorted({k for r in vr for k, val in r["params"].items() if isinstance(val, (int, float))
+                       and not is_seed(k)})
         keys = [k for k in keys if len({r["params"].get(k) for r in vr}) > 1]
         if len(vr) < MIN_SENSITIVITY_CASES or not keys:
             lines.append(f"- {v}: {len(vr)} finished cases, {len(keys)} varied parameters: no ranking")
@@ -240,16 +513,27 @@ def sensitivity_lines(rows, variants, metrics_shown) -> list[str]:
             if ok.sum() < MIN_SENSITIVITY_CASES or np.ptp(y[ok]) == 0:
                 lines.append(f"- {v}, `{m}`: constant or too few values: no ranking")
                 continue
-            rho = [spearmanr(X[ok, i], y[ok]) for i in range(len(keys))]
+            rho, p = spearman_permutation(X[ok], y[ok])
+            p_holm = holm(p)
             d = _delta(keys, X[ok], y[ok]) if ok.sum() >= MIN_DELTA_CASES else None
-            order = sorted(range(len(keys)), key=lambda i: -abs(np.nan_to_num(rho[i][0])))
-            lines += ["", f"**{v}, `{m}`** ({ok.sum()} cases)", "", "| parameter | Spearman rho (p) | delta ± |",
-                      "|---|---|---|"]
+            order = sorted(range(len(keys)), key=lambda i: -abs(np.nan_to_num(rho[i])))
+            named = [i for i in order if p_holm[i] < ALPHA]
+            if named:
+                verdict = (f"Told from chance (Holm p < {ALPHA:g}): " + ", ".join(
+                    f"`{keys[i]}` (rho = {rho[i]:+.2f}, Holm p = {p_holm[i]:.2g})" for i in named)
+                    + (f"; the other {len(keys) - len(named)} {CHANCE}." if len(keys) > len(named) else "."))
+            else:
+                top = order[0]
+                verdict = (f"The ranking {CHANCE}: no parameter's Holm p is below {ALPHA:g} (the strongest, "
+                           f"`{keys[top]}`, rho = {rho[top]:+.2f}, p = {p[top]:.2g}, Holm p = {p_holm[top]:.2g} "
+                           f"over {len(keys)} parameters).")
+            lines += ["", f"**{v}, `{m}`** ({ok.sum()} cases): {verdict}", "",
+                      "| parameter | Spearman rho | permutation p | Holm p | delta ± |", "|---|---|---|---|---|"]
             for i in order:
-                r_, p_ = rho[i]
                 resolved = d is not None and np.isfinite(d[0][i]) and d[0][i] > d[1][i]  # above its own noise
                 dcell = f"{d[0][i]:.3f} ± {d[1][i]:.3f}" if resolved else "–"
-                lines.append(f"| `{keys[i]}` | {r_:+.2f} ({p_:.3f}){' *' if p_ < 0.05 else ''} | {dcell} |")
+                lines.append(f"| `{keys[i]}` | {rho[i]:+.2f} | {p[i]:.2g} | {p_holm[i]:.2g}"
+                             f"{' *' if p_holm[i] < ALPHA else ''} | {dcell} |")
     return lines
 
 

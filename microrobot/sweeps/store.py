@@ -13,7 +13,9 @@ Tables (SI units, as metrics.json):
   params   case_id, name, value   every value the case set (JSON text for non-numbers)
   metrics  case_id, name, value   every metric it reported (NULL where the run has none)
 
-`sweep.csv` (one row per case, LF) is written from it at the end of every sweep.
+`sweep.csv` (one row per case, LF) is written from it at the end of every sweep. Its `variant`
+column names a variant as report.md does (variant_labels: a shipped name, or a file's stem), its
+`scenario` column by what the sweep file gave (a shipped name or the file's path).
 """
 from __future__ import annotations
 
@@ -31,6 +33,15 @@ CREATE TABLE IF NOT EXISTS params (case_id TEXT, name TEXT, value, PRIMARY KEY (
 CREATE TABLE IF NOT EXISTS metrics (case_id TEXT, name TEXT, value REAL, PRIMARY KEY (case_id, name));
 """
 FILE = "results.sqlite"
+
+
+def variant_labels(variants) -> dict[str, str]:
+    """Each variant (a shipped name or a scenario file's path) -> the name the report and sweep.csv
+    call it by: the name, or the file's stem; the path itself where two files share a stem."""
+    variants = list(dict.fromkeys(variants))
+    stem = {v: Path(v).stem if v.endswith(".toml") else v for v in variants}
+    taken = [stem[v] for v in variants]
+    return {v: stem[v] if taken.count(stem[v]) == 1 else v for v in variants}
 
 
 class Store:
@@ -76,13 +87,15 @@ class Store:
         p_names = list(dict.fromkeys(n for d in params.values() for n in d))
         m_names = list(dict.fromkeys(n for d in metrics.values() for n in d))
         rows = []
+        labels = variant_labels(c[2] for c in cases)
         for cid, idx, variant, sample, status, message, passed, wall in cases:
-            row = {"case_id": cid, "index": idx, "variant": variant, "sample": sample, "status": status,
-                   "passed": passed, "wall_s": wall, "message": message}
+            row = {"case_id": cid, "index": idx, "variant": labels[variant], "scenario": variant, "sample": sample,
+                   "status": status, "passed": passed, "wall_s": wall, "message": message}
             row.update({n: params.get(cid, {}).get(n) for n in p_names})
             row.update({n: metrics.get(cid, {}).get(n) for n in m_names})
             rows.append(row)
-        columns = ["case_id", "index", "variant", "sample", "status", "passed", "wall_s", "message"] + p_names + m_names
+        columns = (["case_id", "index", "variant", "scenario", "sample", "status", "passed", "wall_s", "message"]
+                   + p_names + m_names)
         return columns, rows
 
     def write_csv(self, path: Path) -> None:
