@@ -22,6 +22,9 @@ import pyarrow.parquet as pq
 
 PARQUET = "timeseries.parquet"
 CSV = "timeseries.csv"
+# No dictionary encoding: float columns rarely repeat, and trying it cost 2.4 us per 20-column row
+# against 0.95 us without (snappy-compressed either way; the file is also ~15 % smaller).
+PARQUET_OPTIONS = {"use_dictionary": False}
 
 
 class TimeseriesWriter:
@@ -35,12 +38,33 @@ class TimeseriesWriter:
                  csv: bool = False):
         self.schema = pa.schema([pa.field(c, pa.float64(), metadata={"unit": u}) for c, u in zip(columns, units)])
         self._parquet_path = out_dir / PARQUET
-        self._parquet = pq.ParquetWriter(self._parquet_path, self.schema) if parquet else None
+        self._parquet = pq.ParquetWriter(self._parquet_path, self.schema, **PARQUET_OPTIONS) if parquet else None
         self._csv_path = out_dir / CSV
         self._csv_fd = os.open(self._csv_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644) if csv else None
         self._csv_size = 0  # bytes of whole rows written
         if csv:
             self._write_csv(pa.Table.from_batches([], schema=self.schema), header=True)
+        self._warm_up(parquet, csv)
+
+    def _warm_up(self, parquet: bool, csv: bool) -> None:
+        """Write one row to memory the way append() writes to the files, so that what Arrow does only
+        the first time (~30 ms: its writers' and codecs' set-up) is done before the run, in its set-up
+        time, not in its first chunk."""
+        table = self._table(np.zeros((1, len(self.schema))))
+        if parquet:
+            with pq.ParquetWriter(pa.BufferOutputStream(), self.schema, **PARQUET_OPTIONS) as w:
+                w.write_table(table)
+        if csv:
+            pa_csv.write_csv(table, pa.BufferOutputStream(), pa_csv.WriteOptions(include_header=False))
+
+    def _table(self, rows: np.ndarray) -> pa.Table:
+        # Each column from its own contiguous copy, handed to Arrow as a buffer: pa.array() on a
+        # numpy array would import pandas (~0.3 s, 380 modules) the first time it is called.
+        columns = []
+        for i in range(rows.shape[1]):
+            c = np.ascontiguousarray(rows[:, i], dtype=np.float64)
+            columns.append(pa.Array.from_buffers(pa.float64(), len(c), [None, pa.py_buffer(c)]))
+        return pa.Table.from_arrays(columns, schema=self.schema)
 
     def _write_csv(self, table: pa.Table, header: bool = False) -> None:
         sink = pa.BufferOutputStream()
@@ -57,7 +81,7 @@ class TimeseriesWriter:
     def append(self, rows: np.ndarray) -> None:
         if not len(rows) or (self._parquet is None and self._csv_fd is None):
             return
-        table = pa.Table.from_arrays([pa.array(rows[:, i]) for i in range(rows.shape[1])], schema=self.schema)
+        table = self._table(rows)
         if self._csv_fd is not None:
             self._write_csv(table)
         if self._parquet is not None:
@@ -85,11 +109,19 @@ class TimeseriesWriter:
 
 def read_timeseries(run_dir: Path) -> tuple[list[str], np.ndarray]:
     """(column names, rows) of a run's timeseries.parquet (else its timeseries.csv)."""
-    path = Path(run_dir) / PARQUET
+    path, csv_path = Path(run_dir) / PARQUET, Path(run_dir) / CSV
+    table = None
     if path.is_file():
-        table = pq.read_table(path)
-    else:
-        table = pa_csv.read_csv(Path(run_dir) / CSV)
+        try:
+            table = pq.read_table(path)
+        except (pa.ArrowInvalid, OSError):
+            if not csv_path.is_file():
+                raise
+            # A run killed outright never wrote the Parquet footer; its CSV holds the rows to the last
+            # whole one (a line cut by the kill is left out).
+    if table is None:
+        data = csv_path.read_bytes()
+        table = pa_csv.read_csv(pa.BufferReader(data[: data.rfind(b"\n") + 1]))
     columns = table.column_names
     rows = np.column_stack([table.column(c).to_numpy().astype(np.float64) for c in columns]) if table.num_rows \
         else np.empty((0, len(columns)))
