@@ -136,8 +136,11 @@ def test_bench_prints_one_json_object_per_model(tmp_path):
     assert [row["model"] for row in rows] == ["single_stage"]
     row = rows[0]
     assert {"model", "dt_s", "steps", "us_per_step", "bare_mj_step_us", "ratio", "real_time_factor", "parts"} == set(row)
-    assert row["us_per_step"] > 0 and row["bare_mj_step_us"] > 0
-    assert row["ratio"] == pytest.approx(row["us_per_step"] / row["bare_mj_step_us"], rel=1e-2)
+    assert row["us_per_step"] > 0 and row["bare_mj_step_us"] > 0 and row["ratio"] > 0
+    # What is deterministic: the model's set-up, and the real-time factor as the step over its cost
+    # (the ratio is a median of paired ratios, not the ratio of the medians: no timing is compared).
+    assert (row["dt_s"], row["steps"], row["parts"]) == (1e-5, 20000, 0)
+    assert row["real_time_factor"] == pytest.approx(row["dt_s"] / (row["us_per_step"] * 1e-6), rel=1e-3)
 
 
 def test_plot_writes_figures(tmp_path, run_scenario):
