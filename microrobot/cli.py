@@ -78,6 +78,9 @@ def _cmd_run(args) -> int:
     previous = {sig: signal.signal(sig, lambda signum, frame: request_stop(signal.Signals(signum).name))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
+    from microrobot.rundir import read_status
+
+    earlier = read_status(out_dir)  # a crashed run there is replaced like any other (a live one refuses)
     try:
         result = run(scenario, out_dir, record=not args.no_record, spawn=args.spawn, connect_url=args.connect,
                      viewer=viewer)
@@ -91,6 +94,8 @@ def _cmd_run(args) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+    if earlier is not None and earlier["status"] == "crashed":
+        print(f"note: {out_dir}: replaced a run that had {earlier['message']}", file=sys.stderr)
     if result.status != "ok":
         print(f"{'interrupted' if result.status == 'interrupted' else 'error'}: {scenario.name}: {result.message}",
               file=sys.stderr)
@@ -224,11 +229,16 @@ def _cmd_sweep_file(args) -> int:
     elif args.scheduler:
         print("error: --scheduler: goes with --executor dask", file=sys.stderr)
         return 2
+    tls, problem = _tls_options(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     try:
         spec = spec_mod.load(Path(args.scenario))
         out_dir = Path(args.out) if args.out else Path("runs") / f"sweep_{spec.name}"
         jobs = args.jobs or min(2, os.cpu_count() or 1)
-        result = driver.run_sweep(spec, out_dir, jobs=jobs, executor=args.executor, scheduler=args.scheduler)
+        result = driver.run_sweep(spec, out_dir, jobs=jobs, executor=args.executor, scheduler=args.scheduler,
+                                  tls=tls)
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -249,11 +259,57 @@ def _cmd_sweep_file(args) -> int:
         line += f"; passed {passed}/{len(rows)}"
     print(line)
     print(f"-> {out_dir / 'sweep.csv'}; report: microrobot compare {out_dir}")
+    if result.recovered:
+        print(f"note: {out_dir}: resumed a sweep that had crashed ({result.recovered})", file=sys.stderr)
+    if args.scheduler and tls is None:
+        print(f"warning: --scheduler {args.scheduler}: tcp:// is neither encrypted nor authenticated: anyone who "
+              f"can reach that port can run code as the workers' user (TLS: --tls-ca-file/--tls-cert/--tls-key "
+              f"with a tls:// address; docs/sweeps.md)", file=sys.stderr)
     if result.interrupted:
         print(f"interrupted: run the same command again to finish the {result.cases - len(rows)} missing cases",
               file=sys.stderr)
         return 130
     return 0
+
+
+TLS_OPTIONS = (("tls_ca_file", "--tls-ca-file"), ("tls_cert", "--tls-cert"), ("tls_key", "--tls-key"))
+
+
+def _tls_options(args):
+    """(execute.Tls or None, a one-line problem or None) from --tls-ca-file/--tls-cert/--tls-key and
+    --scheduler; the certificates are loaded here, so a bad file is refused before anything is created."""
+    given = [flag for attr, flag in TLS_OPTIONS if getattr(args, attr, None)]
+    scheme = (args.scheduler or "").split("://", 1)[0] if "://" in (args.scheduler or "") else ""
+    if not given:
+        if scheme == "tls":
+            return None, (f"--scheduler {args.scheduler}: a tls:// scheduler needs --tls-ca-file, --tls-cert and "
+                          f"--tls-key (docs/sweeps.md)")
+        return None, None
+    if args.executor != "dask":
+        return None, f"{given[0]}: goes with --executor dask"
+    if len(given) != len(TLS_OPTIONS):
+        missing = [flag for attr, flag in TLS_OPTIONS if not getattr(args, attr, None)]
+        return None, f"{given[0]}: expected --tls-ca-file, --tls-cert and --tls-key together (missing {', '.join(missing)})"
+    if args.scheduler and scheme != "tls":
+        return None, f"--scheduler: expected a tls:// address with the TLS options, got {args.scheduler!r}"
+    import ssl
+
+    for attr, flag in TLS_OPTIONS:
+        path = Path(getattr(args, attr))
+        if not path.is_file():
+            return None, f"{flag}: expected a PEM file, got {str(path)!r} (no such file)"
+    try:
+        ctx = ssl.create_default_context(ssl.Purpose.SERVER_AUTH, cafile=args.tls_ca_file)
+    except (ssl.SSLError, OSError, ValueError) as exc:
+        return None, f"--tls-ca-file: expected a PEM certificate authority, got {args.tls_ca_file!r} ({exc})"
+    try:
+        ctx.load_cert_chain(args.tls_cert, args.tls_key)
+    except (ssl.SSLError, OSError, ValueError) as exc:
+        return None, (f"--tls-cert/--tls-key: expected a PEM certificate and its private key, got {args.tls_cert!r} "
+                      f"and {args.tls_key!r} ({exc})")
+    from microrobot.sweeps.execute import Tls
+
+    return Tls(args.tls_ca_file, args.tls_cert, args.tls_key), None
 
 
 def _cmd_sweep(args) -> int:
@@ -266,9 +322,10 @@ def _cmd_sweep(args) -> int:
         print(f"error: {args.scenario}: expected a sweep file (a .toml with scenarios = [...]) or a scenario with "
               "--vary KEY=V1,V2,...", file=sys.stderr)
         return 2
-    if args.jobs is not None or args.executor != "local" or args.scheduler:
-        print("error: --jobs/--executor/--scheduler: go with a sweep file (the --vary grid runs in this process)",
-              file=sys.stderr)
+    if args.jobs is not None or args.executor != "local" or args.scheduler or any(
+            getattr(args, attr) for attr, _ in TLS_OPTIONS):
+        print("error: --jobs/--executor/--scheduler/--tls-*: go with a sweep file (the --vary grid runs in this "
+              "process)", file=sys.stderr)
         return 2
     try:
         vary = parse_vary(args.vary)
@@ -300,12 +357,20 @@ def _cmd_plot(args) -> int:
         print("error: plot needs matplotlib: pip install -e '.[plot]'", file=sys.stderr)
         return 2
     from microrobot.plot import PlotError, plot_run
+    from microrobot.rundir import read_status
 
+    state = read_status(run_dir)  # "crashed": metrics.json says running, yet no process holds the run
     try:
         paths = plot_run(run_dir)
     except PlotError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        hint = ""
+        if state is not None and state["status"] == "crashed":
+            hint = (f" (the run {state['message']}; its Parquet file was never finished: with record.csv = true "
+                    f"its timeseries.csv keeps every whole row)")
+        print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
+    if state is not None and state["status"] in ("crashed", "running"):
+        print(f"note: {run_dir}: the run {state['message']}; plotted the rows written", file=sys.stderr)
     for path in paths:
         print(path)
     return 0
@@ -375,6 +440,12 @@ def _cmd_compare(args) -> int:
     except ReportError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from microrobot.sweeps.driver import sweep_status
+
+    for d in args.dirs:  # a sweep killed outright, or one still writing: the report holds only what is stored
+        state = sweep_status(Path(d))
+        if state is not None and state["status"] in ("crashed", "running"):
+            print(f"note: {d}: the sweep {state['message']}; the report covers those", file=sys.stderr)
     print(path)
     return 0
 
@@ -412,6 +483,40 @@ def keys_reference() -> str:
     for key, tp, unit, default, doc in iter_keys(scenario_mod.Scenario):
         lines.append(f"| `{key}` | {tp} | {unit} | `{_toml_literal(default)}` | {doc} |")
     return "\n".join(lines) + "\n"
+
+
+def _cmd_identify(args) -> int:
+    """LuGre and ripple parameters of one axis fitted to identification data (docs/identify.md): one JSON
+    object on stdout; --out: the layout's [axes.A.friction] and [axes.A.ripple]; a PNG of data vs model."""
+    from microrobot.identification.data import DataError, parse_columns
+
+    if args.mass is not None and not (math.isfinite(args.mass) and args.mass > 0):
+        print(f"error: --mass: expected a finite moving mass > 0 [kg, kg*m^2 on a rotary stage], got {args.mass!r}",
+              file=sys.stderr)
+        return 2
+    for option, value in (("--out", args.out), ("--figure", args.figure)):
+        if value is not None and (Path(value).is_dir() or not Path(value).resolve().parent.is_dir()):
+            print(f"error: {option}: expected a file path in an existing directory, got {value!r}", file=sys.stderr)
+            return 2
+    try:
+        columns = parse_columns(args.columns)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    from microrobot.identification.identify import figure, identify
+
+    try:
+        result = identify(args.data, args.axis, args.layout, columns, args.mass)
+    except DataError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.out:
+        Path(args.out).write_text(result.toml())
+    picture = Path(args.figure) if args.figure else (Path(args.out).with_suffix(".png") if args.out
+                                                      else Path(f"identify_{args.axis}.png"))
+    written = figure(result, picture)
+    print(json.dumps(result.as_json(str(written) if written else None), indent=2))
+    return 0
 
 
 def _cmd_keys(args) -> int:
@@ -459,7 +564,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="sweep file: local processes, or a Dask cluster (pip install -e '.[distributed]')")
     p.add_argument("--scheduler", metavar="ADDRESS", help="with --executor dask: a running scheduler, e.g. "
-                                                          "tcp://10.0.0.5:8786 (default: a local cluster)")
+                                                          "tls://10.0.0.5:8786 (default: a local cluster on 127.0.0.1)")
+    p.add_argument("--tls-ca-file", metavar="PEM", help="with --executor dask: Dask TLS, the CA that signed every "
+                                                        "certificate (with --tls-cert and --tls-key; docs/sweeps.md)")
+    p.add_argument("--tls-cert", metavar="PEM", help="with --executor dask: this side's TLS certificate")
+    p.add_argument("--tls-key", metavar="PEM", help="with --executor dask: the private key of --tls-cert")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
     p.add_argument("--out", help="output directory (default: runs/sweep_<scenario name>/)")
     p.set_defaults(func=_cmd_sweep)
@@ -484,6 +593,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("target", help="a layout (shipped name or file) or a scenario (shipped name or file)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (repeatable)")
     p.set_defaults(func=_cmd_view)
+
+    p = sub.add_parser("identify", help="fit an axis's LuGre friction and ripple to identification data (JSON)")
+    p.add_argument("data", nargs="+", metavar="DATA", help="run directories of the identify_* scenarios, or Parquet/"
+                                                          "CSV files with t, A.pos and A.current (or A.f_motor)")
+    p.add_argument("--axis", required=True, help="the stage the data are of (the A in the column names)")
+    p.add_argument("--layout", help="layout (shipped name or file) for K_f, the moving mass and the values not "
+                                    "identified (default: the run directory's, else single_stage)")
+    p.add_argument("--out", metavar="FILE.toml", help="write the [axes.A.friction] and [axes.A.ripple] sections")
+    p.add_argument("--figure", metavar="FILE.png", help="data against the model (default: FILE of --out with .png, "
+                                                        "else identify_A.png; needs matplotlib)")
+    p.add_argument("--columns", action="append", metavar="ROLE=NAME,...",
+                   help="a logger's column names for the roles t, pos, current, f_motor (e.g. t=time,pos=enc_x)")
+    p.add_argument("--mass", type=float, help="moving mass [kg] (default: the layout's compiled model)")
+    p.set_defaults(func=_cmd_identify)
 
     p = sub.add_parser("keys", help="print the scenario key reference (Markdown)")
     p.set_defaults(func=_cmd_keys)

@@ -23,6 +23,8 @@ from typing import Any
 
 from microrobot.control.config import ControlParams, ForceParams, UncertaintyParams
 from microrobot.control.open_loop import DriveParams
+from microrobot.identification.experiment import IdentifyParams
+from microrobot.identification.experiment import check as check_identify
 from microrobot.layout import LayoutParams
 from microrobot.layout import check as check_layout
 from microrobot.params import ScenarioError, from_mapping, param, section
@@ -99,6 +101,8 @@ class Scenario:
     force: ForceParams = section(ForceParams, "force-control task")
     moves: list[MoveParams] = param([], "-", "moves, in order ([[moves]])")
     task: TaskParams = section(TaskParams, "what the robot does: the [[moves]] schedule, or pick-and-place")
+    identify: IdentifyParams = section(IdentifyParams, "a friction/ripple identification experiment on one "
+                                       "axis (docs/identify.md)")
     sensors: SensorParams = section(SensorParams, "encoders and force sensor")
     uncertainty: UncertaintyParams = section(UncertaintyParams, "plant-model mismatch")
     record: RecordParams = section(RecordParams, "what is written")
@@ -408,6 +412,7 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
             raise ScenarioError(origin("dt_s"), "dt_s", f"<= layout.parts.contact_timeconst_s / 2 = "
                                 f"{layout.parts.contact_timeconst_s / 2:g} s for the micro-parts' contacts", s.dt_s)
         check_task(s, origin)
+    check_identify(s, layout, origin)
     if s.control.mode != "open_loop":
         if s.control.sample_period_s / s.control.estimator.tau > MAX_SAMPLES_PER_TAU:
             key = "control.estimator.tau"

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from microrobot.control.trajectory import SINE, plan_move, set_segment
+from microrobot.identification.experiment import plan as plan_experiment
 from microrobot.kernel import END, EVENT, MAX_STOPS, STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_TIME
 from microrobot.scenario import Scenario
 from microrobot.sim import FORCE_SENSOR, SITE, Simulation, SimulationError, Stop
@@ -66,6 +67,9 @@ class ScheduledTask:
 
     def _plan(self, s: Scenario, sim: Simulation) -> list[_Action]:
         names = sim.axis_names
+        if s.identify.experiment:  # an identification experiment plans its axis's references
+            phases, _ = plan_experiment(s.identify, s.layout)
+            return [_Action(ph.time_s, ph.label, _phase(names.index(s.identify.axis), ph)) for ph in phases]
         limits = np.array([[s.layout.axes[n].max_vel, s.layout.axes[n].max_acc, s.layout.axes[n].max_jerk]
                            for n in names])
         here = np.array([s.layout.axes[n].home for n in names])
@@ -212,6 +216,12 @@ def _segments(segments):
     def apply(sim: Simulation) -> None:
         for j, seg in enumerate(segments):
             set_segment(sim.axes[j]["control"]["reference"], seg)
+    return apply
+
+
+def _phase(j: int, phase):
+    def apply(sim: Simulation) -> None:
+        phase.apply(sim.axes[j]["control"]["reference"])
     return apply
 
 

@@ -1,0 +1,107 @@
+"""The Stribeck curve from constant-velocity plateaus: F_c, F_s, v_s, sigma_2.
+
+On a steady plateau at speed v the bristles have reached steady sliding and
+
+    f_motor - load - f_r(x) - m*a = sign(v) * (F_c + (F_s - F_c) exp(-(v/v_s)^2)) + sigma_2 * v
+
+Each one-direction stretch of the data is one plateau; its steady part (from 40 % of its duration
+to 90 %) gives one point: v and the mean a from least-squares lines through its positions
+(data.plateau_fit; no differentiated encoder), the force as the mean of f_motor less the static load and the ripple
+found before (ripple.py) at each row's position, less m*a (what the plateau still accelerated).
+A stretch whose central-difference velocity strays more than STEADY_TOLERANCE from the plateau's
+speed (a reversal, a stop) is no plateau and left out. The points of both directions are fitted
+together with scipy's least_squares; the Jacobian's intervals use the points' scatter about the
+curve (confidence.py).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from microrobot.identification import confidence
+from microrobot.identification.data import (VELOCITY_WINDOW_S, AxisData, DataError, plateau_fit, steady_part,
+                                            stretches, velocity)
+
+STEADY_TOLERANCE = 0.05  # relative spread of the velocity allowed over a plateau's steady part
+MIN_POINTS = 6  # plateaus needed for the four parameters
+
+
+@dataclasses.dataclass(frozen=True)
+class StribeckFit:
+    """The steady sliding friction found (units of the axis) with 95 % intervals, and its plateaus."""
+
+    F_c: float  # N (N*m)
+    F_s: float  # N (N*m)
+    v_s: float  # m/s (rad/s)
+    sigma_2: float  # N*s/m (N*m*s/rad)
+    ci95: dict[str, tuple[float, float]]
+    rms: float  # N (N*m): residual of the plateau forces
+    v: np.ndarray  # plateau speeds
+    f: np.ndarray  # plateau friction forces
+
+    def force(self, v):
+        """The steady sliding friction at speeds v."""
+        return curve(np.asarray(v, dtype=float), self.F_c, self.F_s, self.v_s, self.sigma_2)
+
+
+def curve(v, F_c, F_s, v_s, sigma_2):
+    return np.sign(v) * (F_c + (F_s - F_c) * np.exp(-((v / v_s) ** 2))) + sigma_2 * v
+
+
+def plateaus(data: list[AxisData], load: float, mass: float, ripple) -> tuple[np.ndarray, np.ndarray]:
+    """(speed, friction force) of every steady plateau. ripple(x): the ripple force to take off."""
+    vs, fs = [], []
+    for d in data:
+        vw = velocity(d.t, d.x)
+        step = np.diff(d.x)[np.diff(d.x) != 0]
+        q = float(np.min(np.abs(step))) if len(step) else 0.0
+        for s in stretches(d.t, d.x):
+            rows = steady_part(d.t, s)
+            if rows.stop - rows.start < 20:
+                continue
+            v, a, rows = plateau_fit(d.t, d.x, rows)
+            spread = np.max(np.abs(vw[rows] - v))
+            if spread > STEADY_TOLERANCE * abs(v) + 2 * q / VELOCITY_WINDOW_S:
+                continue
+            vs.append(v)
+            fs.append(float(np.mean(d.f[rows] - load - ripple(d.x[rows]))) - mass * a)
+    if len(vs) < MIN_POINTS:
+        raise DataError(", ".join(d.source for d in data), f"stribeck: {len(vs)} steady constant-velocity plateaus: "
+                        f"expected at least {MIN_POINTS} (the identify_stribeck experiment)")
+    return np.asarray(vs), np.asarray(fs)
+
+
+def initial(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """A start for the fit read off the points: the fast third's line gives F_c and sigma_2, the slowest
+    point F_s, and v_s where the Stribeck excess has fallen to 1/e."""
+    speed, force = np.abs(v), np.abs(f)
+    order = np.argsort(speed)
+    fast = order[-max(3, len(order) // 3):]
+    sigma_2, F_c = np.polyfit(speed[fast], force[fast], 1)
+    sigma_2, F_c = max(sigma_2, 0.0), max(F_c, 1e-12)
+    excess = force - F_c - sigma_2 * speed
+    F_s = max(F_c + excess[order[0]], 1.01 * F_c)
+    below = order[excess[order] < (F_s - F_c) / np.e]
+    v_s = float(speed[below[0]]) if len(below) else float(np.sqrt(speed.min() * speed.max()))
+    return np.array([F_c, F_s, v_s, sigma_2])
+
+
+def fit(data: list[AxisData], load: float, mass: float, ripple) -> StribeckFit:
+    """F_c, F_s, v_s, sigma_2 from these Stribeck-experiment records (module doc)."""
+    v, f = plateaus(data, load, mass, ripple)
+    p0 = initial(v, f)
+    scale = np.maximum(np.abs(p0), 1e-9)
+
+    def residuals(p):
+        return curve(v, *(p * scale)) - f
+
+    result = least_squares(residuals, p0 / scale, bounds=(np.r_[0.0, 0.0, 1e-6, 0.0], np.inf), method="trf",
+                           xtol=1e-12, ftol=1e-12)
+    ci = confidence.intervals(result, scale)
+    F_c, F_s, v_s, sigma_2 = result.x * scale
+    names = ("F_c", "F_s", "v_s", "sigma_2")
+    return StribeckFit(F_c=float(F_c), F_s=float(F_s), v_s=float(v_s), sigma_2=float(sigma_2),
+                       ci95={n: tuple(ci[i]) for i, n in enumerate(names)},
+                       rms=float(np.sqrt(np.mean(result.fun ** 2))), v=v, f=f)
