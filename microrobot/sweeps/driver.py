@@ -5,17 +5,22 @@ a `.microrobot-sweep` marker; a directory that is neither empty nor a sweep's is
 sweep at a time may write it (a lock). Running the same sweep file into it again resumes: cases
 already there are not run again (a failed case stays failed, with its error: delete results.sqlite
 to start over).
+
+A sweep killed outright (SIGKILL, a lost machine) leaves results.sqlite saying "running" (the
+sweep table's `status`) with no process holding the lock: `sweep_status` reports it "crashed"
+(`compare` says so), and the next run of the sweep resumes it like any other.
 """
 from __future__ import annotations
 
 import dataclasses
 import os
+import sqlite3
 import time
 from pathlib import Path
 
 from tqdm import tqdm
 
-from microrobot.rundir import claim
+from microrobot.rundir import claim, lock_is_held
 from microrobot.sweeps import execute
 from microrobot.sweeps.spec import SweepSpec
 from microrobot.sweeps.store import Store
@@ -35,21 +40,56 @@ class SweepResult:
     passed: int | None
     wall_s: float
     interrupted: bool = False
+    recovered: str = ""  # the earlier sweep into this directory had crashed: how far it got
 
     @property
     def cases_per_minute(self) -> float:
         return 60.0 * self.ran / self.wall_s if self.wall_s > 0 else 0.0
 
 
+def sweep_status(out_dir: Path) -> dict | None:
+    """A sweep directory's state as read back: {"status", "cases", "stored", "message"}; status is
+    "running" (its process holds the lock), "crashed" (the store says running, nobody holds the
+    lock), "done", "interrupted" or "failed" (the sweep ended on an internal error); None: no store."""
+    path = Path(out_dir) / "results.sqlite"
+    if not path.is_file():
+        return None
+    try:
+        db = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+        try:
+            info = dict(db.execute("SELECT key, value FROM sweep").fetchall())
+            stored = db.execute("SELECT COUNT(*) FROM cases").fetchone()[0]
+        finally:
+            db.close()
+    except sqlite3.Error:
+        return None
+    status, cases = info.get("status", "done"), int(info.get("cases", stored) or stored)
+    message = f"{stored} of {cases} cases stored"
+    if status == "running":
+        if lock_is_held(out_dir, MARKER):
+            message = f"is still running ({message})"
+        else:
+            status = "crashed"
+            message = (f"crashed: results.sqlite says \"running\" but no process holds the sweep's lock (it was "
+                       f"killed or its machine stopped); {message}; the same `microrobot sweep` command resumes it")
+    return {"status": status, "cases": cases, "stored": stored, "message": message}
+
+
 def run_sweep(spec: SweepSpec, out_dir: Path, jobs: int = 1, executor: str = "local",
-              scheduler: str | None = None, progress: bool = True, reuse_models: bool = True) -> SweepResult:
+              scheduler: str | None = None, progress: bool = True, reuse_models: bool = True,
+              tls: execute.Tls | None = None) -> SweepResult:
     """Run the sweep's missing cases; returns counts and timing. KeyboardInterrupt (and the CLI's
     SIGTERM) stop it with every finished case kept: SweepResult.interrupted."""
     cases = spec.cases()  # validated before anything is created
     fd = claim(out_dir, MARKER, "sweep")  # RunDirError (one line) if it cannot hold this sweep
     store = Store(out_dir)
+    ended = "failed"
     try:
-        store.set_info(name=spec.name, file=str(spec.path), text=spec.text)
+        earlier = dict(store.db.execute("SELECT key, value FROM sweep").fetchall())
+        recovered = ""
+        if earlier.get("status") == "running":  # we hold the lock: its process is gone
+            recovered = f"{len(store.done())} of {earlier.get('cases', '?')} cases stored before it crashed"
+        store.set_info(name=spec.name, file=str(spec.path), text=spec.text, status="running", cases=str(len(cases)))
         done = store.done()
         todo = [c for c in cases if c.case_id not in done]
         counts = {"ran": 0, "failed": 0, "passed": 0}
@@ -73,7 +113,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, jobs: int = 1, executor: str = "lo
         interrupted = False
         try:
             if executor == "dask":
-                execute.run_dask(todo, jobs, on_result, scheduler, reuse_models)
+                execute.run_dask(todo, jobs, on_result, scheduler, reuse_models, tls)
             else:
                 execute.run_local(todo, jobs, on_result, reuse_models, str(out_dir / "runs") if spec.keep_runs
                                   else None)
@@ -85,8 +125,13 @@ def run_sweep(spec: SweepSpec, out_dir: Path, jobs: int = 1, executor: str = "lo
         store.write_csv(out_dir / "sweep.csv")
         store.set_info(last_jobs=str(jobs), last_executor=executor, last_cases_run=str(counts["ran"]),
                        last_wall_s=f"{wall:.3f}")
+        ended = "interrupted" if interrupted else "done"
         return SweepResult(out_dir, len(cases), counts["ran"], len(cases) - len(todo), counts["failed"],
-                           counts["passed"] if spec.criteria else None, wall, interrupted)
+                           counts["passed"] if spec.criteria else None, wall, interrupted, recovered)
     finally:
+        try:
+            store.set_info(status=ended)
+        except sqlite3.Error:
+            pass
         store.close()
         os.close(fd)

@@ -8,9 +8,13 @@ has (finished or failed) and runs the rest.
 - `local` (default): `--jobs N` worker processes (concurrent.futures, forkserver); N = 1 runs in
   this process. Workers ignore Ctrl-C: the parent stops them and keeps what finished.
 - `dask`: a Dask distributed cluster (`pip install -e '.[distributed]'`). With `--scheduler
-  tcp://HOST:8786` the sweep runs on that cluster (each worker needs this package installed, at the
-  same version, and the scenario files at the same paths); without it, on a local cluster of `--jobs`
-  worker processes started for the sweep. Dask rather than Ray: it installs as a small pure-Python
+  tcp://HOST:8786` (or tls://HOST:8786 with --tls-ca-file/--tls-cert/--tls-key) the sweep runs on
+  that cluster (each worker needs this package installed, at the same version, and the scenario
+  files at the same paths); without it, on a local cluster of `--jobs` worker processes started for
+  the sweep, listening on 127.0.0.1 only and without a dashboard. A scheduler runs whatever code
+  a client that reaches its port sends: an open tcp:// one lets anyone who reaches the port run
+  code as the workers' user; TLS with a private CA admits only holders of a signed certificate
+  (docs/sweeps.md, "Who can reach a sweep"). Dask rather than Ray: it installs as a small pure-Python
   extra, runs plain functions on a scheduler one starts with `dask scheduler` / `dask worker`
   (or on Kubernetes, SLURM and cloud VMs through dask-jobqueue and dask-kubernetes), and its
   `as_completed` hands results to the one writer here.
@@ -112,20 +116,67 @@ def run_local(cases, jobs: int, on_result, reuse_models: bool = True, keep_dir: 
     pool.shutdown(wait=True)
 
 
-def run_dask(cases, jobs: int, on_result, scheduler: str | None = None, reuse_models: bool = True) -> None:
-    """Run cases on a Dask cluster: the one at `scheduler`, or a local one of `jobs` worker processes."""
+def _dask_result(case, fut) -> dict:
+    """A finished future's result; a case the cluster could not finish is that case's failure, with
+    the reason. A worker that dies running a case (killed, out of memory, its machine gone) hands the
+    case to another worker; a case that has killed `distributed.scheduler.allowed-failures` + 1
+    workers (Dask's KilledWorker) is recorded as failed rather than tried forever."""
+    from distributed import KilledWorker
+
+    try:
+        return fut.result()
+    except KilledWorker as exc:
+        import dask
+
+        tries = int(dask.config.get("distributed.scheduler.allowed-failures")) + 1
+        message = (f"the Dask worker running it died {tries} time(s) (killed, out of memory or its machine "
+                   f"gone; distributed.scheduler.allowed-failures = {tries - 1}): {exc}")
+    except Exception as exc:  # the cluster lost the case another way: still one failed case, not a lost sweep
+        message = f"the Dask cluster did not finish it: {type(exc).__name__}: {exc}"
+    return {"case_id": case.case_id, "status": "failed", "message": message, "metrics": {}, "wall_s": 0.0}
+
+
+LOCAL_HOST = "127.0.0.1"  # the local cluster's scheduler, workers and nannies listen here only
+
+
+@dataclasses.dataclass(frozen=True)
+class Tls:
+    """Dask TLS: the certificate authority that signs every party's certificate, and this party's own
+    certificate and key (PEM files). One certificate signed by the CA may serve the scheduler, the
+    workers and the client alike (docs/sweeps.md shows how to make them with openssl)."""
+
+    ca_file: str
+    cert: str
+    key: str
+
+    def security(self):
+        from distributed.security import Security
+
+        return Security(tls_ca_file=self.ca_file, tls_client_cert=self.cert, tls_client_key=self.key,
+                        tls_scheduler_cert=self.cert, tls_scheduler_key=self.key, tls_worker_cert=self.cert,
+                        tls_worker_key=self.key, require_encryption=True)
+
+
+def run_dask(cases, jobs: int, on_result, scheduler: str | None = None, reuse_models: bool = True,
+             tls: Tls | None = None) -> None:
+    """Run cases on a Dask cluster: the one at `scheduler`, or a local one of `jobs` worker processes
+    (listening on 127.0.0.1 only, no dashboard). tls: talk TLS with these certificates (a tls://
+    scheduler; the local cluster then listens on tls://127.0.0.1 and refuses unencrypted peers)."""
     from distributed import Client, LocalCluster, as_completed
 
+    security = tls.security() if tls is not None else None
     cluster = None
     if scheduler:
-        client = Client(scheduler)
+        client = Client(scheduler, security=security) if security is not None else Client(scheduler)
     else:
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None)
-        client = Client(cluster)
+        extra = {"protocol": "tls://", "security": security} if security is not None else {}
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host=LOCAL_HOST,
+                               dashboard_address=None, **extra)
+        client = Client(cluster, security=security) if security is not None else Client(cluster)
     try:
         futures = {client.submit(run_case, c, reuse_models, key=f"case-{c.case_id}", pure=False): c for c in cases}
         for fut in as_completed(list(futures)):
-            on_result(futures[fut], fut.result())
+            on_result(futures[fut], _dask_result(futures[fut], fut))
     finally:
         client.close()
         if cluster is not None:
