@@ -8,8 +8,8 @@ mapped with `--columns t=time,pos=enc_x,current=iq_x` (roles t, pos, current, f_
 
 Which experiment a file holds: a run directory's scenario.json says (identify.experiment); for a
 plain file it is read from the motion: a stroke under PRESLIDING_MAX_STROKE is presliding, else
-constant-velocity stretches whose speeds span more than a factor SPEED_SPAN_STRIBECK are the
-Stribeck experiment, one speed is the ripple run.
+steady constant-velocity plateaus (`plateaus`) whose speeds span more than a factor
+SPEED_SPAN_STRIBECK are the Stribeck experiment, one speed is the ripple run.
 
 Velocity from a quantized position: the fits never differentiate the encoder. The Stribeck stage
 takes each plateau's speed as the slope of a least-squares line (a parabola, for its small
@@ -35,6 +35,7 @@ PRESLIDING_MAX_STROKE = 2e-4  # m (rad): presliding motion stays far below this
 SPEED_SPAN_STRIBECK = 3.0  # fastest / slowest stretch speed of a Stribeck experiment, at least
 VELOCITY_WINDOW_S = 0.01  # s: the central difference that cuts the data into stretches
 MIN_STRETCH_S = 0.02  # s: shorter one-direction stretches are transitions
+STEADY_TOLERANCE = 0.05  # relative spread of the velocity allowed over a plateau's steady part
 ROLES = ("t", "pos", "current", "f_motor")
 EXPERIMENTS = ("stribeck", "presliding", "ripple")
 
@@ -122,7 +123,9 @@ def load(path: str | Path, axis: str, columns: dict[str, str], K_f: float) -> Ax
 
     def column(role: str) -> np.ndarray:
         try:
-            return np.asarray(table.column(names[role]).to_numpy(zero_copy_only=False), dtype=np.float64)
+            chunks = table.column(names[role]).chunks  # (ChunkedArray.to_numpy would import pandas)
+            return np.concatenate([np.asarray(c.to_numpy(zero_copy_only=False), dtype=np.float64) for c in chunks]
+                                  or [np.empty(0)])
         except (ValueError, TypeError):
             raise DataError(source, f"column {names[role]!r}: expected numbers") from None
 
@@ -169,7 +172,7 @@ def _experiment_of(source: str, scenario: dict | None, axis: str, t: np.ndarray,
         return ident["experiment"]
     if np.ptp(x) < PRESLIDING_MAX_STROKE:
         return "presliding"
-    speeds = [abs(plateau_speed(t, x, s)) for s in stretches(t, x)]
+    speeds = [abs(p.v) for p in plateaus(t, x)]
     if not speeds:
         raise DataError(source, f"no constant-velocity stretch of at least {MIN_STRETCH_S:g} s: expected one of "
                         "the identification experiments (docs/identify.md)")
@@ -229,9 +232,30 @@ def plateau_fit(t: np.ndarray, x: np.ndarray, rows: slice) -> tuple[float, float
     return slope(inner.start, inner.stop), float(acc), inner
 
 
-def plateau_speed(t: np.ndarray, x: np.ndarray, s: Stretch) -> float:
-    """A stretch's speed from its steady part (plateau_fit)."""
-    return plateau_fit(t, x, steady_part(t, s))[0]
+@dataclasses.dataclass(frozen=True)
+class Plateau:
+    """A steady constant-velocity stretch: its speed, mean acceleration and the rows they hold for."""
+
+    v: float
+    a: float
+    rows: slice
+
+
+def plateaus(t: np.ndarray, x: np.ndarray) -> list[Plateau]:
+    """The stretches that are steady plateaus: over their steady part the central-difference velocity stays
+    within STEADY_TOLERANCE of the plateau's speed (a reversal, a stop, an overshoot is none)."""
+    vw = velocity(t, x)
+    step = np.diff(x)[np.diff(x) != 0]
+    q = float(np.min(np.abs(step))) if len(step) else 0.0
+    out = []
+    for s in stretches(t, x):
+        rows = steady_part(t, s)
+        if rows.stop - rows.start < 20:
+            continue
+        v, a, rows = plateau_fit(t, x, rows)
+        if np.max(np.abs(vw[rows] - v)) <= STEADY_TOLERANCE * abs(v) + 2 * q / VELOCITY_WINDOW_S:
+            out.append(Plateau(v, a, rows))
+    return out
 
 
 def finite(value: float) -> float | None:

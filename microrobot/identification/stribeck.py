@@ -6,12 +6,12 @@ On a steady plateau at speed v the bristles have reached steady sliding and
 
 Each one-direction stretch of the data is one plateau; its steady part (from 40 % of its duration
 to 90 %) gives one point: v and the mean a from least-squares lines through its positions
-(data.plateau_fit; no differentiated encoder), the force as the mean of f_motor less the static load and the ripple
-found before (ripple.py) at each row's position, less m*a (what the plateau still accelerated).
-A stretch whose central-difference velocity strays more than STEADY_TOLERANCE from the plateau's
-speed (a reversal, a stop) is no plateau and left out. The points of both directions are fitted
-together with scipy's least_squares; the Jacobian's intervals use the points' scatter about the
-curve (confidence.py).
+(data.plateau_fit; no differentiated encoder), the force as the mean of f_motor less the static
+load and the ripple found before (ripple.py) at each row's position, less m*a (what the plateau
+still accelerated). A stretch whose central-difference velocity strays more than
+data.STEADY_TOLERANCE from the plateau's speed (a reversal, a stop) is no plateau and left out.
+The points of both directions are fitted together with scipy's least_squares; the Jacobian's
+intervals use the points' scatter about the curve (confidence.py).
 """
 from __future__ import annotations
 
@@ -21,10 +21,9 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from microrobot.identification import confidence
-from microrobot.identification.data import (VELOCITY_WINDOW_S, AxisData, DataError, plateau_fit, steady_part,
-                                            stretches, velocity)
+from microrobot.identification.data import AxisData, DataError
+from microrobot.identification.data import plateaus as steady_plateaus
 
-STEADY_TOLERANCE = 0.05  # relative spread of the velocity allowed over a plateau's steady part
 MIN_POINTS = 6  # plateaus needed for the four parameters
 
 
@@ -54,19 +53,9 @@ def plateaus(data: list[AxisData], load: float, mass: float, ripple) -> tuple[np
     """(speed, friction force) of every steady plateau. ripple(x): the ripple force to take off."""
     vs, fs = [], []
     for d in data:
-        vw = velocity(d.t, d.x)
-        step = np.diff(d.x)[np.diff(d.x) != 0]
-        q = float(np.min(np.abs(step))) if len(step) else 0.0
-        for s in stretches(d.t, d.x):
-            rows = steady_part(d.t, s)
-            if rows.stop - rows.start < 20:
-                continue
-            v, a, rows = plateau_fit(d.t, d.x, rows)
-            spread = np.max(np.abs(vw[rows] - v))
-            if spread > STEADY_TOLERANCE * abs(v) + 2 * q / VELOCITY_WINDOW_S:
-                continue
-            vs.append(v)
-            fs.append(float(np.mean(d.f[rows] - load - ripple(d.x[rows]))) - mass * a)
+        for p in steady_plateaus(d.t, d.x):
+            vs.append(p.v)
+            fs.append(float(np.mean(d.f[p.rows] - load - ripple(d.x[p.rows]))) - mass * p.a)
     if len(vs) < MIN_POINTS:
         raise DataError(", ".join(d.source for d in data), f"stribeck: {len(vs)} steady constant-velocity plateaus: "
                         f"expected at least {MIN_POINTS} (the identify_stribeck experiment)")

@@ -1,0 +1,184 @@
+"""microrobot identify: the shipped experiments simulated with drawn parameters, identified, and compared
+with the parameters they were simulated with (issue 20)."""
+import contextlib
+import io
+import json
+import tomllib
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pa_csv
+import pytest
+
+from conftest import cli
+from microrobot import scenario as scenario_mod
+from microrobot.cli import main
+from microrobot.output import read_timeseries
+from microrobot.runner import run
+
+FRICTION = ("sigma_0", "sigma_1", "sigma_2", "F_c", "F_s", "v_s")
+RIPPLE = ("A_r1", "A_r2", "omega")
+DEFAULTS = {"sigma_0": 1e5, "sigma_1": 316.2, "sigma_2": 0.8, "F_c": 1.2, "F_s": 1.6, "v_s": 1e-3,
+            "A_r1": 0.494, "A_r2": 0.078, "omega": 314.0}
+EXPERIMENTS = ("identify_stribeck", "identify_ripple", "identify_presliding")
+ENCODER_M = 20e-9  # the paper's linear encoder
+CURRENT_NOISE_A = 0.01  # standard deviation of the logged current, per row (0.1 N of motor force)
+# Coarse enough for the physics: the bristle resonance (36 Hz) has 280 steps per period, the servo's
+# 10 kHz sample is the step, a row every step (the shipped files run at 1e-5 s, rows at the samples).
+FAST = {"dt_s": 1e-4, "control.sample_period_s": 1e-4, "record.every_n_steps": 1}
+
+
+def _draw() -> dict:
+    """Parameters 4-12 % away from the defaults, either way (seeded); F_s stays >= 1.2 F_c (a Stribeck
+    hump to find) and below the 1.7 N drive of openloop_stickslip (so that it still slips)."""
+    rng = np.random.default_rng(20)
+    while True:
+        p = {k: v * (1 + rng.choice([-1, 1]) * rng.uniform(0.04, 0.12)) for k, v in DEFAULTS.items()}
+        if p["F_s"] >= 1.2 * p["F_c"] and p["F_s"] < 1.65:
+            return p
+
+
+def _overrides(p: dict, ripple: bool = True) -> dict:
+    out = {f"layout.axes.x.friction.{k}": p[k] for k in FRICTION}
+    if ripple:
+        out.update({f"layout.axes.x.ripple.{k}": p[k] for k in RIPPLE})
+    return out
+
+
+def _identify(*args: str) -> tuple[int, dict | None, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(["identify", *args])
+    return rc, (json.loads(out.getvalue()) if rc == 0 else None), err.getvalue()
+
+
+def _logger_file(run_dir, path, seed: int) -> None:
+    """What a data logger on the real stage records: the encoder's reading (the true position rounded to
+    20 nm, as physics/sensors.py quantizes it) and the current with noise, under the logger's names."""
+    names, rows = read_timeseries(run_dir)
+    rng = np.random.default_rng(seed)
+    x = rows[:, names.index("x.pos")]
+    current = rows[:, names.index("x.current")]
+    table = pa.table({"time_s": rows[:, names.index("t")], "encoder_m": ENCODER_M * np.floor(x / ENCODER_M + 0.5),
+                      "iq_a": current + CURRENT_NOISE_A * rng.standard_normal(len(current))})
+    pa_csv.write_csv(table, path)
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return _draw()
+
+
+@pytest.fixture(scope="module")
+def identified(truth, tmp_path_factory):
+    """The three experiments simulated once with the drawn parameters (ideal sensors, and a 20 nm encoder
+    in the loop), identified from the run directories and from logger files (quantized, noisy)."""
+    base = tmp_path_factory.mktemp("identify")
+    ideal_dirs, logger_files = [], []
+    for k, name in enumerate(EXPERIMENTS):
+        s = scenario_mod.load(name, {**_overrides(truth), **FAST})
+        assert run(s, base / name, record=False, progress=False).status == "ok"
+        ideal_dirs.append(str(base / name))
+        s = scenario_mod.load(name, {**_overrides(truth), **FAST, "sensors.encoder_resolution_m": ENCODER_M})
+        real = base / f"{name}_20nm"
+        assert run(s, real, record=False, progress=False).status == "ok"
+        logger_files.append(str(base / f"{name}_logger.csv"))
+        _logger_file(real, logger_files[-1], seed=k)
+    rc, ideal, err = _identify(*ideal_dirs, "--axis", "x", "--out", str(base / "x.toml"))
+    assert rc == 0, err
+    rc, real, err = _identify(*logger_files, "--axis", "x", "--layout", "single_stage", "--columns",
+                              "t=time_s,pos=encoder_m,current=iq_a", "--figure", str(base / "real.png"))
+    assert rc == 0, err
+    return {"ideal": ideal, "real": real, "toml": (base / "x.toml").read_text(), "dir": base}
+
+
+def test_round_trip_with_ideal_sensors_recovers_the_parameters(truth, identified):
+    got = identified["ideal"]
+    assert got["from_layout"] == []
+    assert sorted(d["experiment"] for d in got["data"]) == ["presliding", "ripple", "stribeck"]
+    for name in FRICTION + RIPPLE:
+        tolerance = 0.10 if name in ("v_s", "sigma_1") else 0.03
+        assert got[name] == pytest.approx(truth[name], rel=tolerance), (name, got[name], truth[name])
+        lo, hi = got[f"{name}_ci95"]
+        assert lo < got[name] < hi
+
+
+def test_with_a_20nm_encoder_and_current_noise_the_true_values_lie_in_the_intervals(truth, identified):
+    got = identified["real"]
+    assert sorted(d["experiment"] for d in got["data"]) == ["presliding", "ripple", "stribeck"]  # read off the motion
+    for name in FRICTION + RIPPLE:
+        lo, hi = got[f"{name}_ci95"]
+        assert lo <= truth[name] <= hi, (name, lo, truth[name], hi)
+        assert hi - lo < 0.5 * truth[name], (name, lo, hi)  # an interval that says something
+    assert (identified["dir"] / "real.png").stat().st_size > 10_000
+
+
+def test_the_toml_sections_are_layout_keys_and_reproduce_the_open_loop_figures(truth, identified, tmp_path):
+    """Figs. 2-4 simulated with the identified parameters (the --out sections as layout overrides) against
+    the same runs with the true ones: peak |x|, stuck fraction and loop area within 2 %."""
+    sections = tomllib.loads(identified["toml"])["axes"]["x"]
+    assert set(sections["friction"]) == set(FRICTION) and sections["ripple"]["enabled"] is True
+    for name in ("openloop_presliding", "openloop_ripple", "openloop_stickslip"):
+        ripple = name == "openloop_ripple"
+        metrics = []
+        for label, params in (("true", _overrides(truth, ripple)),
+                              ("identified", {f"layout.axes.x.{table}.{k}": v for table in
+                                              (("friction", "ripple") if ripple else ("friction",))
+                                              for k, v in sections[table].items()})):
+            s = scenario_mod.load(name, {**params, **FAST, "duration_s": 2.0})
+            result = run(s, tmp_path / f"{name}_{label}", record=False, progress=False)
+            assert result.status == "ok"
+            metrics.append(result.metrics)
+        true, ident = metrics
+        for key in ("x.peak_abs_pos_m", "x.stuck_fraction", "x.loop_area_last_cycle_j"):
+            assert ident[key] == pytest.approx(true[key], rel=0.02), (name, key, ident[key], true[key])
+    assert true["x.stuck_fraction"] < 0.9  # the stick-slip run did slip with the drawn parameters
+
+
+def _csv(path, **cols) -> str:
+    pa_csv.write_csv(pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()}), path)
+    return str(path)
+
+
+@pytest.mark.parametrize("case", ["missing", "short", "still", "nan", "no_file", "columns"])
+def test_bad_data_is_one_line_naming_the_file_and_exit_2(tmp_path, case, capsys):
+    t = np.arange(2000) * 1e-4
+    x = 1e-3 * np.sin(2 * np.pi * t)
+    i = 0.1 * np.cos(2 * np.pi * t)
+    path = tmp_path / f"{case}.csv"
+    args, expected = [str(path)], []
+    if case == "missing":
+        _csv(path, **{"t": t, "x.pos": x})
+        expected = ["'x.current'", "'x.f_motor'", "missing"]
+    elif case == "short":
+        _csv(path, **{"t": t[:50], "x.pos": x[:50], "x.current": i[:50]})
+        expected = ["50 rows", "at least 200"]
+    elif case == "still":
+        _csv(path, **{"t": t, "x.pos": np.full_like(t, 0.01), "x.current": i})
+        expected = ["no motion", "'x.pos'"]
+    elif case == "nan":
+        i = i.copy()
+        i[57] = np.nan
+        _csv(path, **{"t": t, "x.pos": x, "x.current": i})
+        expected = ["row 57", "'x.current'", "finite"]
+    elif case == "no_file":
+        args, expected = [str(tmp_path / "no_run_here")], ["no_run_here", "expected a run directory"]
+    else:
+        _csv(path, **{"t": t, "x.pos": x, "x.current": i})
+        args += ["--columns", "speed=vx"]
+        expected = ["--columns", "ROLE=COLUMN"]
+    rc = main(["identify", *args, "--axis", "x", "--layout", "single_stage"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1, err
+    if case not in ("columns", "no_file"):
+        assert str(path) in err
+    for word in expected:
+        assert word in err, (word, err)
+
+
+def test_identify_on_the_command_line_exits_2_with_one_line(tmp_path):
+    path = _csv(tmp_path / "log.csv", time=np.arange(500) * 1e-3, pos=np.zeros(500), iq=np.zeros(500))
+    r = cli("identify", path, "--axis", "x", "--columns", "t=time,pos=pos,current=iq", cwd=tmp_path)
+    assert r.returncode == 2
+    assert r.stdout == "" and len(r.stderr.strip().splitlines()) == 1 and "no motion" in r.stderr
