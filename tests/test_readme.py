@@ -74,13 +74,24 @@ def _toml(table: dict, prefix: str = "") -> str:
 
 
 def test_the_worked_example_runs_as_written(tmp_path):
+    """README's scenario block touches down at 50 uN as written; its layout block builds, and what README
+    says of a scenario on it holds (force.axis is required; the shipped gains run the tip into the wafer)."""
+    import json
+
     blocks = re.findall(r"```toml\n(.*?)```", README, re.S)
     scenario, layout_patch = blocks[0], blocks[1]
-    gantry = tomllib.loads((REPO / "scenarios" / "layouts" / "gantry.toml").read_text())
-    (tmp_path / "my_gantry.toml").write_text(_toml(_merge(gantry, tomllib.loads(layout_patch))))
     (tmp_path / "my_touchdown.toml").write_text(scenario)
     r = cli("run", "my_touchdown.toml", "--no-record", cwd=tmp_path)
-    assert r.returncode == 2 and "force.axis" in r.stderr  # as the README says: two stages along the approach
-    r = cli("run", "my_touchdown.toml", "--no-record", "--set", 'force.axis="zf"', "--set", "duration_s=0.05",
-            cwd=tmp_path)
     assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "runs" / "my_touchdown" / "metrics.json").read_text())["metrics"]
+    assert m["settle_time_s"] is not None and abs(m["steady_force_mean_n"] - 50e-6) < 2.5e-6, m
+
+    gantry = tomllib.loads((REPO / "scenarios" / "layouts" / "gantry.toml").read_text())
+    (tmp_path / "my_gantry.toml").write_text(_toml(_merge(gantry, tomllib.loads(layout_patch))))
+    r = cli("model", "my_gantry.toml", cwd=tmp_path)
+    assert r.returncode == 0 and "zf" in r.stdout, r.stderr
+    own = ("--set", 'layout.file="my_gantry.toml"')
+    r = cli("run", "my_touchdown.toml", "--no-record", *own, cwd=tmp_path)
+    assert r.returncode == 2 and "force.axis" in r.stderr  # two stages along the approach
+    r = cli("run", "my_touchdown.toml", "--no-record", *own, "--set", 'force.axis="zf"', cwd=tmp_path)
+    assert r.returncode == 1 and "collision" in r.stderr and "tip_wafer" in r.stderr, r.stderr
