@@ -182,3 +182,23 @@ def test_identify_on_the_command_line_exits_2_with_one_line(tmp_path):
     r = cli("identify", path, "--axis", "x", "--columns", "t=time,pos=pos,current=iq", cwd=tmp_path)
     assert r.returncode == 2
     assert r.stdout == "" and len(r.stderr.strip().splitlines()) == 1 and "no motion" in r.stderr
+
+
+def test_the_experiments_run_on_any_axis_of_the_robots_within_its_travel():
+    """identify.axis picks the stage; a vertical stage moves away from the wafer first, and a stroke beyond
+    its free travel is one error naming the key (the gantry's Z has 5.1 mm above home)."""
+    from microrobot.identification.experiment import direction, plan
+    from microrobot.params import ScenarioError
+
+    s = scenario_mod.load("identify_ripple", {"layout.file": "gantry", "identify.axis": "y"})
+    phases, end = plan(s.identify, s.layout)
+    assert [p.rate for p in phases if p.kind == "ramp"] == [0.03, -0.03] and end == pytest.approx(3.1)
+    with pytest.raises(ScenarioError, match=r"identify\.speeds: expected a stroke of at most 0\.0041 .* towards \+ on z"):
+        scenario_mod.load("identify_stribeck", {"layout.file": "gantry", "identify.axis": "z"})
+    s = scenario_mod.load("identify_stribeck", {"layout.file": "gantry", "identify.axis": "z",
+                                                "identify.plateau_min_s": 0.04, "identify.speeds": [1e-3, 0.03]})
+    assert direction(s.layout, "z") == 1.0  # up, away from the wafer below
+    with pytest.raises(ScenarioError, match=r"identify\.axis: expected a linear or rotary stage"):
+        scenario_mod.load("identify_presliding", {"layout.file": "gantry", "identify.axis": "grip"})
+    with pytest.raises(ScenarioError, match=r"--set: duration_s: expected >= 5\.7381 s, the stribeck experiment"):
+        scenario_mod.load("identify_stribeck", {"duration_s": 5.0})

@@ -213,6 +213,22 @@ def steady_part(t: np.ndarray, s: Stretch, skip: float = 0.4, tail: float = 0.1)
     return slice(a, max(b, a + 1))
 
 
+def settled_part(t: np.ndarray, x: np.ndarray, s: Stretch, tolerance: float, tail: float = 0.05) -> slice:
+    """The rows of a stretch from where its central-difference velocity has settled for good (within
+    `tolerance` of the stretch's median speed, and a velocity window later), tail of it left off."""
+    v = velocity(t, x)[s.start:s.stop]
+    step = np.diff(x)[np.diff(x) != 0]
+    q = float(np.min(np.abs(step))) if len(step) else 0.0
+    median = float(np.median(v))
+    off = np.flatnonzero(np.abs(v - median) > tolerance * abs(median) + 2 * q / VELOCITY_WINDOW_S)
+    t0, t1 = t[s.start], t[s.stop - 1]
+    early = off[t[s.start + off] < t0 + 0.6 * (t1 - t0)]
+    first = s.start + (int(early[-1]) + 1 if len(early) else 0)
+    a = first + int(np.searchsorted(t[first:s.stop], t[first] + VELOCITY_WINDOW_S))
+    b = s.start + int(np.searchsorted(t[s.start:s.stop], t1 - tail * (t1 - t0)))
+    return slice(min(a, b), b)
+
+
 def plateau_fit(t: np.ndarray, x: np.ndarray, rows: slice) -> tuple[float, float, slice]:
     """(velocity, mean acceleration, the rows they hold for) of a plateau's steady part.
 

@@ -153,9 +153,11 @@ def check(s, layout, origin) -> None:
     if reach > room - MARGIN:
         key = {"stribeck": "identify.speeds", "ripple": "identify.ripple_stroke"}.get(p.experiment,
                                                                                      "identify.presliding_amplitude")
+        hint = {"stribeck": "; lower the fastest speed or identify.plateau_min_s"}.get(p.experiment, "")
         raise ScenarioError(origin(key), key, f"a stroke of at most {room - MARGIN:g} from home towards "
                             f"{'+' if d > 0 else '-'} on {p.axis} (end stops {st.min_pos:g}, {st.max_pos:g}, "
-                            f"{MARGIN:g} kept), it would reach {reach:g}", getattr(s.identify, key.split('.')[1]))
+                            f"{MARGIN:g} kept{hint}), it would reach {reach:g}",
+                            getattr(s.identify, key.split('.')[1]))
     if p.experiment == "presliding":
         fastest = max(p.presliding_frequencies_hz)
         if fastest * 20 * s.control.sample_period_s > 1.0:

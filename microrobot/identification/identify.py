@@ -123,7 +123,7 @@ def identify(paths: list[str], axis: str, layout_file: str | None = None, column
     res = Result(axis=axis, layout=layout_name, mass=m, load=load_n, K_f=st.motor.K_f, unit=unit, values=values,
                  ci95=ci, from_layout=[], records=records)
     if by["ripple"]:
-        res.ripple_fit = ripple.fit(by["ripple"], load_n)
+        res.ripple_fit = ripple.fit(by["ripple"], load_n, float(st.ripple.omega))
         _take(res, res.ripple_fit, RIPPLE)
 
     def ripple_force(x):
@@ -143,8 +143,9 @@ def identify(paths: list[str], axis: str, layout_file: str | None = None, column
 
 def _take(res: Result, fit, names) -> None:
     for n in names:
-        res.values[n] = float(getattr(fit, n))
-        res.ci95[n] = tuple(float(v) for v in fit.ci95[n])
+        if fit.ci95[n] is not None:  # (None: held at the layout's value)
+            res.values[n] = float(getattr(fit, n))
+            res.ci95[n] = tuple(float(v) for v in fit.ci95[n])
 
 
 def figure(res: Result, path: Path) -> Path | None:
@@ -180,7 +181,8 @@ def figure(res: Result, path: Path) -> Path | None:
             order = np.argsort(f.x)
             ax.plot(f.x * scale, f.f, ".", ms=3, label="data, friction level removed")
             ax.plot(f.x[order] * scale, f.force(f.x[order]), "k-", lw=1,
-                    label=f"fit: A_r1 {f.A_r1:.4g}, A_r2 {f.A_r2:.4g} {fu},\nomega {f.omega:.5g} rad/{u}")
+                    label=f"fit: A_r1 {f.A_r1:.4g}, A_r2 {f.A_r2:.4g} {fu},\nomega {f.omega:.5g} rad/{u}"
+                          + (" (the layout's: stroke too short)" if f.ci95["omega"] is None else ""))
             ax.set_xlabel(f"x [{'mm' if u == 'm' else 'rad'}]")
             ax.set_ylabel(f"ripple force [{fu}]")
             ax.set_title("Force ripple (constant velocity)")
