@@ -376,8 +376,8 @@ class _Figures:
             for a in row:
                 a.grid(alpha=0.3)
         ax[0][0].set_title(f"{self.name}: moving axes ({', '.join(axes)})", pad=14)
-        ax[0][1].set_title("x − x_d: the tracking error e1 under motion control; under force control\n"
-                           "(strips) x_d is the force loop's output and x − x_d its offset", pad=14, fontsize=9)
+        ax[0][1].set_title("x − x_d: the tracking error e1 under motion control;\n"
+                           "under force control (strips) the force loop's offset", pad=14, fontsize=9)
         for a in ax[-1]:
             a.set(xlabel="time [s]")
         self.save(fig, "motion", ax.ravel())

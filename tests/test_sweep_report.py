@@ -24,7 +24,7 @@ seed = 3
 [sample.uniform]
 "layout.axes.x.friction.F_c" = {{relative = 0.05}}
 [pass]
-"x.peak_abs_pos_m" = {{max = 1.0e-5}}
+"x.peak_abs_pos_m" = {{max = 1.3e-5}}  # 0.8 N passes (11 um), 1 N fails (16 um)
 """
 
 
@@ -61,11 +61,13 @@ def test_a_one_key_sweep_reports_each_metric_against_the_keys_values(tmp_path):
             assert line[col] == f"{vals.mean():.4g} [{vals.min():.4g}, {vals.max():.4g}]"
             k = sum(r["passed"] == "1" for r in cases)
             assert line[3].startswith(f"{k}/2")
-            assert line[col + 1].startswith(f"{sum(v <= 10.0 for v in vals)}/2")
+            assert line[col + 1].startswith(f"{sum(v <= 13.0 for v in vals)}/2")
     # A larger drive moves the stage further: the table's means grow with the value.
     means = [float(next(c for c in body if c[0] == "openloop_presliding" and c[1] == v)[col].split()[0])
              for v in ("0.8", "1")]
     assert means[1] > means[0]
+    marks = {c[1]: c[3] for c in body if c[0] == "openloop_presliding"}
+    assert marks == {"0.8": "2/2 all pass", "1": "0/2 all fail"}, marks
     assert "| my_presliding |" in md.split("## Per variant")[1]
 
 
