@@ -427,8 +427,13 @@ def _distribution_plot(rows, variants, m: str, bound, out: Path, plt) -> tuple[s
                    label=f"{v} (n = {len(vals)})")
         ax.set_xticks(ints)
         ax.set_xlim(ints[0] - 0.6, ints[-1] + 0.6)
-    elif len(allv):
-        edges = np.histogram_bin_edges(allv * scale, bins=min(20, max(6, len(allv) // 4)))
+    elif len(allv):  # common bins, as fine as the narrowest spread of a variant needs
+        widths = [np.ptp(vals) * scale / max(5, len(vals) // 3) for vals in data.values() if np.ptp(vals) > 0]
+        lo_v, hi_v = allv.min() * scale, allv.max() * scale
+        width = max(min(widths) if widths else 0.0, (hi_v - lo_v) / 80)
+        edges = (np.arange(lo_v, hi_v + width, width) if width > 0 else
+                 np.array([lo_v - 0.5 * max(abs(lo_v), 1e-12), hi_v + 0.5 * max(abs(hi_v), 1e-12)]))
+        edges = edges if len(edges) >= 2 else np.array([lo_v, lo_v + width])
         for j, (v, vals) in enumerate(data.items()):
             ax.hist(vals * scale, bins=edges, alpha=0.5, color=f"C{j % 10}", edgecolor=f"C{j % 10}",
                     label=f"{v} (n = {len(vals)})")
@@ -439,11 +444,12 @@ def _distribution_plot(rows, variants, m: str, bound, out: Path, plt) -> tuple[s
             ax.text(0.01, 0.97 - 0.08 * j, text, transform=ax.transAxes, fontsize=7, va="top", color=f"C{j % 10}")
     if bound:
         lo, hi = bound
-        for b in (lo, hi):
+        for b, side in ((lo, -0.5), (hi, 0.5)):  # on a discrete axis between the integers
             if b is not None:
-                ax.axvline(b * scale, color="k", ls="--", lw=1, label="pass bound")
+                ax.axvline(b * scale + (side if discrete else 0.0), color="k", ls="--", lw=1,
+                           label=f"pass bound ({'>=' if side < 0 else '<='} {b * scale:g})")
     ax.set(xlabel=f"{m} [{unit}]" if unit else m, ylabel="cases", title=m)
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)
     name = f"dist_{_safe(m)}.png"
     fig.tight_layout()
