@@ -12,9 +12,10 @@ steady constant-velocity plateaus (`plateaus`) whose speeds span more than a fac
 SPEED_SPAN_STRIBECK are the Stribeck experiment, one speed is the ripple run.
 
 Velocity from a quantized position: the fits never differentiate the encoder. The Stribeck stage
-takes each plateau's speed as the slope of a least-squares line (a parabola, for its small
-acceleration) through hundreds of readings, whose error from a quantization step q is of order
-q/T_plateau (20 nm over 0.1 s: 0.2 um/s, 0.1 % of the slowest default speed); the ripple stage needs
+takes each plateau's speed as the slope of a least-squares line through hundreds of readings
+(and its small mean acceleration from least-squares parabolas near its ends), whose error from a
+quantization step q is of order q/T_window (20 nm over 0.03 s: 0.7 um/s, 0.3 % of the slowest
+default speed); the ripple stage needs
 positions only; the presliding stage compares positions. Only to cut the data into one-direction
 stretches is a velocity used, the central difference over VELOCITY_WINDOW_S, whose quantization
 error is at most q/VELOCITY_WINDOW_S (2 um/s for 20 nm): a velocity at that rate would cost 20 nm
@@ -205,7 +206,7 @@ def stretches(t: np.ndarray, x: np.ndarray) -> list[Stretch]:
     return out
 
 
-def steady_part(t: np.ndarray, s: Stretch, skip: float = 0.4, tail: float = 0.1) -> slice:
+def steady_part(t: np.ndarray, s: Stretch, skip: float = 0.6, tail: float = 0.1) -> slice:
     """The rows of a stretch after its transient: from skip of its duration on, tail of it left off the end."""
     t0, t1 = t[s.start], t[s.stop - 1]
     a = s.start + int(np.searchsorted(t[s.start:s.stop], t0 + skip * (t1 - t0)))
@@ -233,19 +234,23 @@ def plateau_fit(t: np.ndarray, x: np.ndarray, rows: slice) -> tuple[float, float
     """(velocity, mean acceleration, the rows they hold for) of a plateau's steady part.
 
     The velocity is the slope of a least-squares line through the positions; the mean acceleration
-    (v_end - v_start) / T, with v_start and v_end the slopes over the first and last fifth, over the
-    rows between those fifths' centres (so that the mean of m*a over those rows is what is taken)."""
+    (v_2 - v_1) / (t_2 - t_1) between two instants a tenth of the way in from either end, each v the
+    derivative there of a least-squares parabola through the fifth of the rows around it (a line
+    would miss a decaying transient's curvature), over the rows between those instants (so that the
+    mean of m*a over them is what is taken)."""
     n = rows.stop - rows.start
-    w = max(2, n // 5)
+    w = max(3, n // 5)
 
-    def slope(a: int, b: int) -> float:
-        tt = t[a:b] - t[a:b].mean()
-        return float(np.dot(tt, x[a:b] - x[a:b].mean()) / np.dot(tt, tt))
+    def rate_at(c: int) -> float:
+        a, b = max(c - w // 2, 0), min(c + w // 2 + 1, len(t))
+        c2, c1, _ = np.polyfit(t[a:b] - t[c], x[a:b] - x[c], 2)
+        return float(c1)
 
-    a0, b0 = rows.start, rows.stop
-    inner = slice(a0 + w // 2, b0 - w // 2)
-    acc = (slope(b0 - w, b0) - slope(a0, a0 + w)) / (t[b0 - w // 2] - t[a0 + w // 2])
-    return slope(inner.start, inner.stop), float(acc), inner
+    c1, c2 = rows.start + w // 2, rows.stop - 1 - w // 2
+    inner = slice(c1, c2)
+    tt = t[inner] - t[inner].mean()
+    v = float(np.dot(tt, x[inner] - x[inner].mean()) / np.dot(tt, tt))
+    return v, (rate_at(c2) - rate_at(c1)) / (t[c2] - t[c1]), inner
 
 
 @dataclasses.dataclass(frozen=True)

@@ -4,14 +4,15 @@ On a steady plateau at speed v the bristles have reached steady sliding and
 
     f_motor - load - f_r(x) - m*a = sign(v) * (F_c + (F_s - F_c) exp(-(v/v_s)^2)) + sigma_2 * v
 
-Each one-direction stretch of the data is one plateau; its steady part (from 40 % of its duration
-to 90 %) gives one point: v and the mean a from least-squares lines through its positions
-(data.plateau_fit; no differentiated encoder), the force as the mean of f_motor less the static
-load and the ripple found before (ripple.py) at each row's position, less m*a (what the plateau
-still accelerated). A stretch whose central-difference velocity strays more than
-data.STEADY_TOLERANCE from the plateau's speed (a reversal, a stop) is no plateau and left out.
-The points of both directions are fitted together with scipy's least_squares; the Jacobian's
-intervals use the points' scatter about the curve (confidence.py).
+Each one-direction stretch of the data is one plateau; its steady part (from 60 % of its duration
+to 90 %: the loop's transient after a reversal has decayed to a few per cent) gives one point: v
+and the mean a from least-squares fits through its positions (data.plateau_fit; no
+differentiated encoder), the force as the mean of f_motor less the static load and the ripple
+found before (ripple.py) at each row's position, less m*a (what the plateau still accelerated).
+A stretch whose central-difference velocity strays more than data.STEADY_TOLERANCE from the
+plateau's speed (a reversal, a stop) is no plateau and left out. The points of both directions
+are fitted together with scipy's least_squares; the Jacobian's intervals use the points' scatter
+about the curve (confidence.py).
 """
 from __future__ import annotations
 
