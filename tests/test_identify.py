@@ -193,7 +193,8 @@ def test_the_experiments_run_on_any_axis_of_the_robots_within_its_travel():
     s = scenario_mod.load("identify_ripple", {"layout.file": "gantry", "identify.axis": "y"})
     phases, end = plan(s.identify, s.layout)
     assert [p.rate for p in phases if p.kind == "ramp"] == [0.03, -0.03] and end == pytest.approx(3.1)
-    with pytest.raises(ScenarioError, match=r"identify\.speeds: expected a stroke of at most 0\.0041 .* towards \+ on z"):
+    with pytest.raises(ScenarioError, match=r"identify\.speeds: expected a stroke of at most 0\.0041 .* "
+                                            r"towards \+ on z"):
         scenario_mod.load("identify_stribeck", {"layout.file": "gantry", "identify.axis": "z"})
     s = scenario_mod.load("identify_stribeck", {"layout.file": "gantry", "identify.axis": "z",
                                                 "identify.plateau_min_s": 0.04, "identify.speeds": [1e-3, 0.03]})

@@ -6,8 +6,8 @@ friction level plus the ripple,
     f_motor - load = F(v) + A_r1 sin(omega x) + A_r2 cos(omega x)      [N; N*m on a rotary stage]
 
 Each stretch's steady rows (from where its velocity has settled to SETTLED, data.settled_part, and
-not before a tenth of the stretch) are
-averaged in BINS_PER_STRETCH consecutive groups (their mean position and force), which leaves the controller's chatter and the current noise out and makes
+not before a tenth of the stretch) are averaged in BINS_PER_STRETCH consecutive groups (their
+mean position and force), which leaves the controller's chatter and the current noise out and makes
 the residuals close to independent. omega is found first on a grid (for each omega the rest is
 linear: a level per stretch and the two amplitudes), from one period over the stroke to a quarter
 of the bins' Nyquist limit; then all of it is refined with scipy's least_squares. A stroke shorter
