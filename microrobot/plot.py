@@ -377,7 +377,8 @@ class _Figures:
                 a.grid(alpha=0.3)
         ax[0][0].set_title(f"{self.name}: moving axes ({', '.join(axes)})", pad=14)
         ax[0][1].set_title("x − x_d: the tracking error e1 under motion control;\n"
-                           "under force control (strips) the force loop's offset", pad=14, fontsize=9)
+                           "under force control (strips) the force loop's offset" if forced else
+                           "tracking error e1 = x − x_d", pad=14, fontsize=9 if forced else None)
         for a in ax[-1]:
             a.set(xlabel="time [s]")
         self.save(fig, "motion", ax.ravel())
