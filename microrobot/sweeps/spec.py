@@ -120,11 +120,13 @@ class SweepSpec:
         out = []
         axes = [v["scale"] if isinstance(v, dict) else v for v in self.grid.values()]
         scaled = {k for k, v in self.grid.items() if isinstance(v, dict)}
-        combos = list(itertools.product(*axes)) if self.grid else [()]
         samples = range(self.sample_count) if self.sample_count else [-1]
-        n = len(self.scenarios) * len(combos) * len(samples)
+        n = len(self.scenarios) * math.prod(len(v) for v in axes) * len(samples)  # before making any of them
         if n > MAX_CASES:
-            raise ScenarioError(str(self.path), "grid", f"at most {MAX_CASES} cases", n)
+            raise ScenarioError(str(self.path), "sample.count" if len(samples) > MAX_CASES else "grid",
+                                f"at most {MAX_CASES} cases", n)
+        combos = list(itertools.product(*axes)) if self.grid else [()]
+        seen: dict[str, Case] = {}
         for variant in self.scenarios:
             base = scenario_mod.load(variant, self.fixed, self._labels())
             flat = _flat_numbers(dataclasses.asdict(base))
@@ -145,7 +147,21 @@ class SweepSpec:
                                            .encode()).hexdigest()[:16]
                     labels = {key: str(self.path) for key in values}
                     scenario_mod.load(variant, values, labels)  # fail before running anything
-                    out.append(Case(case_id, len(out), variant, k, values))
+                    if case_id in seen:  # the same run twice: it would be stored once, and the count lie
+                        twice = seen[case_id]
+                        if self.scenarios.count(variant) > 1:
+                            key, got = "scenarios", self.scenarios
+                        elif twice.sample != k:
+                            key, got = "sample.count", self.sample_count
+                        else:
+                            key, got = "grid", dict(self.grid)
+                        raise ScenarioError(str(self.path), key, "values that make every case a different run "
+                                            f"(two cases would both run {variant} with {values}; [sample] needs "
+                                            f"[sample.uniform] keys to differ)" if key == "sample.count" else
+                                            "values that make every case a different run (two cases would both "
+                                            f"run {variant} with {values})", got)
+                    seen[case_id] = Case(case_id, len(out), variant, k, values)
+                    out.append(seen[case_id])
         return out
 
     def _draw(self, key: str, k: int, base_value: float) -> float:
@@ -267,9 +283,9 @@ def _values(spec, key: str, src: str) -> list:
         return spec
     if isinstance(spec, dict) and {"from", "to", "count"} <= set(spec) and set(spec) <= {"from", "to", "count", "log"}:
         a, b, n, log = spec["from"], spec["to"], spec["count"], spec.get("log", False)
-        if not (isinstance(n, int) and n >= 1) or not all(isinstance(v, (int, float)) and math.isfinite(v)
-                                                          for v in (a, b)):
-            raise ScenarioError(src, key, "from and to finite, count an integer >= 1", spec)
+        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= MAX_CASES) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (a, b)):
+            raise ScenarioError(src, key, f"from and to finite numbers, count an integer in [1, {MAX_CASES}]", spec)
         if log and not (a > 0 and b > 0):
             raise ScenarioError(src, key, "from and to > 0 for a log range", spec)
         if n == 1:
