@@ -52,7 +52,10 @@ def parts_grid(n: int) -> dict:
 def bench_model(name: str, steps: int = 200_000, repeats: int = 7, parts: int | None = None) -> dict:
     if steps < 1 or repeats < 1:
         raise ValueError("steps and repeats must be >= 1")
-    s = scenario_mod.load(BENCH_SCENARIOS[name], parts_grid(parts) if parts is not None else None)
+    # Fixed stepping: the bench measures the cost of one physics step against bare mj_step (adaptive
+    # stepping changes how many steps a run takes, not what one costs).
+    s = scenario_mod.load(BENCH_SCENARIOS[name], {**(parts_grid(parts) if parts is not None else {}),
+                                                  "stepping.adaptive": False})
     sim = Simulation(s)
     sim.run[0]["end_step"] = np.iinfo(np.int64).max  # the bench runs past the scenario's duration
     task = make_task(s, sim)

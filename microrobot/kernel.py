@@ -24,6 +24,46 @@ Each physics step k (time t = k*dt), in this fixed order:
      the run's metrics need, gathered the same way) into a second buffer, so
      that the metrics (metrics.py) see the physics rate whatever `every_n` is.
 Between events nothing Python runs, nothing is allocated, nothing is looked up by name.
+
+Adaptive stepping (`stepping.adaptive`; RunRecord.big > 1). At a step k that is a
+multiple of big (so a control sample falls only on its start: the sample period is
+a multiple of big*dt), the kernel takes one large step H = big*dt instead of big
+small ones when all of these hold (`_large_step_ok`):
+  - the grid: the run's end, the call's step budget, the next row (k multiple of
+    every_n) and every time stop condition lie at or after k + big, so rows and
+    time stops fall on exactly the steps they fall on with fixed stepping (other
+    stop conditions are checked at the large steps' ends);
+  - no contact force on any monitor for the last settle_steps steps (`settle_s`);
+  - every axis under a sampled controller (the open-loop drive is evaluated
+    every step dt: its runs never take a large step) and every free body at rest
+    (a parked part; a part in play is in contact or falling);
+  - the separation bound: G > min_gap + S*(2*H + settle_s), where S bounds the
+    speed along the approach direction a of any point of the model relative to
+    any other, S = sum over the non-free joints of |qdot| times its lever: |a.u|
+    for a slide of world axis u, R*|a x u| for a hinge (R: twice the model's
+    extent; a point's velocity omega x r has the component r.(a x u)*omega along
+    a), and G bounds the distance between tool and work from below: the tip-wafer geom distance (MuJoCo's distance sensor, the tip_gap
+    column) and, for every other colliding geom of the tool, its separation along
+    the approach direction a from every colliding geom of the work,
+    (a.c_w - e_w) - (a.c_t + e_t), with c the centre of the geom's bounding box
+    and e = sum_k |a.R[:,k]| * half_k its half extent along a (world frame, after
+    the last step). A point travels at most S*H + A*H^2/2 in the step, so no
+    contact can begin within it for accelerations A < 2*min_gap/H^2 (1e5 m/s^2 at
+    0.5 mm and 1e-4 s), nor within settle_s after it while the speeds stay below 2 S.
+The large step's positions are those of the big small steps it replaces, for a constant
+acceleration within it: MuJoCo's semi-implicit Euler step gives x + H*v' (v' = v + a*H),
+big steps of dt give x + H*v + a*H*(H + dt)/2, so after a large step every slide and hinge
+joint's position is corrected by -(v' - v)*(H - dt)/2 (velocities are the same either way).
+Without it the positions would lead by v*(H - dt)/2 during a move (a 0.3 um larger tracking
+error on the corner tours), and the move's end state would differ.
+The stiff elements are checked once (sim.py `_large_step`): a spring joint takes
+the large step only if omega*H <= 0.2 or it is at least critically damped
+(quasi-static: MuJoCo integrates joint damping implicitly), and each axis's
+friction presliding mode sqrt(sigma_0/m)*H <= 0.2; the LuGre bristle update is
+exact at any step, and a large step applies the mean of the friction forces of the
+small steps it replaces at the held speed (lugre.py). Otherwise big is reduced until they hold. MuJoCo's
+timestep (m.opt.timestep) is set for each step; the controllers keep their sample
+period; each step's length is in the metrics rows (h).
 """
 from __future__ import annotations
 
@@ -35,9 +75,9 @@ import numba
 import numpy as np
 
 from microrobot._mujoco_c import mj_step
-from microrobot.control.registry import AxisControlRecord, control_step
+from microrobot.control.registry import OPEN_LOOP, AxisControlRecord, control_step
 from microrobot.monitors import update as update_monitor
-from microrobot.physics.lugre import LuGreParams, lugre_force_and_update
+from microrobot.physics.lugre import LuGreParams, lugre_force_and_update, lugre_mean_force_and_update
 from microrobot.physics.ripple import RippleRecord, ripple_force
 from microrobot.physics.sensors import EncoderRecord, encoder_sample, read_force, sample_force
 from microrobot.records import array_field
@@ -124,6 +164,13 @@ class RunRecord:
     fail_what: int = 0  # which quantity (WHAT), or the MuJoCo warning
     fail_value: float = 0.0
     max_abs_current_a: float = 0.0
+    big: int = 1  # physics steps in one large step (1: fixed stepping)
+    settle_steps: int = 0  # contact-free steps before a large step
+    last_contact_step: int = 0  # the step after the latest one with a contact force on a monitor
+    min_gap_m: float = 0.0  # separation bound: the gap kept beyond the travel bound [m]
+    settle_s: float = 0.0  # ... and the time at dt kept before contact at the speed bound [s]
+    large_steps: int = 0  # large steps taken
+    gap_bound_m: float = 0.0  # the latest separation bound G [m] (diagnostics)
     workspace_lo: np.ndarray = array_field((3,), "STOP_BODY_OUTSIDE box, world frame [m]")
     workspace_hi: np.ndarray = array_field((3,))
 
@@ -152,15 +199,84 @@ def _stop_holds(c, t, qpos, axes, sensors, contacts, run) -> bool:
     return False
 
 
+@numba.njit(cache=True, inline="always")
+def _separation(tool, work, xpos, xmat, aabb, a) -> float:
+    """Lower bound on the distance between any tool geom and any work geom: their separation along
+    the approach direction a, from their bounding boxes (module doc)."""
+    gap = math.inf
+    for ti in range(tool.shape[0]):
+        g = tool[ti]
+        front = 0.0
+        for r in range(3):
+            c = xpos[g, r]
+            for q in range(3):
+                c += xmat[g, 3 * r + q] * aabb[g, q]
+            front += a[r] * c
+        for q in range(3):
+            front += abs(a[0] * xmat[g, q] + a[1] * xmat[g, 3 + q] + a[2] * xmat[g, 6 + q]) * aabb[g, 3 + q]
+        for wi in range(work.shape[0]):
+            w = work[wi]
+            back = 0.0
+            for r in range(3):
+                c = xpos[w, r]
+                for q in range(3):
+                    c += xmat[w, 3 * r + q] * aabb[w, q]
+                back += a[r] * c
+            for q in range(3):
+                back -= abs(a[0] * xmat[w, q] + a[1] * xmat[w, 3 + q] + a[2] * xmat[w, 6 + q]) * aabb[w, 3 + q]
+            if back - front < gap:
+                gap = back - front
+    return gap
+
+
 @numba.njit(cache=True)
-def run_until(m_addr, d_addr, mj, records, recording, max_steps):
+def _large_step_ok(k, k_end, run, axes, contacts, stops, qvel, stepping) -> bool:
+    """Whether the step at k may be one large step of run.big steps (module doc)."""
+    timestep, joints, free_dofs, tool, work, xpos, xmat, aabb, approach, xaxis, v_before = stepping
+    m, dt, every_n = run.big, run.dt, run.every_n
+    if k + m > k_end or (k // every_n + 1) * every_n < k + m or k - run.last_contact_step < run.settle_steps:
+        return False
+    for c in range(run.n_stops):
+        if stops[c].kind == STOP_TIME and (k + m - 1) * dt >= stops[c].value:
+            return False
+    for j in range(axes.shape[0]):
+        if axes[j].control.mode == OPEN_LOOP:
+            return False
+    for i in range(free_dofs.shape[0]):
+        if qvel[free_dofs[i]] != 0.0:
+            return False
+    speed = 0.0
+    ax, ay, az = approach[0], approach[1], approach[2]
+    for i in range(joints.shape[0]):  # (joint id, its DOF, lever: 0 for a slide, R for a hinge, qpos address)
+        jid, dof, lever = int(joints[i, 0]), int(joints[i, 1]), joints[i, 2]
+        ux, uy, uz = xaxis[jid, 0], xaxis[jid, 1], xaxis[jid, 2]
+        if lever == 0.0:
+            speed += abs(qvel[dof]) * abs(ax * ux + ay * uy + az * uz)
+        else:
+            cx, cy, cz = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
+            speed += abs(qvel[dof]) * lever * math.sqrt(cx * cx + cy * cy + cz * cz)
+    gap = _separation(tool, work, xpos, xmat, aabb, approach)
+    if contacts.shape[0] > 0 and contacts[0].gap_adr >= 0 and contacts[0].gap_m < gap:
+        gap = contacts[0].gap_m
+    run.gap_bound_m = gap
+    return gap > run.min_gap_m + speed * (2.0 * m * dt + run.settle_s)
+
+
+@numba.njit(cache=True)
+def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping):
     """Advance until a stop condition, a full row buffer, max_steps steps, the end or a failure.
 
     m_addr, d_addr: MjModel/MjData addresses. mj = (qpos, qvel, ctrl, qfrc_applied, sensordata,
     warning counts). records = (axes, force sensors, contact monitors, stop conditions, run: the
     RunRecord, a length-1 array). recording = (rows, column sources (n, 2): which flat record
-    array and where, the flat record arrays, free-body qpos addresses, their rows).
-    Returns the status (also in run.status); run.rows rows were written from rows[0].
+    array and where, the flat record arrays, free-body qpos addresses, their rows, metrics rows,
+    their column sources (m, 2): columns 0 and 1 are t and the step's length h, the rest gathered).
+    stepping = (MuJoCo's timestep (a length-1 view of m.opt.timestep), the non-free joints (n, 4):
+    joint id, DOF, hinge lever (0: a slide), qpos address, the free DOFs, the tool's and the work's
+    colliding geoms, geom_xpos, geom_xmat, geom_aabb, the approach direction, xaxis, a scratch
+    array of n velocities): adaptive stepping (module doc; run.big).
+    Returns the status (also in run.status); run.rows rows were written from rows[0] and
+    run.metric_rows metrics rows from metrics rows[0]. ROWS_FULL: either buffer is full.
     """
     qpos, qvel, ctrl, qfrc, sensordata, warnings = mj
     axes, sensors, contacts, stops, runs = records
@@ -174,11 +290,15 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
     n_cols, capacity = col_src.shape[0], rows.shape[0]
     n_mcols, mcapacity = mcol_src.shape[0], mrows.shape[0]
     dt, every_n, sps = run.dt, run.every_n, run.steps_per_sample
+    timestep, joints, v_before = stepping[0], stepping[1], stepping[10]
+    big = run.big
     row = 0
     mrow = 0
     run.rows = 0
     run.metric_rows = 0
-    for i in range(max_steps + 1):
+    k_end = run.step + max_steps  # the budget
+    timestep[0] = dt
+    while True:
         k = run.step
         t = k * dt
         if k >= run.end_step:
@@ -193,9 +313,16 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
         if (record and row >= capacity) or mrow >= mcapacity:
             run.status = ROWS_FULL
             return ROWS_FULL
-        if i == max_steps:
+        if k >= k_end:
             run.status = BUDGET_SPENT
             return BUDGET_SPENT
+        n = 1
+        if big > 1 and k % big == 0 and _large_step_ok(k, min(k_end, run.end_step), run, axes, contacts, stops,
+                                                       qvel, stepping):
+            n = big
+        h = n * dt
+        if timestep[0] != h:
+            timestep[0] = h
         sample = (k % sps) == 0
         if sample:
             for s in range(n_sensors):
@@ -216,7 +343,10 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
             if sample:
                 encoder_sample(a.encoder, x, a.control.servo.period_s)
             u = control_step(t, sample, a, sensors)
-            f_fric, z_next = lugre_force_and_update(a.z, v, dt, a.friction)
+            if n == 1:
+                f_fric, z_next = lugre_force_and_update(a.z, v, dt, a.friction)
+            else:  # the mean force of the n small steps it stands for, the exact state after them
+                f_fric, z_next = lugre_mean_force_and_update(a.z, v, dt, n, a.friction)
             if not (math.isfinite(f_fric) and math.isfinite(u)):
                 run.fail_index, run.fail_what = j, (2 if not math.isfinite(f_fric) else 4)
                 run.fail_value = f_fric if not math.isfinite(f_fric) else u
@@ -236,7 +366,13 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
             rows[row, 0] = t
             for q in range(free_adr.shape[0]):
                 free_rows[row, q] = qpos[free_adr[q]]
+        if n > 1:
+            for q in range(joints.shape[0]):
+                v_before[q] = qvel[int(joints[q, 1])]
         mj_step(m_addr, d_addr)
+        if n > 1:  # positions as the small steps would have them (module doc)
+            for q in range(joints.shape[0]):
+                qpos[int(joints[q, 3])] -= (qvel[int(joints[q, 1])] - v_before[q]) * (0.5 * (h - dt))
         for w in range(n_fatal):
             if warnings[FATAL_WARNINGS[w]] != warnings_before[w]:
                 # MuJoCo has reset the state: stop before anything of it is recorded.
@@ -244,11 +380,15 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
                 run.fail_value = warnings[FATAL_WARNINGS[w]]
                 run.status = MUJOCO_WARNING
                 return MUJOCO_WARNING
-        run.step = k + 1
+        run.step = k + n
+        if n > 1:
+            run.large_steps += 1
         for s in range(n_sensors):
             read_force(sensors[s], sensordata, contacts)
         for c in range(n_contacts):
             f = update_monitor(contacts[c], sensordata, t)
+            if f > 0.0:
+                run.last_contact_step = k + n
             if not math.isfinite(f):
                 run.fail_index, run.fail_what, run.fail_value = -1 - c, 3, f
                 run.status = NON_FINITE
@@ -259,10 +399,8 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps):
             row += 1
             run.rows = row
         mrows[mrow, 0] = t
-        mrows[mrow, 1] = dt
+        mrows[mrow, 1] = h
         for col in range(2, n_mcols):
             mrows[mrow, col] = flats[mcol_src[col, 0]][mcol_src[col, 1]]
         mrow += 1
         run.metric_rows = mrow
-    run.status = BUDGET_SPENT
-    return BUDGET_SPENT

@@ -24,7 +24,10 @@ Force control (tip-wafer contact force from MuJoCo):
   contact_losses, max_current_a (full-rate, from the kernel's monitors);
   settle_time_s (from then on within +-5 % of the desired force; None if never),
   steady_force_mean_n, steady_force_std_n (over the last 0.2 s before the last step).
-Motion control (per axis, e1 = pos - pos_des):
+Motion control (per axis, e1 = pos - pos_des, at the control samples: the reference
+pos_des is the controller's, held between its samples, so between them e1 would carry
+a sawtooth of up to speed * sample period that is no tracking error; the samples
+are steps of fixed and adaptive stepping alike):
   A.max_abs_tracking_error_m, A.max_abs_tracking_error_late_m (from half the last
   step's time on), A.rms_tracking_error_m; max_current_a, max_force_n.
 """
@@ -266,6 +269,7 @@ class MotionMetrics:
     def __init__(self, s: Scenario, columns: list[str], axes: list[tuple[str, str]]):
         col = {c: i for i, c in enumerate(columns)}
         self.t_col, self.h_col = col[TIME], col[STEP]
+        self.dt, self.sps, self.period = s.dt_s, s.steps_per_sample, s.control.sample_period_s
         self.late_start = last_step_time(s) / 2
         self.axes = [(name, unit, col[f"{name}.pos"], col[f"{name}.pos_des"]) for name, unit in axes]
         n = len(axes)
@@ -276,9 +280,10 @@ class MotionMetrics:
         self.time = 0.0
 
     def add(self, rows: np.ndarray) -> None:
+        rows = rows[np.rint(rows[:, self.t_col] / self.dt).astype(np.int64) % self.sps == 0]  # the samples
         if not len(rows):
             return
-        h = rows[:, self.h_col]
+        h = np.full(len(rows), self.period)
         late = rows[:, self.t_col] >= self.late_start
         any_late = bool(late[-1])  # t is increasing
         for a, (_, _, pi, di) in enumerate(self.axes):

@@ -73,6 +73,22 @@ class RecordParams:
 
 
 @dataclasses.dataclass(frozen=True)
+class SteppingParams:
+    """Adaptive time stepping (kernel.py): the large step dt_max_s where nothing can touch, dt_s elsewhere."""
+
+    adaptive: bool = param(False, "-", "take the large step dt_max_s while no contact can occur within it (and "
+                           "within settle_s after it), every axis is under a sampled controller and no free body "
+                           "moves; dt_s otherwise")
+    dt_max_s: float = param(0.0, "s", "the large step (0: control.sample_period_s); a whole multiple of dt_s that "
+                            "divides control.sample_period_s", "nonnegative")
+    min_gap_m: float = param(0.5e-3, "m", "the smallest tool-work separation a large step may start from, on top "
+                             "of the travel bound (so that the last 0.5 mm of an approach and its deceleration are "
+                             "at dt_s)", "positive")
+    settle_s: float = param(0.01, "s", "contact-free time at dt_s before the first large step, and the time "
+                            "at dt_s kept before any contact at the current speed bound", "nonnegative")
+
+
+@dataclasses.dataclass(frozen=True)
 class MoveParams:
     """One phase of motion ([[moves]] entry): a synchronized point-to-point move, or a sine on one axis."""
 
@@ -106,11 +122,19 @@ class Scenario:
     sensors: SensorParams = section(SensorParams, "encoders and force sensor")
     uncertainty: UncertaintyParams = section(UncertaintyParams, "plant-model mismatch")
     record: RecordParams = section(RecordParams, "what is written")
+    stepping: SteppingParams = section(SteppingParams, "time stepping: the large step where nothing touches")
 
     @property
     def steps_per_sample(self) -> int:
         """Physics steps per controller sample (sample_period_s / dt_s)."""
         return int(round(self.control.sample_period_s / self.dt_s))
+
+    @property
+    def steps_per_large_step(self) -> int:
+        """Physics steps dt_s in one large step of adaptive stepping (1: adaptive stepping off)."""
+        if not self.stepping.adaptive:
+            return 1
+        return int(round((self.stepping.dt_max_s or self.control.sample_period_s) / self.dt_s))
 
     @property
     def n_steps(self) -> int:
@@ -393,6 +417,13 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
         key = "control.sample_period_s"
         raise ScenarioError(origin(key), key, f"a whole multiple (>= 1) of dt_s = {s.dt_s:g} s",
                             s.control.sample_period_s)
+    dt_max = s.stepping.dt_max_s or s.control.sample_period_s
+    big, per_sample = dt_max / s.dt_s, s.control.sample_period_s / dt_max
+    if abs(big - round(big)) > 1e-9 * big or round(big) < 1 or abs(per_sample - round(per_sample)) > 1e-9 * per_sample \
+            or round(per_sample) < 1:
+        key = "stepping.dt_max_s"
+        raise ScenarioError(origin(key), key, f"0, or a whole multiple of dt_s = {s.dt_s:g} s that divides "
+                            f"control.sample_period_s = {s.control.sample_period_s:g} s", s.stepping.dt_max_s)
     if s.control.mode == "open_loop" and s.drive.axis not in names:
         raise ScenarioError(origin("drive.axis"), "drive.axis", f"a stage of the layout ({', '.join(names)})",
                             s.drive.axis)

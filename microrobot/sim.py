@@ -8,7 +8,9 @@ It never imports Rerun and writes no files: the runner does that.
 """
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import math
 
 import mujoco
 import numpy as np
@@ -34,6 +36,9 @@ WORKSPACE_MARGIN_M = 0.05
 # Metrics rows (one per physics step) the kernel writes before they go to the metrics: ~1 ms of
 # Python per call against the steps' ~0.1 s.
 METRIC_ROWS = 32768
+# Adaptive stepping (kernel.py): the largest omega*H of a spring joint that is not at least critically
+# damped, and of each axis's friction presliding mode, that a large step H may have.
+STIFF_OMEGA_H = 0.2
 
 
 # MuJoCo's warnings come here instead of stderr and MUJOCO_LOG.TXT in the user's directory (the
@@ -143,6 +148,10 @@ class Simulation:
         mujoco.mj_forward(self.model, self.data)
         d = self.data
         self._mj = (d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, d.warning.number)
+        self._stepping = self._stepping_arrays()
+        r["big"] = self.large_step_steps = self._large_step()
+        r["settle_steps"] = int(math.ceil(s.stepping.settle_s / s.dt_s - 1e-9))
+        r["min_gap_m"], r["settle_s"] = s.stepping.min_gap_m, s.stepping.settle_s
 
     # --- building the records ----------------------------------------------------------
 
@@ -193,6 +202,79 @@ class Simulation:
             rec.source, rec.adr = SPRING, b.tip_contact_adr
             rec.stiffness_n_per_m, rec.damping_ns_per_m = b.contact_stiffness_n_per_m, b.contact_damping_ns_per_m
         return rec
+
+    def _stepping_arrays(self):
+        """What the kernel's adaptive stepping reads (kernel.run_until's `stepping`)."""
+        m, d = self.model, self.data
+        free, hinge, slide = (int(k) for k in (mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_HINGE,
+                                               mujoco.mjtJoint.mjJNT_SLIDE))
+        joints, free_dofs, unbounded = [], [], False
+        for j in range(m.njnt):
+            adr, kind = int(m.jnt_dofadr[j]), int(m.jnt_type[j])
+            if kind == free:
+                free_dofs += range(adr, adr + 6)
+            elif kind in (hinge, slide):
+                joints.append((j, adr, 2.0 * m.stat.extent if kind == hinge else 0.0, int(m.jnt_qposadr[j])))
+            else:  # a ball joint: no axis to bound its speed by (none in the layouts): no large steps
+                unbounded = True
+        tip = m.geom("tip").id
+        in_pair = set(m.pair_geom1.tolist()) | set(m.pair_geom2.tolist())
+        wafer = m.geom("wafer").id
+        tool_root, work_root = int(m.body_rootid[m.geom_bodyid[tip]]), int(m.body_rootid[m.geom_bodyid[wafer]])
+        tool, work = [], []
+        for g in range(m.ngeom):
+            if not (m.geom_contype[g] or m.geom_conaffinity[g] or g in in_pair):
+                continue
+            root = int(m.body_rootid[m.geom_bodyid[g]])
+            if root == tool_root and g != tip:
+                tool.append(g)
+            elif root == work_root:
+                work.append(g)
+        self.stepping_bounded = tool_root != work_root and not unbounded  # else no bound: no large step
+        # MuJoCo's timestep, as a one-element array the kernel writes (mjModel holds it at a fixed offset:
+        # found by writing two values through the bindings).
+        probe = np.frombuffer((ctypes.c_double * 512).from_address(m._address), dtype=np.float64)
+        old, found = m.opt.timestep, None
+        for value in (0.000123456789, 0.000987654321):
+            m.opt.timestep = value
+            hits = set(np.flatnonzero(probe == value).tolist())
+            found = hits if found is None else found & hits
+        m.opt.timestep = old
+        if len(found) != 1:
+            raise RuntimeError("MjModel.opt.timestep not found in the model's memory")
+        i = found.pop()
+        timestep = np.frombuffer((ctypes.c_double * 1).from_address(m._address + 8 * i), dtype=np.float64)
+        return (timestep, np.array(joints, dtype=np.float64).reshape(-1, 4), np.array(free_dofs, dtype=np.int64),
+                np.array(tool, dtype=np.int64), np.array(work, dtype=np.int64), d.geom_xpos, d.geom_xmat,
+                np.ascontiguousarray(m.geom_aabb), np.asarray(self.built.approach, dtype=np.float64), d.xaxis,
+                np.zeros(len(joints)))
+
+    def _large_step(self) -> int:
+        """Physics steps in a large step: stepping.dt_max_s / dt_s, reduced (to a divisor) until every
+        stiff element is integrated accurately at it (kernel.py); 1 with adaptive stepping off."""
+        s, m = self.scenario, self.model
+        big = s.steps_per_large_step
+        if big <= 1 or not self.stepping_bounded:
+            return 1
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, self.data, M)
+        omegas = []
+        for j in range(m.njnt):
+            k, dof = float(m.jnt_stiffness[j]), int(m.jnt_dofadr[j])
+            if k > 0.0 and M[dof, dof] > 0.0:
+                omega = math.sqrt(k / M[dof, dof])
+                if float(m.dof_damping[dof]) < 2.0 * M[dof, dof] * omega:  # under-damped: it rings
+                    omegas.append(omega)
+        for a in self.built.axes:
+            omegas.append(math.sqrt(s.layout.axes[a.name].friction.sigma_0 / a.moving_mass))
+        while big > 1 and max(omegas, default=0.0) * big * s.dt_s > STIFF_OMEGA_H:
+            big = max(b for b in range(1, big) if big % b == 0)
+        return big
+
+    @property
+    def large_steps(self) -> int:
+        """Large steps taken so far (adaptive stepping)."""
+        return int(self.run[0]["large_steps"])
 
     # --- what the task layer may change between events ---------------------------------
 
@@ -277,7 +359,7 @@ class Simulation:
                                (self.axes, self.sensors, self.contacts, self.stops, self.run),
                                (rows[written:], self._col_src, self._flats, free_adr,
                                 free_rows[written:] if free_rows is not None else self._no_free_rows,
-                                self._mrows, self._mcol_src), left)
+                                self._mrows, self._mcol_src), left, self._stepping)
             written += int(run["rows"])
             n_metric = int(run["metric_rows"])
             self.metrics.add(self._mrows[:n_metric])
@@ -285,6 +367,7 @@ class Simulation:
             if not (status == ROWS_FULL and n_metric == METRIC_ROWS):
                 break
         self._rows_written = written
+        self._stepping[0][0] = self.scenario.dt_s  # between calls MuJoCo's timestep is dt_s
         if status in (NON_FINITE, JOINT_LIMIT, MUJOCO_WARNING):
             raise SimulationError(self._describe(status), self.time_s)
         return status

@@ -73,6 +73,8 @@ def test_motion_metrics_equal_numpy_on_the_full_rate_rows(run_scenario):
     col, coarse = _full_rate(run_scenario, "motion_point_to_point")
     m = coarse.metrics
     t, e = col("t"), np.abs(col("x.pos") - col("x.pos_des"))
+    sample = np.rint(t / 1e-5).astype(int) % 10 == 0  # the controller's samples (dt 1e-5 s, 1e-4 s)
+    t, e = t[sample], e[sample]
     assert m["x.rms_tracking_error_m"] == pytest.approx(np.sqrt(np.mean(e * e)), rel=1e-9)
     assert m["x.max_abs_tracking_error_m"] == pytest.approx(np.max(e), rel=1e-12)
     assert m["x.max_abs_tracking_error_late_m"] == pytest.approx(np.max(e[t >= t[-1] / 2]), rel=1e-12)

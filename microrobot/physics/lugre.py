@@ -91,3 +91,28 @@ def steady_state_friction(v, p: LuGreParams):
     """Steady sliding friction sign(v)*(F_c + (F_s-F_c) exp(-(v/v_s)^2)) + sigma_2 v [N] (numpy)."""
     v = np.asarray(v, dtype=float)
     return np.sign(v) * (p.F_c + (p.F_s - p.F_c) * np.exp(-((v / p.v_s) ** 2))) + p.sigma_2 * v
+
+
+@numba.njit(cache=True, inline="always")
+def lugre_mean_force_and_update(z: float, v: float, dt: float, n: int, p) -> tuple[float, float]:
+    """One large step of n steps dt at speed v (adaptive stepping, kernel.py): the mean of the forces
+    that n calls of lugre_force_and_update would give, and the bristle state after them.
+
+    With v held, the n steps' states are z_i = z_ss + (z - z_ss) * r^i (r = exp(-a*dt)), so their
+    mean is z_ss + (z - z_ss) * (1 - r^n) / (n * (1 - r)), and the force, linear in z, is that of
+    the mean state; the state after them is the exact update over n*dt. The large step then gives
+    MuJoCo the impulse the n small steps would have (for v constant over it), not the force at its
+    start held for n*dt, which would lag the bristles' relaxation (a*dt ~ 0.04 at 0.05 m/s).
+    """
+    sigma_0 = p.sigma_0
+    g = stribeck_level(v, p.F_c, p.F_s, p.v_s) / sigma_0
+    a = abs(v) / g
+    z_mean, z_next = z, z
+    if a > 0.0:
+        z_ss = g if v > 0.0 else -g
+        one = math.expm1(-a * dt)  # r - 1
+        if one != 0.0:
+            z_mean = z_ss + (z - z_ss) * math.expm1(-a * dt * n) / (n * one)
+        z_next = z_ss + (z - z_ss) * math.exp(-a * dt * n)
+    force = sigma_0 * z_mean + p.sigma_1 * (v - a * z_mean) + p.sigma_2 * v
+    return force, z_next

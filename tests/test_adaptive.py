@@ -1,0 +1,114 @@
+"""Adaptive stepping against fixed stepping (`stepping.adaptive = false`) on the shipped scenarios.
+
+Each check runs a shipped scenario (shortened where its property shows early) both ways and compares
+what the run reports, with the tolerances of issue 21: pick-and-place (ideal sensors) within 5 nm per
+placement and 0.5 uN per force; touch-down first contact within 0.1 ms, peak and steady force within
+1 %; corner tours within 10 nm; open-loop and bench scenarios equal. Every adaptive run must have taken
+large steps where it can (else the comparison would be empty), and its rows lie on the same times.
+"""
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from microrobot import scenario as scenario_mod
+from microrobot.kernel import _separation
+from microrobot.output import read_timeseries
+from microrobot.sim import Simulation
+
+ON, OFF = {"stepping.adaptive": True}, {"stepping.adaptive": False}
+
+
+def _both(run_scenario, name, **over):
+    fixed = run_scenario(name, **over, **OFF)
+    adaptive = run_scenario(name, **over, **ON)
+    assert fixed.status == adaptive.status == "ok", (fixed.message, adaptive.message)
+    return fixed, adaptive
+
+
+def _large_steps(result) -> int:
+    import json
+
+    return json.loads((result.out_dir / "metrics.json").read_text())["large_steps"]
+
+
+def test_touchdown_first_contact_peak_and_steady_force(run_scenario):
+    fixed, adaptive = _both(run_scenario, "robot_touchdown_gantry", duration_s=3.0)
+    assert _large_steps(fixed) == 0 and _large_steps(adaptive) > 500  # the 0.15 s move down
+    f, a = fixed.metrics, adaptive.metrics
+    assert abs(a["first_contact_s"] - f["first_contact_s"]) <= 1e-4
+    assert a["peak_force_n"] == pytest.approx(f["peak_force_n"], rel=0.01)
+    assert a["steady_force_mean_n"] == pytest.approx(f["steady_force_mean_n"], rel=0.01)
+    # The rows are on the fixed-step grid: the same times, row for row.
+    cf, rf = read_timeseries(fixed.out_dir)
+    ca, ra = read_timeseries(adaptive.out_dir)
+    assert cf == ca and np.array_equal(rf[:, 0], ra[:, 0])
+
+
+def test_corner_tour_tracking_within_10_nm(run_scenario):
+    fixed, adaptive = _both(run_scenario, "robot_corners_gantry", duration_s=2.0)
+    assert _large_steps(adaptive) > 5000
+    keys = [k for k in fixed.metrics if "tracking_error" in k and k.endswith("_m")]
+    assert keys
+    for k in keys:
+        assert abs(adaptive.metrics[k] - fixed.metrics[k]) <= 10e-9, k
+    cf, rf = read_timeseries(fixed.out_dir)
+    ca, ra = read_timeseries(adaptive.out_dir)
+    assert cf == ca and np.array_equal(rf[:, 0], ra[:, 0])
+    for c in cf:  # where the tour is at the end (a corner, at rest)
+        if c.endswith(".pos"):
+            assert abs(ra[-1, ca.index(c)] - rf[-1, cf.index(c)]) <= 10e-9, c
+
+
+def test_pick_and_place_one_part_within_5_nm_and_half_a_micronewton(run_scenario):
+    over = {"sensors.ideal": True, "task.parts": [{"slot": "0_1", "site": "b"}]}
+    fixed, adaptive = _both(run_scenario, "pick_and_place_gantry", **over)
+    assert _large_steps(adaptive) > 1000
+    assert len(fixed.parts) == len(adaptive.parts) == 1
+    for pf, pa in zip(fixed.parts, adaptive.parts):
+        assert pf["success"] and pa["success"]
+        for k, v in pf.items():
+            if k.endswith("error_x_m") or k.endswith("error_y_m"):
+                assert abs(pa[k] - v) <= 5e-9, k
+            elif k.endswith("force_n"):
+                assert abs(pa[k] - v) <= 0.5e-6, k
+
+
+@pytest.mark.parametrize("name", ["openloop_ripple", "openloop_stickslip"])
+def test_open_loop_runs_take_no_large_step_and_are_equal(run_scenario, name):
+    fixed, adaptive = _both(run_scenario, name, duration_s=1.0)
+    assert _large_steps(adaptive) == 0
+    assert adaptive.metrics == fixed.metrics
+
+
+def test_the_separation_bound_is_below_mujocos_distance():
+    """The kernel's bound on the tool-work distance (bounding boxes along the approach) never exceeds
+    MuJoCo's own geom distance, over random poses of the gantry."""
+    s = scenario_mod.load("pick_and_place_gantry", ON)
+    sim = Simulation(s)
+    m, d = sim.model, sim.data
+    _, _, _, tool, work, xpos, xmat, aabb, approach, _, _ = sim._stepping
+    rng = np.random.default_rng(1)
+    axes = sim.built.axes
+    checked = 0
+    for _ in range(200):
+        for a in axes:
+            d.qpos[a.qpos_adr] = rng.uniform(a.range_lo, a.range_hi)
+        mujoco.mj_forward(m, d)
+        bound = _separation(tool, work, xpos, xmat, aabb, approach)
+        true = min(mujoco.mj_geomDistance(m, d, int(g), int(w), 1.0, None) for g in tool for w in work)
+        if true < 1.0:
+            assert bound <= true + 1e-12
+            checked += 1
+    assert checked > 50
+
+
+def test_dt_max_must_divide_the_sample_period():
+    with pytest.raises(scenario_mod.ScenarioError, match="stepping.dt_max_s"):
+        scenario_mod.load("pick_and_place_gantry", {"stepping.dt_max_s": 3e-5})
+    with pytest.raises(scenario_mod.ScenarioError, match="stepping.dt_max_s"):
+        scenario_mod.load("pick_and_place_gantry", {"stepping.dt_max_s": 4e-5})  # 2 steps, not a divisor of 5
+    s = scenario_mod.load("robot_corners_gantry", {**ON, "stepping.dt_max_s": 2e-5})
+    assert s.steps_per_large_step == 2 and Simulation(s).large_step_steps == 2
+    assert math.isclose(scenario_mod.load("pick_and_place_gantry", ON).steps_per_large_step, 5)
