@@ -32,3 +32,50 @@ def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ)
     return subprocess.run([sys.executable, "-m", "microrobot", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
+
+
+# --- parallel workers (pytest-xdist: `-n auto --dist loadgroup` in pyproject.toml) -------------
+# A cached run (run_scenario) or a module fixture lives in one worker process: the tests of a file
+# that use one (or may, through request.getfixturevalue) are a single group (xdist_group), run by one
+# worker, unless they name finer groups (the tests that share one cached run); the other tests are
+# spread one by one. The groups
+# and tests below hold the longest simulations (measured with --durations, a minute and more on the
+# 2-core machine): they are handed out first, longest first, so that the workers finish together.
+LONG_FIRST = [
+    "control_minus5",  # force_sliding_minus5: 18.5 s at dt = 1e-6
+    "control_plus5",
+    "openloop_stickslip",  # 5 s at dt = 1e-6 (time-step convergence)
+    "pick_and_place_ideal",  # three demo runs: ideal sensors, at dt / 2, with a pitch of X
+    "test_pick_and_place.py",
+    "openloop_presliding",
+    "openloop_ripple",
+    "test_robot.py",
+]
+
+
+def _shares_a_fixture(item) -> bool:
+    """Whether the test uses a fixture of this project's broader than one test (a cached run)."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return True  # cannot tell: keep the file together
+    for defs in info.name2fixturedefs.values():
+        d = defs[-1]
+        if d.scope != "function" and d.baseid:  # baseid "": pytest's and plugins' own fixtures
+            return True
+    return False
+
+
+def pytest_collection_modifyitems(config, items):
+    shares = {item.nodeid: _shares_a_fixture(item) for item in items}
+    shared_files = {item.path for item in items if shares[item.nodeid]}
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None and (
+                shares[item.nodeid] or (item.path in shared_files and "request" in getattr(getattr(item, "_fixtureinfo", None), "argnames", ()))):
+            item.add_marker(pytest.mark.xdist_group(item.path.name))
+
+    def rank(item):
+        mark = item.get_closest_marker("xdist_group")
+        key = mark.args[0] if mark is not None and mark.args else item.nodeid
+        return next((i for i, name in enumerate(LONG_FIRST) if key.split("[")[0] == name), len(LONG_FIRST))
+
+    items[:] = sorted(items, key=rank)  # stable: the order within a group and among the rest is kept

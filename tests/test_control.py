@@ -11,6 +11,13 @@ from microrobot.output import read_timeseries
 
 F_D = 50e-6
 PAPER = ["force_presliding_plus5", "force_presliding_minus5", "force_sliding_plus5", "force_sliding_minus5"]
+
+
+def _by_sign(names):
+    """The runs of one plant sign (+5 % or -5 %) on one worker: the 100 um tests reuse them (xdist_group)."""
+    return [pytest.param(n, marks=pytest.mark.xdist_group("control_" + n.rsplit("_", 1)[-1])) for n in names]
+
+
 # Settle times we state (README): within +-5 % of 50 uN and staying there.
 SETTLE_BY_S = {"force_presliding_plus5": 2.0, "force_presliding_minus5": 2.0,
                "force_sliding_plus5": 17.5, "force_sliding_minus5": 17.5,
@@ -41,7 +48,7 @@ def test_motion_tracking_within_boundary_layer_and_observer_tracks_friction(run_
         assert np.corrcoef(f[moving], f_est[moving])[0, 1] > 0.99
 
 
-@pytest.mark.parametrize("name", PAPER)
+@pytest.mark.parametrize("name", _by_sign(PAPER))
 def test_paper_force_experiments_settle_at_50_uN(run_scenario, name):
     r = run_scenario(name)
     m = r.metrics
@@ -52,7 +59,7 @@ def test_paper_force_experiments_settle_at_50_uN(run_scenario, name):
     assert m["contact_losses"] >= 1  # the paper's Fig. 8: intermittent contacts before it settles
 
 
-@pytest.mark.parametrize("sign", ["plus5", "minus5"])
+@pytest.mark.parametrize("sign", _by_sign(["plus5", "minus5"]))
 def test_from_100_um_contact_comes_later_and_after_sliding(run_scenario, sign):
     near = run_scenario(f"force_presliding_{sign}")
     far = run_scenario(f"force_sliding_{sign}")
@@ -108,6 +115,7 @@ def test_convergence_halving_dt(run_scenario):
     assert a["peak_force_n"] == pytest.approx(b["peak_force_n"], rel=0.02)
 
 
+@pytest.mark.xdist_group("control_plus5")  # force_presliding_plus5, as run above
 def test_paper_outputs_have_control_columns(run_scenario):
     cols, _ = read_timeseries(run_scenario("force_presliding_plus5").out_dir)
     for c in ("x.pos_des", "x.vel_des", "x.acc_des", "x.s", "x.f_friction_est", "f_measured", "f_desired"):

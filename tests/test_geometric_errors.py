@@ -68,6 +68,7 @@ def test_errors_off_build_the_same_model():
     assert m.neq == 1 and not any("errors" in m.body(b).name for b in range(m.nbody))
 
 
+@pytest.mark.xdist_group("pick_and_place_ideal")  # the demo's ideal-sensor run, shared with test_pick_and_place.py
 def test_placement_error_follows_a_pitch_of_x_by_its_abbe_arm(run_scenario):
     """With ideal sensors the demo places to a few nm; a 5 urad pitch of X moves every placement by
     theta times the arm from X's guide down to the part (the fingers close along x and centre the part

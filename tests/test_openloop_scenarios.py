@@ -17,7 +17,8 @@ CONVERGED_METRICS = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(CONVERGED_METRICS))
+# Each scenario's tests share its runs: one worker each (xdist_group), the fine runs being the long ones.
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xdist_group(n)) for n in sorted(CONVERGED_METRICS)])
 def test_metrics_converged_in_time_step(run_scenario, name):
     coarse = run_scenario(name)
     fine = run_scenario(name, **FINE)
@@ -26,6 +27,7 @@ def test_metrics_converged_in_time_step(run_scenario, name):
         assert coarse.metrics[key] == pytest.approx(fine.metrics[key], rel=0.01), key
 
 
+@pytest.mark.xdist_group("openloop_presliding")
 def test_fig2_presliding_never_slides(run_scenario):
     r = run_scenario("openloop_presliding")
     m = r.metrics
@@ -38,12 +40,14 @@ def test_fig2_presliding_never_slides(run_scenario):
     assert abs(m["x.drift_per_cycle_m"]) < 0.1e-6  # no ripple: the loop does not wander
 
 
+@pytest.mark.xdist_group("openloop_ripple")
 def test_fig3_ripple_drifts_cycle_to_cycle(run_scenario):
     m = run_scenario("openloop_ripple").metrics
     assert abs(m["x.drift_per_cycle_m"]) > 1e-6
     assert m["x.stuck_fraction"] == 1.0  # still presliding: drift by cogging, not by sliding
 
 
+@pytest.mark.xdist_group("openloop_stickslip")
 def test_fig4_stick_slip(run_scenario):
     r = run_scenario("openloop_stickslip")
     m = r.metrics
@@ -69,6 +73,7 @@ def test_presliding_stiffness_in_the_full_simulation(run_scenario):
     assert slope == pytest.approx(1e5, rel=0.03)
 
 
+@pytest.mark.xdist_group("openloop_presliding")
 def test_outputs_have_the_documented_columns(run_scenario):
     r = run_scenario("openloop_presliding")
     cols, rows = read_timeseries(r.out_dir)

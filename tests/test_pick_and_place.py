@@ -49,11 +49,14 @@ def test_wafer_stage_demo_succeeds(run_scenario):
     _within_targets(run_scenario("pick_and_place_wafer_stage"))
 
 
+# The demo with ideal sensors is run once for these and tests/test_geometric_errors.py: one worker (xdist_group).
+@pytest.mark.xdist_group("pick_and_place_ideal")
 def test_ideal_sensors_meet_the_targets_too(run_scenario):
     r = run_scenario(DEMO, **IDEAL)
     _within_targets(r, tol_m=0.1e-6)  # without encoder quantization the servos do not dither
 
 
+@pytest.mark.xdist_group("pick_and_place_ideal")
 def test_halving_dt_changes_each_placement_by_less_than_a_tenth_of_a_micrometre(run_scenario):
     # Ideal sensors: a 20 nm encoder's limit cycle is not a quantity that converges in dt. (With
     # MuJoCo's default solver tolerance, 1e-8, this failed: the micronewton contact forces on a 63 ug
