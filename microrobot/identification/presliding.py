@@ -90,6 +90,7 @@ def fit(data: list[AxisData], mass: float, load: float, stribeck, ripple) -> Pre
     S0 = initial_stiffness(data[0], mass)
     S1 = 0.5 * math.sqrt(S0 * mass)  # a damping ratio of about a quarter
     Z, X = F_c / S0, 1e-6  # scales of the nuisances [m]
+    unit = max(float(np.ptp(d.x)) for d in data)  # residuals in units of the stroke (tolerances mean the same anywhere)
 
     def residuals(p):
         out = []
@@ -97,7 +98,7 @@ def fit(data: list[AxisData], mass: float, load: float, stribeck, ripple) -> Pre
             s0, s1 = p[0] * S0, p[1] * S1
             z0, dx = p[2 + 2 * i] * Z, p[3 + 2 * i] * X
             simulate(t, f, x[0] + dx, v0, z0, mass, load, s0, s1, sigma_2, F_c, F_s, v_s, A_r1, A_r2, omega, buf)
-            out.append(buf - x)
+            out.append((buf - x) / unit)
         return np.concatenate(out)
 
     p0 = np.r_[1.0, 1.0, np.zeros(2 * len(records))]
@@ -111,4 +112,4 @@ def fit(data: list[AxisData], mass: float, load: float, stribeck, ripple) -> Pre
     residuals(result.x)
     return PreslidingFit(sigma_0=float(result.x[0] * S0), sigma_1=float(result.x[1] * S1),
                          ci95={"sigma_0": tuple(ci[0]), "sigma_1": tuple(ci[1])},
-                         rms=float(np.sqrt(np.mean(result.fun ** 2))), t=t, x=x, x_model=buf.copy(), f=f)
+                         rms=unit * float(np.sqrt(np.mean(result.fun ** 2))), t=t, x=x, x_model=buf.copy(), f=f)

@@ -85,13 +85,14 @@ def fit(data: list[AxisData], load: float, omega_layout: float) -> RippleFit:
     omega_layout: the layout's spatial frequency, held where the stroke is too short to find it."""
     x, f, idx, stroke = binned(data, load)
     k = idx.max() + 1
+    unit = float(np.max(np.abs(f)))  # residuals in units of the largest force: tolerances mean the same on any stage
     if stroke * omega_layout / (2 * np.pi) < MIN_PERIODS:
         coef0, _ = _linear(x, f, idx, omega_layout)
 
         def residuals(p):
-            return p[0] * np.sin(omega_layout * x) + p[1] * np.cos(omega_layout * x) + p[2:][idx] - f
+            return (p[0] * np.sin(omega_layout * x) + p[1] * np.cos(omega_layout * x) + p[2:][idx] - f) / unit
 
-        result = least_squares(residuals, coef0, method="lm")
+        result = least_squares(residuals, coef0, x_scale="jac", method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12)
         ci = confidence.intervals(result)
         a1, a2, w, levels = result.x[0], result.x[1], omega_layout, result.x[2:]
         ci95 = {"A_r1": tuple(ci[0]), "A_r2": tuple(ci[1]), "omega": None}
@@ -104,10 +105,10 @@ def fit(data: list[AxisData], load: float, omega_layout: float) -> RippleFit:
 
         def residuals(p):
             a1, a2, w = p[0], p[1], p[2]
-            return a1 * np.sin(w * x) + a2 * np.cos(w * x) + p[3:][idx] - f
+            return (a1 * np.sin(w * x) + a2 * np.cos(w * x) + p[3:][idx] - f) / unit
 
         p0 = np.r_[coef0[:2], omega0, coef0[2:]]
-        result = least_squares(residuals, p0, x_scale=np.r_[0.1, 0.1, omega0, np.ones(k)], method="lm")
+        result = least_squares(residuals, p0, x_scale="jac", method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12)
         ci = confidence.intervals(result)
         a1, a2, w = result.x[:3]
         if w < 0:  # the same ripple written with a positive spatial frequency
@@ -116,4 +117,4 @@ def fit(data: list[AxisData], load: float, omega_layout: float) -> RippleFit:
         levels = result.x[3:]
         ci95 = {"A_r1": tuple(ci[0]), "A_r2": tuple(ci[1]), "omega": tuple(ci[2])}
     return RippleFit(A_r1=float(a1), A_r2=float(a2), omega=float(w), ci95=ci95,
-                     rms=float(np.sqrt(np.mean(result.fun ** 2))), x=x, f=f - levels[idx])
+                     rms=unit * float(np.sqrt(np.mean(result.fun ** 2))), x=x, f=f - levels[idx])

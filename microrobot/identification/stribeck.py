@@ -82,16 +82,17 @@ def fit(data: list[AxisData], load: float, mass: float, ripple) -> StribeckFit:
     """F_c, F_s, v_s, sigma_2 from these Stribeck-experiment records (module doc)."""
     v, f = plateaus(data, load, mass, ripple)
     p0 = initial(v, f)
-    scale = np.maximum(np.abs(p0), 1e-9)
+    scale = np.maximum(np.abs(p0), 1e-300)
+    unit = float(np.max(np.abs(f)))  # residuals in units of the largest force: tolerances mean the same on any stage
 
     def residuals(p):
-        return curve(v, *(p * scale)) - f
+        return (curve(v, *(p * scale)) - f) / unit
 
     result = least_squares(residuals, p0 / scale, bounds=(np.r_[0.0, 0.0, 1e-6, 0.0], np.inf), method="trf",
-                           xtol=1e-12, ftol=1e-12)
+                           x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
     ci = confidence.intervals(result, scale)
     F_c, F_s, v_s, sigma_2 = result.x * scale
     names = ("F_c", "F_s", "v_s", "sigma_2")
     return StribeckFit(F_c=float(F_c), F_s=float(F_s), v_s=float(v_s), sigma_2=float(sigma_2),
                        ci95={n: tuple(ci[i]) for i, n in enumerate(names)},
-                       rms=float(np.sqrt(np.mean(result.fun ** 2))), v=v, f=f)
+                       rms=unit * float(np.sqrt(np.mean(result.fun ** 2))), v=v, f=f)
