@@ -367,18 +367,19 @@ def test_analysis_counts_the_force_sensors_own_inertia(run_scenario):
 
 
 @pytest.mark.parametrize("layout", LAYOUTS)
-def test_the_tip_gap_column_is_the_clearance_less_the_approach_then_minus_the_penetration(layout):
+def test_the_tip_gap_column_is_the_clearance_less_the_approach_then_minus_the_penetration(run_scenario, layout):
     """tip_gap (MuJoCo's tip-wafer distance sensor) against the kinematics: at rest it is the clearance
     less how far Z has moved down; in steady contact it is minus the contact's penetration."""
-    s = scenario.load(f"robot_touchdown_{layout}", {"duration_s": 3.0})
-    sim, rows = _simulate(s)
-    col = {c: rows[:, i] for i, c in enumerate(sim.columns)}
+    s = scenario.load(f"robot_touchdown_{layout}")
+    r = run_scenario(f"robot_touchdown_{layout}")  # the touch-down run of test_touchdown_settles_at_50_uN
+    cols, rows = read_timeseries(r.out_dir)
+    col = {c: rows[:, i] for i, c in enumerate(cols)}
     t, gap, z = col["t"], col["tip_gap"], col["z.pos"]
     assert gap[0] == pytest.approx(s.layout.tool.clearance_m, abs=1e-12)
     rest = (t > 0.3) & (t < 0.39)  # the move is done, force control not yet on
     np.testing.assert_allclose(gap[rest], s.layout.tool.clearance_m + (z[rest] - z[0]), rtol=0, atol=1e-10)
     assert 1e-6 < gap[rest].min() < 3e-6, "the move leaves the tip ~2 um above the wafer"
-    steady = t > 2.8
-    pen = col["f_contact"][steady] / sim.built.contact_stiffness_n_per_m
+    steady = t > 2.8  # to the run's end (4 s)
+    pen = col["f_contact"][steady] / model.build(s.layout, s.dt_s).contact_stiffness_n_per_m
     assert (gap[steady] < 0).all()
     np.testing.assert_allclose(-gap[steady], pen, rtol=0.05)

@@ -71,7 +71,7 @@ def test_eight_cases_give_exactly_the_metrics_of_running_each_alone(tmp_path):
 
 
 def test_a_killed_sweep_resumes_and_runs_only_the_missing_cases(tmp_path):
-    text = SMALL.replace("duration_s = 1.0", "duration_s = 3.0").replace("count = 2", "count = 3")
+    text = SMALL.replace("count = 2", "count = 3")  # 12 cases of 1 s: killed after 2, well before the end
     path = _write(tmp_path, text)
     out = tmp_path / "out"
     p = subprocess.Popen([sys.executable, "-m", "microrobot", "sweep", str(path), "--out", str(out), "--jobs", "1"],
