@@ -97,12 +97,12 @@ def axis_model(axis: str, layout_file: str | None, records_dirs: list[Path]):
             source, name = str(run / "scenario.json"), f"{run / 'scenario.json'} (layout {table.get('file')})"
         else:
             table, source, name = {"file": DEFAULT_LAYOUT}, "--layout", DEFAULT_LAYOUT
-    try:
-        s = scenario_mod.from_raw({"layout": table}, source, base_dir=Path.cwd())
+    try:  # (the drive on the axis: a plain scenario on this layout is then valid whatever its stages' names)
+        s = scenario_mod.from_raw({"layout": table, "drive": {"axis": axis}}, source, base_dir=Path.cwd())
     except ScenarioError as exc:
+        if exc.key == "drive.axis":
+            raise DataError("--axis", f"expected {exc.expected} in {name}, got {axis!r}") from None
         raise DataError(source, f"expected a usable layout ({exc})") from None
-    if axis not in s.layout.axes:
-        raise DataError("--axis", f"expected a stage of the layout {name} ({', '.join(s.layout.axes)}), got {axis!r}")
     built = build(s.layout, s.dt_s, with_structure=False)
     info = next(a for a in built.axes if a.name == axis)
     return name, s.layout.axes[axis], info.moving_mass, info.load, info.kind.unit
