@@ -140,13 +140,13 @@ def _csv(path, **cols) -> str:
     return str(path)
 
 
-@pytest.mark.parametrize("case", ["missing", "short", "still", "nan", "no_file", "columns"])
+@pytest.mark.parametrize("case", ["missing", "short", "still", "nan", "no_file", "columns", "axis"])
 def test_bad_data_is_one_line_naming_the_file_and_exit_2(tmp_path, case, capsys):
     t = np.arange(2000) * 1e-4
     x = 1e-3 * np.sin(2 * np.pi * t)
     i = 0.1 * np.cos(2 * np.pi * t)
     path = tmp_path / f"{case}.csv"
-    args, expected = [str(path)], []
+    args, expected, axis = [str(path)], [], "x"
     if case == "missing":
         _csv(path, **{"t": t, "x.pos": x})
         expected = ["'x.current'", "'x.f_motor'", "missing"]
@@ -163,15 +163,18 @@ def test_bad_data_is_one_line_naming_the_file_and_exit_2(tmp_path, case, capsys)
         expected = ["row 57", "'x.current'", "finite"]
     elif case == "no_file":
         args, expected = [str(tmp_path / "no_run_here")], ["no_run_here", "expected a run directory"]
-    else:
+    elif case == "columns":
         _csv(path, **{"t": t, "x.pos": x, "x.current": i})
         args += ["--columns", "speed=vx"]
         expected = ["--columns", "ROLE=COLUMN"]
-    rc = main(["identify", *args, "--axis", "x", "--layout", "single_stage"])
+    else:
+        _csv(path, **{"t": t, "x.pos": x, "x.current": i})
+        axis, expected = "y", ["--axis", "a stage of the layout (x)", "'y'"]
+    rc = main(["identify", *args, "--axis", axis, "--layout", "single_stage"])
     err = capsys.readouterr().err
     assert rc == 2
     assert len(err.strip().splitlines()) == 1, err
-    if case not in ("columns", "no_file"):
+    if case not in ("columns", "no_file", "axis"):
         assert str(path) in err
     for word in expected:
         assert word in err, (word, err)
