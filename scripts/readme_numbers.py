@@ -40,6 +40,7 @@ class Claim:
     set: tuple[tuple[str, object], ...] = ()  # --set overrides of the run
     sweep: str = ""  # a shipped sweep name (scenarios/sweeps/NAME.toml)
     stat: str = ""  # with a sweep: a statistic over the variant's cases (STATS)
+    where: tuple[tuple[str, object], ...] = ()  # with a sweep: only the cases with these parameter values
     value: float | None = None  # quoted value, SI, within +- tolerance
     tolerance: float = 0.0
     max: float | None = None  # or a bound
@@ -84,6 +85,7 @@ def load_claims(path: Path = CLAIMS) -> list[Claim]:
             raise SystemExit(f"error: {path}: claim {i + 1}: unknown keys {sorted(unknown)}")
         entry = dict(entry)
         entry["set"] = tuple(sorted(entry.get("set", {}).items()))
+        entry["where"] = tuple(sorted(entry.get("where", {}).items()))
         c = Claim(**entry)
         if not c.scenario:
             raise SystemExit(f"error: {path}: claim {i + 1} ({c.text!r}): needs `scenario` (with `sweep`: the variant)")
@@ -124,10 +126,14 @@ def run_scenario(name: str, overrides, out: Path) -> dict:
     return json.loads((out / "metrics.json").read_text())
 
 
-def sweep_stat(db_path: Path, variant: str, metric: str, stat: str):
+def sweep_stat(db_path: Path, variant: str, metric: str, stat: str, where=()):
     db = sqlite3.connect(db_path)
     cases = db.execute("SELECT case_id, variant, passed FROM cases").fetchall()
     mine = [(cid, passed) for cid, v, passed in cases if Path(str(v)).stem == variant or v == variant]
+    for name, value in where:
+        keep = {cid for cid, v in db.execute("SELECT case_id, value FROM params WHERE name = ?", (name,))
+                if v == value}
+        mine = [(cid, passed) for cid, passed in mine if cid in keep]
     if stat == "cases":
         return float(len(mine))
     if stat == "passed":
@@ -156,7 +162,7 @@ def check(claims: list[Claim], out_dir: Path, log=print) -> list[tuple[Claim, ob
                                 str(REPO / "scenarios" / "sweeps" / f"{c.sweep}.toml"), "--out", str(dest)],
                                cwd=REPO, check=False, capture_output=True, text=True)
                 sweeps[c.sweep] = dest / "results.sqlite"
-            got = sweep_stat(sweeps[c.sweep], c.scenario, c.metric, c.stat)
+            got = sweep_stat(sweeps[c.sweep], c.scenario, c.metric, c.stat, c.where)
         else:
             key = (c.scenario, c.set)
             if key not in runs:
