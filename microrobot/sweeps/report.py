@@ -509,7 +509,7 @@ def sensitivity_lines(rows, variants, metrics_shown) -> list[str]:
                        and not is_seed(k)})
         keys = [k for k in keys if len({r["params"].get(k) for r in vr}) > 1]
         if len(vr) < MIN_SENSITIVITY_CASES or not keys:
-            lines.append(f"- {v}: {len(vr)} finished cases, {len(keys)} varied parameters: no ranking")
+            lines += ["", f"- {v}: {len(vr)} finished cases, {len(keys)} varied parameters: no ranking"]
             continue
         X = np.array([[float(r["params"][k]) for k in keys] for r in vr])
         for m in metrics_shown:
@@ -517,7 +517,7 @@ def sensitivity_lines(rows, variants, metrics_shown) -> list[str]:
                          float)
             ok = np.isfinite(y)
             if ok.sum() < MIN_SENSITIVITY_CASES or np.ptp(y[ok]) == 0:
-                lines.append(f"- {v}, `{m}`: constant or too few values: no ranking")
+                lines += ["", f"- {v}, `{m}`: constant or too few values: no ranking"]
                 continue
             rho, p = spearman_permutation(X[ok], y[ok])
             p_holm = holm(p)
