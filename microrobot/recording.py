@@ -113,7 +113,19 @@ LEGEND_HEADROOM = 0.45  # fraction of the data's span added above it, where a pl
 CLOSEUP_FRAME = "closeup"
 CLOSEUP_EYE_OFFSET_M = np.array([-1.0e-3, -2.5e-3, 2.5e-3])  # camera offset from the tip, world axes
 
-SPAWN_URL = "rerun+http://127.0.0.1:9876/proxy"  # where a viewer started by spawn() listens
+SPAWN_HOST, SPAWN_PORT = "127.0.0.1", 9876  # where a viewer started by --spawn listens: this machine only
+SPAWN_URL = f"rerun+http://{SPAWN_HOST}:{SPAWN_PORT}/proxy"
+
+
+def spawn_viewer(viewer: str | None) -> None:
+    """Start a Rerun viewer (the executable `viewer`, else `rerun` on PATH) listening on 127.0.0.1
+    only: the viewer's own default binds every interface (0.0.0.0), which would let anyone on the
+    network stream into it or read what it holds. Detached, so it outlives the run."""
+    import rerun_bindings
+
+    rerun_bindings.spawn(port=SPAWN_PORT, memory_limit="75%", server_memory_limit="1GiB", hide_welcome_screen=False,
+                         detach_process=True, executable_name="rerun", executable_path=viewer,
+                         extra_args=["--bind", SPAWN_HOST], extra_env=[("RERUN_APP_ONLY", "true")])
 
 MAX_CONTACT_EVENTS = 200  # chattering contact would otherwise flood the event log
 PART_RGB = (217, 204, 77)  # micro-parts not in play
@@ -519,9 +531,7 @@ class Recorder:
         if path is not None:
             sinks.append(rr.FileSink(Path(path)))
         if spawn:
-            from rerun.sinks import spawn as spawn_viewer  # starts the viewer only; the sink is below
-
-            spawn_viewer(connect=False, recording=self.stream, executable_path=viewer)
+            spawn_viewer(viewer)  # starts the viewer only (on 127.0.0.1); the sink is below
             sinks.append(rr.GrpcSink(SPAWN_URL))
         if connect_url is not None and not (spawn and connect_url == SPAWN_URL):
             sinks.append(rr.GrpcSink(connect_url))

@@ -170,8 +170,11 @@ def run_dask(cases, jobs: int, on_result, scheduler: str | None = None, reuse_mo
         client = Client(scheduler, security=security) if security is not None else Client(scheduler)
     else:
         extra = {"protocol": "tls://", "security": security} if security is not None else {}
+        # No dashboard; the scheduler's HTTP server (Dask's /health and /metrics) on a free port of
+        # 127.0.0.1 instead of 8787, which a second sweep or another Dask user may hold.
         cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host=LOCAL_HOST,
-                               dashboard_address=None, **extra)
+                               dashboard_address=None, scheduler_kwargs={"dashboard_address": f"{LOCAL_HOST}:0"},
+                               **extra)
         client = Client(cluster, security=security) if security is not None else Client(cluster)
     try:
         futures = {client.submit(run_case, c, reuse_models, key=f"case-{c.case_id}", pure=False): c for c in cases}
