@@ -193,7 +193,8 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
         for m in metrics_shown:
             scale, unit = _display(m)
             vals = _values(vr, m) * scale
-            cells.append(f"{_fmt(vals.mean())} ± {vals.std():.2g} [{_fmt(vals.min())}, {_fmt(vals.max())}] {unit}"
+            std = vals.std(ddof=1) if len(vals) > 1 else 0.0  # the sample standard deviation
+            cells.append(f"{_fmt(vals.mean())} ± {std:.2g} [{_fmt(vals.min())}, {_fmt(vals.max())}] {unit}"
                          if len(vals) else "–")
         rate = f"{k / n:.0%} ({lo:.0%}–{hi:.0%})" if criteria else "–"
         lines.append(f"| {v} | {n} | {failed} | {k if criteria else '–'} | {rate} |" + "".join(f" {c} |" for c in cells))
