@@ -39,7 +39,7 @@ def test_a_one_key_sweep_reports_each_metric_against_the_keys_values(tmp_path):
     path = tmp_path / "sweep.toml"
     path.write_text(ONE_KEY.format(other=other.name))
     spec = spec_mod.load(path)
-    driver.run_sweep(spec, tmp_path / "out", jobs=2, progress=False)
+    driver.run_sweep(spec, tmp_path / "out", jobs=1, progress=False)
     md = report.write_report([tmp_path / "out"]).read_text()
     with open(tmp_path / "out" / "sweep.csv") as f:
         rows = list(csv.DictReader(f))
