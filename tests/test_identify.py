@@ -118,6 +118,15 @@ def test_the_toml_sections_are_layout_keys_and_reproduce_the_open_loop_figures(t
     the same runs with the true ones: peak |x|, stuck fraction and loop area within 2 %."""
     sections = tomllib.loads(identified["toml"])["axes"]["x"]
     assert set(sections["friction"]) == set(FRICTION) and sections["ripple"]["enabled"] is True
+    # Dropped into a layout file in place of its own sections, as they are:
+    from microrobot.resources import scenarios_dir
+
+    bench = (scenarios_dir() / "layouts" / "single_stage.toml").read_text()
+    start, stop = bench.index("[axes.x.friction]"), bench.index("[axes.x.motor]")
+    (tmp_path / "my_stage.toml").write_text(bench[:start] + identified["toml"] + bench[stop:])
+    layout = scenario_mod.load("motion_point_to_point", {"layout.file": str(tmp_path / "my_stage.toml")}).layout
+    assert layout.axes["x"].friction.F_c == identified["ideal"]["F_c"]
+    assert layout.axes["x"].ripple.omega == identified["ideal"]["omega"]
     for name in ("openloop_presliding", "openloop_ripple", "openloop_stickslip"):
         ripple = name == "openloop_ripple"
         metrics = []
