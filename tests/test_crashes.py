@@ -80,7 +80,7 @@ SWEEP = """
 name = "killed"
 scenarios = ["openloop_presliding"]
 [set]
-duration_s = 1.5
+duration_s = 1.0
 [grid]
 "drive.amplitude_n" = [0.8, 0.85, 0.9, 0.95, 1.0]
 """
@@ -123,3 +123,35 @@ def test_an_ended_run_reads_back_as_it_ended(tmp_path, status):
     (out / "metrics.json").write_text('{"status": "%s"}' % status)
     assert read_status(out)["status"] == status
     assert read_status(tmp_path / "nowhere") is None
+
+
+def test_a_local_worker_process_killed_mid_case_the_sweep_completes_every_case_once(tmp_path):
+    import threading
+
+    import psutil
+
+    path = tmp_path / "sweep.toml"
+    path.write_text(SWEEP)
+    out = tmp_path / "out"
+    box = {}
+    sweep = threading.Thread(target=lambda: box.update(result=driver.run_sweep(spec_mod.load(path), out, jobs=2,
+                                                                               progress=False)))
+    sweep.start()
+    killed = None
+    deadline = time.monotonic() + 120
+    while killed is None and time.monotonic() < deadline:  # a pool worker (a child of the forkserver), busy
+        state = driver.sweep_status(out)
+        for server in psutil.Process().children():
+            if "forkserver" in " ".join(server.cmdline()) and state is not None and 1 <= state["stored"] <= 2:
+                workers = server.children()
+                if workers:
+                    workers[0].kill()
+                    killed = workers[0].pid
+        time.sleep(0.05)
+    sweep.join(timeout=300)
+    assert killed is not None and not sweep.is_alive()
+    result = box["result"]
+    ids = [r[0] for r in sqlite3.connect(out / "results.sqlite").execute("SELECT case_id FROM cases")]
+    assert result.cases == result.ran == 5 and len(ids) == len(set(ids)) == 5
+    statuses = [r[0] for r in sqlite3.connect(out / "results.sqlite").execute("SELECT status FROM cases")]
+    assert statuses == ["ok"] * 5  # the cases the dead worker and its pool had not finished ran again

@@ -32,6 +32,7 @@ import multiprocessing
 import signal
 import tempfile
 import time
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from microrobot import model as model_mod
@@ -96,24 +97,61 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+LOCAL_WORKER_DEATHS = 3  # a case whose worker process died this many times while running it: failed
+
+
+def _run_tracked(case, reuse_models: bool, keep_dir: str | None, track_dir: str) -> dict:
+    """run_case in a pool worker, leaving a mark while it runs: what a dead worker was running."""
+    mark = Path(track_dir) / case.case_id
+    mark.touch()
+    try:
+        return run_case(case, reuse_models, keep_dir)
+    finally:
+        mark.unlink(missing_ok=True)
+
+
 def run_local(cases, jobs: int, on_result, reuse_models: bool = True, keep_dir: str | None = None) -> None:
-    """Run cases in `jobs` processes (1: this one), calling on_result(case, result) in this process."""
+    """Run cases in `jobs` processes (1: this one), calling on_result(case, result) in this process.
+
+    A worker process that dies (killed, out of memory) breaks the pool: the cases it had not
+    finished go to a fresh pool; a case that was running each time its worker died, LOCAL_WORKER_DEATHS
+    times, is recorded as failed with the reason instead of being tried again."""
     if jobs == 1:
         for case in cases:
             on_result(case, run_case(case, reuse_models, keep_dir))
         return
     ctx = multiprocessing.get_context("forkserver")
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint)
-    try:
-        futures = {pool.submit(run_case, c, reuse_models, keep_dir): c for c in cases}
-        for fut in concurrent.futures.as_completed(futures):
-            on_result(futures[fut], fut.result())
-    except BaseException:
-        for p in list(getattr(pool, "_processes", {}).values()):  # stop the cases in flight now
-            p.terminate()
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
+    todo, deaths = list(cases), {}
+    with tempfile.TemporaryDirectory(prefix="microrobot-sweep-") as track_dir:
+        while todo:
+            pool = concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx,
+                                                          initializer=_ignore_sigint)
+            finished = set()
+            try:
+                futures = {pool.submit(_run_tracked, c, reuse_models, keep_dir, track_dir): c for c in todo}
+                for fut in concurrent.futures.as_completed(futures):
+                    if isinstance(fut.exception(), BrokenProcessPool):
+                        continue  # every case not finished when a worker died: below
+                    on_result(futures[fut], fut.result())
+                    finished.add(futures[fut].case_id)
+            except BaseException:
+                for proc in list(getattr(pool, "_processes", {}).values()):  # stop the cases in flight now
+                    proc.terminate()
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+            pool.shutdown(wait=True)
+            running = {m.name for m in Path(track_dir).iterdir()}  # what the dead worker(s) were running
+            for mark in Path(track_dir).iterdir():
+                mark.unlink()
+            todo = [c for c in todo if c.case_id not in finished]
+            for case in [c for c in todo if c.case_id in running]:
+                deaths[case.case_id] = deaths.get(case.case_id, 0) + 1
+                if deaths[case.case_id] >= LOCAL_WORKER_DEATHS:
+                    on_result(case, {"case_id": case.case_id, "status": "failed", "metrics": {}, "wall_s": 0.0,
+                                     "message": f"its worker process died {deaths[case.case_id]} times while "
+                                                f"running it (killed, or out of memory)"})
+                    finished.add(case.case_id)
+            todo = [c for c in todo if c.case_id not in finished]
 
 
 def _dask_result(case, fut) -> dict:
