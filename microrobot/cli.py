@@ -471,6 +471,11 @@ Note on `F_s`: the paper's Eq. 5 prints `F_s + F_c` inside g(v); its Eq. 19 and 
 model use `F_s - F_c`, which is what this simulator implements (with `F_s + F_c` the breakaway
 force would be 2.8 N instead of 1.6 N).
 
+`base = "NAME"` (a shipped scenario, or a scenario file, relative paths from the file's directory)
+builds a scenario on another: the file holds only the keys that differ; tables merge key by key,
+arrays of tables (`[[moves]]`, `[[task.parts]]`, `[[task.sites]]`) replace the base's as a whole,
+`name` is not inherited ([scenarios.md](scenarios.md)).
+
 Keys an earlier version had are rejected with a message naming the key that replaces them (for
 example `axes.x.mass_kg` -> `layout.axes.x.carriage_mass_kg`, `contact.initial_gap_m` ->
 `layout.tool.clearance_m`, `model` -> `layout.file`, `trajectory.*` -> `[[moves]]`).
