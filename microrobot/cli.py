@@ -510,11 +510,19 @@ def _cmd_identify(args) -> int:
         return 2
     from microrobot.identification.identify import figure, identify
 
+    from microrobot.rundir import read_status
+
+    # Run directories among the data killed outright: "crashed" (metrics.json still says "running").
+    states = {d: read_status(Path(d)) for d in args.data if Path(d).is_dir()}
+    crashed = {d: st for d, st in states.items() if st is not None and st["status"] in ("crashed", "running")}
     try:
         result = identify(args.data, args.axis, args.layout, columns, args.mass)
     except DataError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        hint = "".join(f" ({d}: the run {st['message']})" for d, st in crashed.items())
+        print(f"error: {exc}{hint}", file=sys.stderr)
         return 2
+    for d, st in crashed.items():
+        print(f"note: {d}: the run {st['message']}; fitted to the rows written", file=sys.stderr)
     if args.out:
         Path(args.out).write_text(result.toml())
     picture = Path(args.figure) if args.figure else (Path(args.out).with_suffix(".png") if args.out

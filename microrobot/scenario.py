@@ -76,7 +76,7 @@ class RecordParams:
 class SteppingParams:
     """Adaptive time stepping (kernel.py): the large step dt_max_s where nothing can touch, dt_s elsewhere."""
 
-    adaptive: bool = param(False, "-", "take the large step dt_max_s while no contact can occur within it (and "
+    adaptive: bool = param(True, "-", "take the large step dt_max_s while no contact can occur within it (and "
                            "within settle_s after it), every axis is under a sampled controller and no free body "
                            "moves; dt_s otherwise")
     dt_max_s: float = param(0.0, "s", "the large step (0: control.sample_period_s); a whole multiple of dt_s that "
@@ -216,8 +216,11 @@ def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = Non
 
     labels: what to call the source of an override in messages (default "--set"; a sweep says "--vary")."""
     path = resolve_path(name_or_path)
-    raw, sources = read_with_bases(path)
     overrides = overrides or {}
+    if "base" in overrides:
+        raise ScenarioError((labels or {}).get("base", "--set"), "base", "a key of a scenario file (the scenario it "
+                            "builds on), not an override: write a file with base = \"NAME\" and the keys that differ")
+    raw, sources = read_with_bases(path)
     for key, value in overrides.items():
         _apply_override(raw, key, value, (labels or {}).get(key, "--set"))
     raw.setdefault("name", path.stem)

@@ -108,6 +108,9 @@ def test_a_sigkilled_sweep_is_reported_crashed_and_resumes(tmp_path):
     dead = driver.sweep_status(out)
     assert dead["status"] == "crashed" and 1 <= dead["stored"] < 5, dead
     stored = dead["stored"]
+    r = cli("compare", str(out), cwd=tmp_path)  # compare reads it: a report of what is stored, and a note
+    assert r.returncode == 0, r.stderr
+    assert "the sweep crashed" in r.stderr and f"{stored} of 5 cases stored" in r.stderr
     result = driver.run_sweep(spec_mod.load(path), out, jobs=1, progress=False)
     assert result.recovered.startswith(f"{stored} of 5 cases") and result.skipped == stored
     assert driver.sweep_status(out) == {"status": "done", "cases": 5, "stored": 5, "message": "5 of 5 cases stored"}

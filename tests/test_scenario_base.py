@@ -84,3 +84,10 @@ def test_a_missing_base_or_a_cycle_is_one_line_exit_2_nothing_written(tmp_path, 
     assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in r.stderr, r.stderr
     assert all(w in lines[0] for w in words), lines[0]
     assert set(tmp_path.iterdir()) == before
+
+
+def test_base_is_a_file_key_not_a_set_override(tmp_path):
+    r = cli("run", "openloop_stickslip", "--set", 'base="pick_and_place_gantry"', "--out", str(tmp_path / "o"),
+            cwd=tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "--set: base:" in r.stderr and "scenario file" in r.stderr and not any(tmp_path.iterdir())
