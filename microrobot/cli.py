@@ -261,7 +261,7 @@ def _cmd_sweep_file(args) -> int:
     print(f"-> {out_dir / 'sweep.csv'}; report: microrobot compare {out_dir}")
     if result.recovered:
         print(f"note: {out_dir}: resumed a sweep that had crashed ({result.recovered})", file=sys.stderr)
-    if args.scheduler and tls is None:
+    if args.scheduler and not args.scheduler.startswith("tls://"):
         print(f"warning: --scheduler {args.scheduler}: tcp:// is neither encrypted nor authenticated: anyone who "
               f"can reach that port can run code as the workers' user (TLS: --tls-ca-file/--tls-cert/--tls-key "
               f"with a tls:// address; docs/sweeps.md)", file=sys.stderr)
@@ -281,9 +281,13 @@ def _tls_options(args):
     given = [flag for attr, flag in TLS_OPTIONS if getattr(args, attr, None)]
     scheme = (args.scheduler or "").split("://", 1)[0] if "://" in (args.scheduler or "") else ""
     if not given:
-        if scheme == "tls":
+        if scheme == "tls" and args.executor == "dask":
+            import dask
+
+            if dask.config.get("distributed.comm.tls.ca-file", None):  # Dask's own configuration file has them
+                return None, None
             return None, (f"--scheduler {args.scheduler}: a tls:// scheduler needs --tls-ca-file, --tls-cert and "
-                          f"--tls-key (docs/sweeps.md)")
+                          f"--tls-key, or Dask's configuration distributed.comm.tls (docs/sweeps.md)")
         return None, None
     if args.executor != "dask":
         return None, f"{given[0]}: goes with --executor dask"
