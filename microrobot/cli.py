@@ -78,9 +78,6 @@ def _cmd_run(args) -> int:
     previous = {sig: signal.signal(sig, lambda signum, frame: request_stop(signal.Signals(signum).name))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
-    from microrobot.rundir import read_status
-
-    earlier = read_status(out_dir)  # a crashed run there is replaced like any other (a live one refuses)
     try:
         result = run(scenario, out_dir, record=not args.no_record, spawn=args.spawn, connect_url=args.connect,
                      viewer=viewer)
@@ -94,8 +91,8 @@ def _cmd_run(args) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    if earlier is not None and earlier["status"] == "crashed":
-        print(f"note: {out_dir}: replaced a run that had {earlier['message']}", file=sys.stderr)
+    if result.replaced:  # a crashed run there is replaced like any other (a live one refuses)
+        print(f"note: {out_dir}: replaced a run that had {result.replaced}", file=sys.stderr)
     if result.status != "ok":
         print(f"{'interrupted' if result.status == 'interrupted' else 'error'}: {scenario.name}: {result.message}",
               file=sys.stderr)

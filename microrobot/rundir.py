@@ -120,13 +120,14 @@ def _last_row_time(path: Path) -> tuple[float | None, float | None, str]:
     return None, None, ""
 
 
-def read_status(path: Path) -> dict | None:
+def read_status(path: Path, locked_by_caller: bool = False) -> dict | None:
     """How the run in `path` ended, as read back: metrics.json's status ("ok", "failed",
     "interrupted", or "running" while its process holds the lock), or "crashed" where it says
     "running" and no process holds the lock. None if `path` holds no run's metrics.json.
 
     Returns {"status", "message", "last_row_t_s", "last_written"} (the last two: crashed or running
-    only; last_written: UTC, ISO 8601)."""
+    only; last_written: UTC, ISO 8601). locked_by_caller: the caller holds the lock itself (a run
+    claiming the directory), so a "running" there is a crashed run."""
     path = Path(path)
     try:
         status = json.loads((path / METRICS).read_text()).get("status")
@@ -140,7 +141,7 @@ def read_status(path: Path) -> dict | None:
     out["last_written"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(when)) if when is not None else None
     rows = (f"last row written at t = {t:.6g} s ({source}), {out['last_written']}" if t is not None
             else "no row written")
-    if lock_is_held(path, MARKER):
+    if not locked_by_caller and lock_is_held(path, MARKER):
         out["message"] = f"is still running ({rows})"
     else:
         out["status"] = "crashed"
@@ -157,7 +158,7 @@ class RunDir:
     def __init__(self, path: Path):
         self.path = Path(path)
         self._lock_fd: int | None = claim(self.path, MARKER, "run")
-        earlier = read_status(self.path)  # we hold the lock: an earlier "running" is a crashed run
+        earlier = read_status(self.path, locked_by_caller=True)  # an earlier "running" is a crashed run
         self.replaced = earlier if earlier is not None and earlier["status"] == "crashed" else None
         self._clear()
 

@@ -36,6 +36,7 @@ class RunResult:
     parts: list = dataclasses.field(default_factory=list)  # pick-and-place: one dict per part
     summary: dict = dataclasses.field(default_factory=dict)
     ending: str = "done"  # done, simulation, output, SIGINT, SIGTERM: what ended it (the CLI's exit code)
+    replaced: str = ""  # the directory held a crashed run (killed outright), which this one replaced: how it ended
 
 
 class _Progress:
@@ -96,8 +97,10 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
     except RunDirError as exc:
         raise SetupError(str(exc)) from None
     with rundir:
-        return _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, connect_url, progress,
-                       viewer)
+        result = _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, connect_url, progress,
+                         viewer)
+    result.replaced = rundir.replaced["message"] if rundir.replaced else ""
+    return result
 
 
 def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, connect_url, progress,
