@@ -15,7 +15,6 @@ import os
 import shutil
 import signal
 import sys
-import tomllib
 from pathlib import Path
 
 from microrobot import scenario as scenario_mod
@@ -156,9 +155,9 @@ def _cmd_list(args) -> int:
     shipped = scenario_mod.shipped_scenarios()
     width = max(map(len, shipped), default=0)  # one column for any name length
     for name, path in shipped.items():
-        try:
-            description = tomllib.loads(path.read_text()).get("description", "")
-        except tomllib.TOMLDecodeError:
+        try:  # a scenario built on another (base = ...) may take its description from it
+            description = str(scenario_mod.read_with_bases(path)[0].get("description", ""))
+        except ScenarioError:
             description = "(unreadable)"
         print(f"{name:{width}s}  {description}".rstrip())
     return 0
@@ -421,7 +420,8 @@ def _cmd_view(args) -> int:
     if problem is not None:
         print(f"error: view: MuJoCo's viewer needs a display: {problem}. Without one: `microrobot model "
               f"{args.target} --xml robot.xml` writes the model for another machine, and a run's recording "
-              "opens in a browser (`rerun --web-viewer runs/NAME/recording.rrd`)", file=sys.stderr)
+              "opens in a browser (`rerun --web-viewer --bind 127.0.0.1 runs/NAME/recording.rrd`; from another machine "
+              "through ssh -L)", file=sys.stderr)
         return 2
     standalone.view(s)
     return 0
