@@ -631,7 +631,14 @@ def main(argv: list[str] | None = None) -> int:
     # The description lists every command there is (a command added above is listed without editing it).
     parser.description = f"{__doc__.splitlines()[0].split(':')[0]}: microrobot {' | '.join(sub.choices)}."
     args = parser.parse_args(argv)
-    return args.func(args)
+    try:
+        code = args.func(args)
+        sys.stdout.flush()  # here, not at exit, where a closed pipe could not be caught
+        return code
+    except BrokenPipeError:  # `microrobot list | head`: the reader left; no traceback for that
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python's own flush at exit would fail again
+        return 141  # 128 + SIGPIPE, as a shell tool killed by it
 
 
 if __name__ == "__main__":

@@ -85,3 +85,14 @@ def test_model_of_a_scenario_prints_the_gains_it_would_use_per_axis(capsys):
         assert gains == pytest.approx({"phi": g.phi, "lambda": g.lambda_, "eps": g.eps, "eta": g.eta, "k": g.k,
                                        "K_p": g.K_p, "K_i": g.K_i}, rel=1e-5), axis
     assert seen["x"]["phi"] == 150.0 and seen["z"]["K_i"] != seen["x"]["K_i"]  # the z axis's own force gains
+
+
+def test_list_into_a_closed_pipe_has_no_traceback(tmp_path):
+    import subprocess
+    import sys
+
+    # `true` reads nothing and is gone before the interpreter has started: every write meets a closed pipe.
+    r = subprocess.run(f"'{sys.executable}' -m microrobot list | true; echo $((PIPESTATUS[0]))", shell=True,
+                       executable="/bin/bash", cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
+    assert r.stdout.strip() == "141"  # 128 + SIGPIPE, as a shell tool
