@@ -134,7 +134,7 @@ class OpenLoopMetrics:
             self.peak[a] = max(self.peak[a], float(np.max(np.abs(x - self.x0[a]))))
             av = np.abs(v)
             self.vmax[a] = max(self.vmax[a], float(np.max(av)))
-            self.stuck[a] += float(np.sum(h[av < v_s]))
+            self.stuck[a] += float(np.dot(h, av < v_s))
             self._cycles(a, cycle, cycle_segments, x, f, h)
             self._halves(a, half_segments, x)
             prev.append((int(cycle[-1]), float(f[-1]), float(x[-1])))
@@ -144,13 +144,7 @@ class OpenLoopMetrics:
 
     def _cycles(self, a: int, cycle: np.ndarray, segments, x: np.ndarray, f: np.ndarray, h: np.ndarray) -> None:
         stats = self.cycles[a]
-        if self.prev is not None:  # the pair across the chunk boundary
-            c0, f0, x0 = self.prev[a]
-            cc, ff, xx = np.r_[c0, cycle], np.r_[f0, f], np.r_[x0, x]
-        else:
-            cc, ff, xx = cycle, f, x
-        terms = 0.5 * (ff[1:] + ff[:-1]) * np.diff(xx)
-        pair_cycle = np.where(cc[1:] == cc[:-1], cc[1:], -1)
+        terms = 0.5 * (f[1:] + f[:-1]) * np.diff(x)  # trapezoid of f dx between row i and row i + 1
         for c, lo, hi in segments:
             xs, hs = x[lo:hi], h[lo:hi]
             st = stats.get(c)
@@ -158,7 +152,10 @@ class OpenLoopMetrics:
                 st = stats[c] = [0.0, 0.0, 0.0, float(f[lo]), float(x[lo]), 0.0, 0.0]
             st[0] += float(np.dot(hs, xs))
             st[1] += float(np.sum(hs))
-            st[2] += float(np.sum(terms[pair_cycle == c]))
+            st[2] += float(np.sum(terms[lo:hi - 1]))  # the pairs within the cycle
+            if lo == 0 and self.prev is not None and self.prev[a][0] == c:  # the pair across the chunks
+                _, f0, x0 = self.prev[a]
+                st[2] += 0.5 * (f0 + float(f[0])) * (float(x[0]) - x0)
             st[5], st[6] = float(f[hi - 1]), float(x[hi - 1])
         latest = sorted(stats)[-2:]
         for c in list(stats):

@@ -196,6 +196,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
             "t_end_s": sim.time_s,
             "steps": sim.step_index,
             "large_steps": sim.large_steps,  # adaptive stepping: how many of the steps were large (kernel.py)
+            "stepping": sim.stepping_note,  # adaptive (its large step) or fixed, and why
             "setup_s": start - setup_start,
             "wall_time_s": wall,
             "metrics": summary,

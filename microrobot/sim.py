@@ -251,10 +251,17 @@ class Simulation:
 
     def _large_step(self) -> int:
         """Physics steps in a large step: stepping.dt_max_s / dt_s, reduced (to a divisor) until every
-        stiff element is integrated accurately at it (kernel.py); 1 with adaptive stepping off."""
+        stiff element is integrated accurately at it (kernel.py); 1 with adaptive stepping off, in open
+        loop (whose drive is evaluated every step), and where rows come more often than large steps
+        could end (record.every_n_steps not a multiple of it: the run then steps exactly as with
+        stepping.adaptive = false, which self.stepping_note says)."""
         s, m = self.scenario, self.model
         big = s.steps_per_large_step
-        if big <= 1 or not self.stepping_bounded:
+        self.stepping_note = "fixed" if big <= 1 else "adaptive"
+        if big <= 1 or not self.stepping_bounded or s.control.mode == "open_loop":
+            if big > 1:
+                self.stepping_note = "fixed: " + ("open loop (the drive is evaluated every step)"
+                                                  if self.stepping_bounded else "no separation bound in this layout")
             return 1
         M = np.zeros((m.nv, m.nv))
         mujoco.mj_fullM(m, self.data, M)
@@ -269,6 +276,12 @@ class Simulation:
             omegas.append(math.sqrt(s.layout.axes[a.name].friction.sigma_0 / a.moving_mass))
         while big > 1 and max(omegas, default=0.0) * big * s.dt_s > STIFF_OMEGA_H:
             big = max(b for b in range(1, big) if big % b == 0)
+        if big > 1 and s.record.every_n_steps % big:
+            self.stepping_note = (f"fixed: record.every_n_steps = {s.record.every_n_steps} is not a multiple of the "
+                                  f"large step's {big} steps (rows would fall inside it)")
+            return 1
+        if big > 1:
+            self.stepping_note = f"adaptive: large step {big} x dt_s = {big * s.dt_s:g} s"
         return big
 
     @property

@@ -112,3 +112,15 @@ def test_dt_max_must_divide_the_sample_period():
     s = scenario_mod.load("robot_corners_gantry", {**ON, "stepping.dt_max_s": 2e-5})
     assert s.steps_per_large_step == 2 and Simulation(s).large_step_steps == 2
     assert math.isclose(scenario_mod.load("pick_and_place_gantry", ON).steps_per_large_step, 5)
+
+
+def test_rows_finer_than_the_large_step_mean_fixed_stepping(run_scenario):
+    """every_n_steps = 7 is no multiple of the corner tour's large step (10): the run steps exactly as
+    with adaptive stepping off, and says so."""
+    import json
+
+    over = {"duration_s": 0.3, "record.every_n_steps": 7}
+    fixed, adaptive = _both(run_scenario, "robot_corners_gantry", **over)
+    m = json.loads((adaptive.out_dir / "metrics.json").read_text())
+    assert m["large_steps"] == 0 and "not a multiple" in m["stepping"]
+    assert adaptive.metrics == fixed.metrics

@@ -5,6 +5,7 @@ metrics must agree to 1e-9 relative. Independently of the accumulators, the time
 are recomputed with numpy from the full-rate time series (every_n_steps = 1) and compared with the
 metrics of the run that wrote a row every 1000 steps.
 """
+import json
 import math
 
 import numpy as np
@@ -26,22 +27,39 @@ def _same(a, b) -> bool:
     return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-300)
 
 
+FIXED = {"stepping.adaptive": False}
+
+
+def _agree(runs: dict) -> None:
+    first = next(iter(runs))
+    ref = runs[first].metrics
+    assert ref and all(r.status == "ok" for r in runs.values())
+    for n, r in runs.items():
+        assert set(r.metrics) == set(ref)
+        bad = {k: (ref[k], r.metrics[k]) for k in ref if not _same(ref[k], r.metrics[k])}
+        assert not bad, f"every_n_steps = {n} against {first}: {bad}"
+
+
 @pytest.mark.parametrize("name", sorted(SHORT))
 def test_metrics_do_not_depend_on_row_decimation(run_scenario, name):
-    runs = {n: run_scenario(name, **SHORT[name], **{"record.every_n_steps": n}) for n in EVERY}
-    ref = runs[1].metrics
-    assert ref and all(r.status == "ok" for r in runs.values())
-    for n in EVERY[1:]:
-        m = runs[n].metrics
-        assert set(m) == set(ref)
-        bad = {k: (ref[k], m[k]) for k in ref if not _same(ref[k], m[k])}
-        assert not bad, f"every_n_steps = {n}: {bad}"
+    _agree({n: run_scenario(name, **SHORT[name], **FIXED, **{"record.every_n_steps": n}) for n in EVERY})
+
+
+def test_with_adaptive_stepping_too(run_scenario):
+    """Adaptive stepping needs rows on its large steps' ends (every_n a multiple of them: 10 here);
+    then decimating further changes no metric either."""
+    name = "motion_point_to_point"
+    runs = {n: run_scenario(name, **SHORT[name], **{"record.every_n_steps": n}) for n in (10, 1000)}
+    for r in runs.values():
+        assert json.loads((r.out_dir / "metrics.json").read_text())["large_steps"] > 4000
+    _agree(runs)
 
 
 def _full_rate(run_scenario, name):
-    r = run_scenario(name, **SHORT[name], **{"record.every_n_steps": 1})
+    r = run_scenario(name, **SHORT[name], **FIXED, **{"record.every_n_steps": 1})
     cols, rows = read_timeseries(r.out_dir)
-    return (lambda c: rows[:, cols.index(c)]), run_scenario(name, **SHORT[name], **{"record.every_n_steps": 1000})
+    return (lambda c: rows[:, cols.index(c)]), run_scenario(name, **SHORT[name], **FIXED,
+                                                            **{"record.every_n_steps": 1000})
 
 
 def test_open_loop_metrics_equal_numpy_on_the_full_rate_rows(run_scenario):
