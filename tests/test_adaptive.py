@@ -124,3 +124,28 @@ def test_rows_finer_than_the_large_step_mean_fixed_stepping(run_scenario):
     m = json.loads((adaptive.out_dir / "metrics.json").read_text())
     assert m["large_steps"] == 0 and "not a multiple" in m["stepping"]
     assert adaptive.metrics == fixed.metrics
+
+
+def test_large_steps_end_before_any_contact_and_wait_for_settling():
+    """Every large step of a touch-down lies at least settle_s before the first contact, and none is
+    taken in contact or within settle_s after one (the kernel's metrics rows: t, h, f_contact)."""
+    from microrobot.task import drive, make_task
+
+    s = scenario_mod.load("robot_touchdown_compliant_gantry", {**ON, "duration_s": 0.7})
+    sim = Simulation(s)
+    seen = []
+    add = sim.metrics.add
+    sim.metrics.add = lambda rows: (seen.append(rows.copy()), add(rows))
+    drive(sim, make_task(s, sim), np.empty((5000, len(sim.columns))))
+    rows = np.concatenate(seen)
+    t, h, f = rows[:, 0], rows[:, 1], rows[:, sim.metric_columns.index("f_contact")]
+    large = h > 1.5 * s.dt_s
+    assert large.sum() > 500 and np.all(h[large] == pytest.approx(10 * s.dt_s))
+    assert np.any(f > 0)  # it touches down, and repeatedly bounces before settling
+    first = t[np.argmax(f > 0)]
+    assert np.max(t[large] + h[large]) <= first - s.stepping.settle_s
+    touching = np.flatnonzero(f > 0)
+    for i in np.flatnonzero(large):  # none within settle_s after a contact
+        before = touching[touching < i]
+        assert not len(before) or t[i] - t[before[-1]] >= s.stepping.settle_s
+    assert np.allclose(np.diff(t), h[:-1])  # the steps tile the time line
