@@ -149,3 +149,22 @@ def test_large_steps_end_before_any_contact_and_wait_for_settling():
         before = touching[touching < i]
         assert not len(before) or t[i] - t[before[-1]] >= s.stepping.settle_s
     assert np.allclose(np.diff(t), h[:-1])  # the steps tile the time line
+
+
+@pytest.mark.parametrize("v", [-0.05, -2e-4, 0.0, 1e-3, 0.1])
+@pytest.mark.parametrize("z", [-1.5e-5, 0.0, 4e-6])
+def test_a_large_steps_friction_is_the_mean_of_the_small_steps(v, z):
+    """lugre_mean_force_and_update over n steps equals n calls of lugre_force_and_update at the held
+    speed: the mean of their forces and the state after them."""
+    from microrobot import records
+    from microrobot.physics.lugre import LuGreParams, lugre_force_and_update, lugre_mean_force_and_update
+
+    p = records.array_of(LuGreParams, [LuGreParams()])[0]
+    dt, n = 1e-5, 10
+    forces, zz = [], z
+    for _ in range(n):
+        f, zz = lugre_force_and_update(zz, v, dt, p)
+        forces.append(f)
+    f_mean, z_next = lugre_mean_force_and_update(z, v, dt, n, p)
+    assert f_mean == pytest.approx(np.mean(forces), rel=1e-9, abs=1e-12)
+    assert z_next == pytest.approx(zz, rel=1e-9, abs=1e-18)
