@@ -240,10 +240,12 @@ class Simulation:
             hits = set(np.flatnonzero(probe == value).tolist())
             found = hits if found is None else found & hits
         m.opt.timestep = old
-        if len(found) != 1:
-            raise RuntimeError("MjModel.opt.timestep not found in the model's memory")
-        i = found.pop()
-        timestep = np.frombuffer((ctypes.c_double * 1).from_address(m._address + 8 * i), dtype=np.float64)
+        if len(found) == 1:
+            i = found.pop()
+            timestep = np.frombuffer((ctypes.c_double * 1).from_address(m._address + 8 * i), dtype=np.float64)
+        else:  # not where it was looked for (another MuJoCo build): fixed stepping, the timestep untouched
+            timestep = np.array([self.scenario.dt_s])
+            self.stepping_bounded = False
         return (timestep, np.array(joints, dtype=np.float64).reshape(-1, 4), np.array(free_dofs, dtype=np.int64),
                 np.array(tool, dtype=np.int64), np.array(work, dtype=np.int64), d.geom_xpos, d.geom_xmat,
                 np.ascontiguousarray(m.geom_aabb), np.asarray(self.built.approach, dtype=np.float64), d.xaxis,
@@ -261,7 +263,7 @@ class Simulation:
         if big <= 1 or not self.stepping_bounded or s.control.mode == "open_loop":
             if big > 1:
                 self.stepping_note = "fixed: " + ("open loop (the drive is evaluated every step)"
-                                                  if self.stepping_bounded else "no separation bound in this layout")
+                                                  if self.stepping_bounded else "no separation bound (layout) or timestep handle (MuJoCo build)")
             return 1
         M = np.zeros((m.nv, m.nv))
         mujoco.mj_fullM(m, self.data, M)
