@@ -39,6 +39,9 @@ import numpy as np
 
 from microrobot.scenario import Scenario
 
+# No np.dot here: it calls BLAS, whose threads on a loaded machine made a 32768-row chunk take ~250 ns
+# per row instead of ~2 (elementwise products and sums stay in numpy's own loops).
+
 SETTLE_BAND = 0.05  # settle_time_s: within +-5 % of the desired force from then on
 STEADY_WINDOW_S = 0.2  # steady_force_*: statistics over the last 0.2 s
 TIME, STEP = "t", "h"  # the first two columns of every metrics row: time and the step's length [s]
@@ -65,8 +68,8 @@ class _Moments:
         if not len(x):
             return
         w_b = float(np.sum(w))
-        mean_b = float(np.dot(w, x)) / w_b
-        m2_b = float(np.dot(w, (x - mean_b) ** 2))
+        mean_b = float(np.sum(w * x)) / w_b
+        m2_b = float(np.sum(w * (x - mean_b) ** 2))
         total = self.w + w_b
         delta = mean_b - self.mean
         self.mean += delta * w_b / total
@@ -134,7 +137,7 @@ class OpenLoopMetrics:
             self.peak[a] = max(self.peak[a], float(np.max(np.abs(x - self.x0[a]))))
             av = np.abs(v)
             self.vmax[a] = max(self.vmax[a], float(np.max(av)))
-            self.stuck[a] += float(np.dot(h, av < v_s))
+            self.stuck[a] += float(np.sum(h[av < v_s]))
             self._cycles(a, cycle, cycle_segments, x, f, h)
             self._halves(a, half_segments, x)
             prev.append((int(cycle[-1]), float(f[-1]), float(x[-1])))
@@ -150,7 +153,7 @@ class OpenLoopMetrics:
             st = stats.get(c)
             if st is None:
                 st = stats[c] = [0.0, 0.0, 0.0, float(f[lo]), float(x[lo]), 0.0, 0.0]
-            st[0] += float(np.dot(hs, xs))
+            st[0] += float(np.sum(hs * xs))
             st[1] += float(np.sum(hs))
             st[2] += float(np.sum(terms[lo:hi - 1]))  # the pairs within the cycle
             if lo == 0 and self.prev is not None and self.prev[a][0] == c:  # the pair across the chunks
@@ -289,7 +292,7 @@ class MotionMetrics:
             if any_late:
                 m = float(np.max(e[late]))
                 self.max_late[a] = m if np.isnan(self.max_late[a]) else max(self.max_late[a], m)
-            self.sum_sq[a] += float(np.dot(h, e * e))
+            self.sum_sq[a] += float(np.sum(h * e * e))
         self.rows += len(rows)
         self.time += float(np.sum(h))
 
