@@ -9,6 +9,7 @@ with the spread it is quoted to (`value` +- `tolerance`, or a bound `max` / `min
     .venv/bin/python scripts/readme_numbers.py            # every claim (the sweeps take minutes)
     .venv/bin/python scripts/readme_numbers.py --fast     # only the claims marked fast (seconds)
     .venv/bin/python scripts/readme_numbers.py --out DIR  # keep the runs in DIR
+    .venv/bin/python scripts/readme_numbers.py --sweeps-in DIR  # sweeps already run: DIR/sweep_NAME
 
 Prints one line per claim (ok / FAIL, the quoted text, what the run gave) and exits 1 if any claim
 is not reproduced. tests/test_readme_numbers.py checks the fast ones and that every claim's text
@@ -149,10 +150,14 @@ def sweep_stat(db_path: Path, variant: str, metric: str, stat: str, where=()):
             "min": min(values), "max": max(values)}[stat]
 
 
-def check(claims: list[Claim], out_dir: Path, log=print) -> list[tuple[Claim, object, bool]]:
-    """Run what the claims need (each run or sweep once) and judge every claim."""
+def check(claims: list[Claim], out_dir: Path, log=print, sweeps_in: Path | None = None) -> list[tuple[Claim, object, bool]]:
+    """Run what the claims need (each run or sweep once; a sweep found in sweeps_in is read, not rerun)
+    and judge every claim."""
     runs: dict[tuple, dict] = {}
     sweeps: dict[str, Path] = {}
+    if sweeps_in is not None:
+        sweeps = {c.sweep: sweeps_in / f"sweep_{c.sweep}" / "results.sqlite" for c in claims
+                  if c.sweep and (sweeps_in / f"sweep_{c.sweep}" / "results.sqlite").exists()}
     results = []
     for c in claims:
         if c.sweep:
@@ -179,6 +184,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fast", action="store_true", help="only the claims marked fast")
     p.add_argument("--out", help="keep the runs here (default: a temporary directory)")
+    p.add_argument("--sweeps-in", metavar="DIR", help="read the sweeps from DIR/sweep_NAME/ where they exist")
     args = p.parse_args(argv)
     claims = [c for c in load_claims() if c.fast or not args.fast]
     readme = (REPO / "README.md").read_text()
@@ -188,10 +194,10 @@ def main(argv=None) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        results = check(claims, out)
+        results = check(claims, out, sweeps_in=Path(args.sweeps_in) if args.sweeps_in else None)
     else:
         with tempfile.TemporaryDirectory() as tmp:
-            results = check(claims, Path(tmp))
+            results = check(claims, Path(tmp), sweeps_in=Path(args.sweeps_in) if args.sweeps_in else None)
     bad = sum(1 for _, _, ok in results if not ok) + len(missing)
     print(f"{len(results) - bad} of {len(results)} claims reproduced" if not bad else f"{bad} claims NOT reproduced")
     return 1 if bad else 0
