@@ -34,6 +34,30 @@ def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=300)
 
 
+def cli_in_process(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """`microrobot ...` as cli() runs it, but in this process (microrobot.cli.main, which
+    `python -m microrobot` exits with): for the many input errors that must end in one line and exit 2,
+    where a fresh interpreter per case costs a second and checks nothing more. cli() stays the check
+    of the command as a user starts it."""
+    import contextlib
+    import io
+
+    from microrobot import cli as cli_mod
+
+    out, err = io.StringIO(), io.StringIO()
+    here = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = cli_mod.main(list(args))
+            except SystemExit as e:  # what the interpreter would exit with
+                code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+    finally:
+        os.chdir(here)
+    return subprocess.CompletedProcess(["microrobot", *args], code, out.getvalue(), err.getvalue())
+
+
 # --- parallel workers (pytest-xdist: `-n auto --dist loadgroup` in pyproject.toml) -------------
 # A cached run (run_scenario) or a module fixture lives in one worker process: the tests of a file
 # that use one (or may, through request.getfixturevalue) are a single group (xdist_group), run by one
@@ -69,8 +93,9 @@ def pytest_collection_modifyitems(config, items):
     shares = {item.nodeid: _shares_a_fixture(item) for item in items}
     shared_files = {item.path for item in items if shares[item.nodeid]}
     for item in items:
+        asks = "request" in getattr(getattr(item, "_fixtureinfo", None), "argnames", ())  # getfixturevalue
         if item.get_closest_marker("xdist_group") is None and (
-                shares[item.nodeid] or (item.path in shared_files and "request" in getattr(getattr(item, "_fixtureinfo", None), "argnames", ()))):
+                shares[item.nodeid] or (item.path in shared_files and asks)):
             item.add_marker(pytest.mark.xdist_group(item.path.name))
 
     def rank(item):

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import REPO, cli
+from conftest import REPO, cli, cli_in_process
 from microrobot.output import read_timeseries
 
 BAD_INPUT = [
@@ -37,7 +37,7 @@ BAD_INPUT = [
 @pytest.mark.parametrize("args, words", BAD_INPUT)
 def test_bad_input_one_line_exit_2_nothing_written(tmp_path, args, words):
     out = tmp_path / "out"
-    r = cli(*args, "--out", str(out), cwd=tmp_path)
+    r = cli_in_process(*args, "--out", str(out), cwd=tmp_path)  # (as a process: the tests below)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr
@@ -62,7 +62,7 @@ def test_bad_scenario_file(tmp_path, content, words):
     path = tmp_path / "bad.toml"
     path.write_text(content)
     out = tmp_path / "out"
-    r = cli("run", str(path), "--out", str(out), cwd=tmp_path)
+    r = cli_in_process("run", str(path), "--out", str(out), cwd=tmp_path)
     assert r.returncode == 2
     line = r.stderr.strip()
     assert "\n" not in line
@@ -185,7 +185,7 @@ def test_plot_of_the_robot_shows_the_force_axis_and_every_moving_axis(tmp_path, 
 def test_more_bad_input_names_the_source(tmp_path, sets, words):
     scen = "robot_touchdown_gantry" if any(s.startswith(("moves", "layout")) for s in sets) else "force_servo_10khz"
     args = [a for s in sets for a in ("--set", s)]
-    r = cli("run", scen, *args, "--out", str(tmp_path / "o"), cwd=tmp_path)
+    r = cli_in_process("run", scen, *args, "--out", str(tmp_path / "o"), cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     line = r.stderr.strip()
     assert "\n" not in line

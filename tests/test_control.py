@@ -3,7 +3,7 @@ real servo rates, the stability analysis against simulation, and time-step conve
 import numpy as np
 import pytest
 
-from conftest import cli
+from conftest import cli, cli_in_process
 from microrobot import scenario as scenario_mod
 from microrobot.control.analysis import analyze
 from microrobot.control.sliding_mode import boundary_layer_bound
@@ -136,7 +136,7 @@ def test_paper_outputs_have_control_columns(run_scenario):
     (["--set", "control.estimator.tau=0"], ["--set", "control.estimator.tau", "> 0"]),
 ])
 def test_bad_controller_parameters(tmp_path, args, words):
-    r = cli("run", "force_paper_gains_100khz", *args, "--out", str(tmp_path / "o"), cwd=tmp_path)
+    r = cli_in_process("run", "force_paper_gains_100khz", *args, "--out", str(tmp_path / "o"), cwd=tmp_path)
     assert r.returncode == 2
     line = r.stderr.strip()
     assert "\n" not in line

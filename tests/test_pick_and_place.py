@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import cli
+from conftest import cli, cli_in_process
 from microrobot import model, scenario
 
 DEMO = "pick_and_place_gantry"
@@ -218,7 +218,7 @@ def test_adhesion_pull_off_force_is_the_set_value(pull_off_n):
 ])
 def test_bad_task_files_are_one_line_errors(tmp_path, sets, words):
     args = [a for s_ in sets for a in ("--set", s_)]
-    r = cli("run", DEMO, *args, "--out", str(tmp_path / "o"), cwd=tmp_path)
+    r = cli_in_process("run", DEMO, *args, "--out", str(tmp_path / "o"), cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     line = r.stderr.strip()
     assert "\n" not in line

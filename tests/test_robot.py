@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import cli
+from conftest import cli, cli_in_process
 from microrobot import model, scenario
 from microrobot.output import read_timeseries
 from microrobot.sim import Simulation, SimulationError
@@ -272,7 +272,7 @@ def test_bad_layout_files(tmp_path, patch, words):
     layout.write_text(_patched(base, patch))
     scen = tmp_path / "s.toml"
     scen.write_text(f'[control]\nmode = "motion"\n[layout]\nfile = "{layout}"\n')
-    r = cli("run", str(scen), "--out", str(tmp_path / "o"), cwd=tmp_path)
+    r = cli_in_process("run", str(scen), "--out", str(tmp_path / "o"), cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     line = r.stderr.strip()
     assert "\n" not in line and "bad_layout.toml" in line

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from conftest import cli
+from conftest import cli, cli_in_process
 from microrobot import scenario
 from microrobot.runner import run
 from microrobot.sweeps import driver, spec as spec_mod
@@ -135,7 +135,7 @@ def test_the_dask_executor_gives_the_same_table_as_local_processes(tmp_path):
 ])
 def test_bad_sweep_files_are_one_line_errors_and_nothing_is_written(tmp_path, patch, words):
     path = _write(tmp_path, 'scenarios = ["openloop_presliding"]\n' + patch + "\n")
-    r = cli("sweep", str(path), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    r = cli_in_process("sweep", str(path), "--out", str(tmp_path / "out"), cwd=tmp_path)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert all(w in r.stderr for w in words), r.stderr
     assert str(path) in r.stderr
