@@ -3,6 +3,8 @@ worked example runs as written."""
 import re
 import tomllib
 
+import pytest
+
 from conftest import REPO, cli
 from microrobot.cli import keys_reference
 from microrobot.columns import (AXIS_COLUMNS, CONTACT_COLUMN, CONTROL_COLUMNS, DESIRED_COLUMN, GRIP_COLUMN,
@@ -24,6 +26,7 @@ def test_every_column_is_documented():
         assert f"  {line}" in outputs, line
 
 
+@pytest.mark.xdist_group("pick_and_place_ideal")  # the demo's ideal-sensor run, shared with test_pick_and_place.py
 def test_every_metrics_json_key_is_documented(run_scenario):
     """docs/outputs.md describes every key a run writes to metrics.json (a short run of each kind)."""
     import json
@@ -36,8 +39,10 @@ def test_every_metrics_json_key_is_documented(run_scenario):
         keys |= {k for p in record.get("parts", []) for k in p}
         keys |= {k for c in record["contacts"].values() for k in c} | set(record["contacts"])
         keys |= {k for e in record["events"] for k in e}
-        undocumented = sorted(k for k in keys if f"`{k}`" not in outputs
-                              and f"`{k.split('.', 1)[-1]}`" not in outputs.replace("`A.", "`"))
+        per_axis = outputs.replace("`A.", "`")  # A.<metric>: documented once for every stage;
+        undocumented = sorted(k for k in keys if f"`{k}`" not in outputs  # _rad for _m on a rotary stage
+                              and f"`{k.split('.', 1)[-1]}`" not in per_axis
+                              and f"`{k.split('.', 1)[-1].replace('_rad', '_m')}`" not in per_axis)
         assert not undocumented, (name, undocumented)
 
 
