@@ -176,8 +176,8 @@ def test_bad_data_is_one_line_naming_the_file_and_exit_2(tmp_path, case, capsys)
         _csv(path, **{"t": t, "x.pos": x, "x.current": i})
         args += ["--columns", "speed=vx"]
         expected = ["--columns", "ROLE=COLUMN"]
-    else:
-        _csv(path, **{"t": t, "x.pos": x, "x.current": i})
+    else:  # good data of an axis the layout does not have
+        _csv(path, **{"t": t, "y.pos": 1e-3 * x, "y.current": i})  # a micrometre: presliding
         axis, expected = "y", ["--axis", "a stage of the layout (x)", "'y'"]
     rc = main(["identify", *args, "--axis", axis, "--layout", "single_stage"])
     err = capsys.readouterr().err

@@ -56,8 +56,13 @@ class AxisData:
     experiment: str  # stribeck, presliding or ripple
     t: np.ndarray  # s
     x: np.ndarray  # position as measured (an encoder's reading)
-    f: np.ndarray  # motor force K_f * current
+    f: np.ndarray  # motor force K_f * current (as read: the current [A] while `current` is set)
     scenario: dict | None  # a run directory's scenario.json
+    current: bool = False  # f holds the current still, to be multiplied by K_f (with_motor_constant)
+
+    def with_motor_constant(self, K_f: float) -> "AxisData":
+        """The record with its current turned into the motor force K_f * current [N or N*m]."""
+        return dataclasses.replace(self, f=K_f * self.f, current=False) if self.current else self
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,8 +102,9 @@ def _read_table(path: Path, source: str):
         raise DataError(source, f"expected a readable {kind} file ({str(exc).splitlines()[0]})") from None
 
 
-def load(path: str | Path, axis: str, columns: dict[str, str], K_f: float) -> AxisData:
-    """One DATA argument's record of `axis` (module doc); raises DataError naming the file."""
+def load(path: str | Path, axis: str, columns: dict[str, str], K_f: float | None = None) -> AxisData:
+    """One DATA argument's record of `axis` (module doc); raises DataError naming the file. Without K_f
+    a current column stays a current (AxisData.with_motor_constant)."""
     path = Path(path)
     source = str(path)
     scenario = None
@@ -143,8 +149,6 @@ def load(path: str | Path, axis: str, columns: dict[str, str], K_f: float) -> Ax
         raise DataError(source, f"missing column {names['current']!r} or {names['f_motor']!r} (the motor current "
                         f"[A] or force of axis {axis}); it has {listed}")
     t, x, f = column("t"), column("pos"), column(force_role)
-    if force_role == "current":
-        f = K_f * f
     for role, values in (("t", t), ("pos", x), (force_role, f)):
         bad = ~np.isfinite(values)
         if bad.any():
@@ -161,7 +165,9 @@ def load(path: str | Path, axis: str, columns: dict[str, str], K_f: float) -> Ax
         raise DataError(source, f"no motion: column {names['pos']!r} spans {np.ptp(x):.3g}, expected the axis to "
                         f"move (at least {MIN_STROKE:g})")
     experiment = _experiment_of(source, scenario, axis, t, x)
-    return AxisData(source=source, experiment=experiment, t=t, x=x, f=f, scenario=scenario)
+    record = AxisData(source=source, experiment=experiment, t=t, x=x, f=f, scenario=scenario,
+                      current=force_role == "current")
+    return record.with_motor_constant(K_f) if K_f is not None else record
 
 
 def _experiment_of(source: str, scenario: dict | None, axis: str, t: np.ndarray, x: np.ndarray) -> str:

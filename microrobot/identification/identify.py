@@ -19,8 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from microrobot.identification import presliding, ripple, stribeck
 from microrobot.identification.data import EXPERIMENTS, AxisData, DataError, load
+
+# The fits (scipy, numba) and the layout's model (MuJoCo) are imported once the data have been read, so
+# that bad data is reported at once.
 
 FRICTION = ("sigma_0", "sigma_1", "sigma_2", "F_c", "F_s", "v_s")
 RIPPLE = ("A_r1", "A_r2", "omega")
@@ -41,9 +43,9 @@ class Result:
     ci95: dict[str, tuple[float, float] | None]
     from_layout: list[str]
     records: list[AxisData]
-    ripple_fit: ripple.RippleFit | None = None
-    stribeck_fit: stribeck.StribeckFit | None = None
-    presliding_fit: presliding.PreslidingFit | None = None
+    ripple_fit: "ripple.RippleFit | None" = None
+    stribeck_fit: "stribeck.StribeckFit | None" = None
+    presliding_fit: "presliding.PreslidingFit | None" = None
 
     def as_json(self, figure: str | None = None) -> dict:
         force = "N" if self.unit == "m" else "N*m"
@@ -111,10 +113,13 @@ def axis_model(axis: str, layout_file: str | None, records_dirs: list[Path]):
 def identify(paths: list[str], axis: str, layout_file: str | None = None, columns: dict[str, str] | None = None,
              mass: float | None = None) -> Result:
     """Fit the axis's LuGre and ripple parameters to the records (module doc). Raises DataError."""
+    records = [load(p, axis, columns or {}) for p in paths]
+    from microrobot.identification import presliding, ripple, stribeck
+
     dirs = [Path(p) for p in paths if Path(p).is_dir()]
     layout_name, st, model_mass, load_n, unit = axis_model(axis, layout_file, dirs)
     m = model_mass if mass is None else mass
-    records = [load(p, axis, columns or {}, st.motor.K_f) for p in paths]
+    records = [d.with_motor_constant(st.motor.K_f) for d in records]
     by = {e: [d for d in records if d.experiment == e] for e in EXPERIMENTS}
     values = {n: float(getattr(st.friction, n)) for n in FRICTION}
     on = st.ripple.enabled
