@@ -186,3 +186,24 @@ seed = 1
     assert notes == ["- `successes`: w: no spread, all 3 cases 4"]
     md = report.write_report([out]).read_text()
     assert "w: no spread, all 3 cases 4" in md
+
+
+def test_seed_draws_give_each_sample_its_own_integer_seed_the_same_on_every_variant(tmp_path):
+    text = """
+scenarios = ["openloop_presliding", "openloop_ripple"]
+[sample]
+count = 3
+seed = 5
+[sample.uniform]
+"sensors.seed" = {seed = true}
+"""
+    path = tmp_path / "seeds.toml"
+    path.write_text(text)
+    cases = spec_mod.load(path).cases()
+    seeds = {(c.variant, c.sample): c.values["sensors.seed"] for c in cases}
+    assert all(isinstance(v, int) and 0 <= v < spec_mod.SEED_RANGE for v in seeds.values())
+    assert [seeds[("openloop_presliding", k)] for k in range(3)] == [seeds[("openloop_ripple", k)] for k in range(3)]
+    assert len({seeds[("openloop_presliding", k)] for k in range(3)}) == 3
+    path.write_text(text.replace("{seed = true}", "{seed = 1}"))
+    with pytest.raises(spec_mod.ScenarioError, match="seed = true"):
+        spec_mod.load(path)
