@@ -67,8 +67,8 @@ def test_a_worker_killed_while_running_a_case(tmp_path, allowed_failures):
     out = tmp_path / "out"
     box = {}
     with dask.config.set({**SLOW, "distributed.scheduler.allowed-failures": allowed_failures}), \
-            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                         dashboard_address=None) as cluster, Client(cluster) as client:
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
+                         scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster, Client(cluster) as client:
         sweep = threading.Thread(target=lambda: box.update(result=driver.run_sweep(
             spec, out, jobs=2, executor="dask", scheduler=cluster.scheduler_address, progress=False)))
         sweep.start()
