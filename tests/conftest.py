@@ -70,6 +70,10 @@ LONG_FIRST = [
     "control_plus5",
     "openloop_stickslip",  # 5 s at dt = 1e-6 (time-step convergence)
     "pick_and_place_ideal",  # three demo runs: ideal sensors, at dt / 2, with a pitch of X
+    # sweeps of tens of cases, two processes each (first rather than last: the workers end together)
+    "tests/test_sweeps.py::test_the_report_has_pass_rates_distributions_a_pass_map_and_a_ranking",
+    "tests/test_sweeps.py::test_the_dask_executor_gives_the_same_table_as_local_processes",
+    "tests/test_sweeps.py::test_a_killed_sweep_resumes_and_runs_only_the_missing_cases",
     "test_pick_and_place.py",
     "openloop_presliding",
     "openloop_ripple",
