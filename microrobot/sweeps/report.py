@@ -234,13 +234,13 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
                      "(encoder quantization, saturation, the nonlinear friction)." if predicted else "")]
         for v in variants:
             vr = [r for r in rows if r["variant"] == v]
-            facets = sorted({_num(r["params"].get(facet)) for r in vr}) if facet else [None]
+            facets = _levels(vr, facet) if facet else [None]
             name = f"passmap_{_safe(v)}.png"
             fig, axes = plt.subplots(1, len(facets), figsize=(4.2 * len(facets) + 1, 3.8), squeeze=False)
             for ax, fv in zip(axes[0], facets):
-                fr = [r for r in vr if fv is None or _num(r["params"].get(facet)) == fv]
+                fr = [r for r in vr if fv is None or _key_value(r["params"].get(facet))[1] == fv]
                 _pass_map(ax, fr, gx, gy, predicted)
-                ax.set_title(f"{v}" + (f"\n{facet} = {fv:g}" if facet else ""), fontsize=9)
+                ax.set_title(f"{v}" + (f"\n{facet} = {fv}" if facet else ""), fontsize=9)
             fig.tight_layout()
             fig.savefig(out / name, dpi=100)
             plt.close(fig)
@@ -248,11 +248,11 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
             if facet:
                 lines += ["", f"| {v}: {facet} | pass rate | analysis stable |", "|---|---|---|"]
                 for fv in facets:
-                    fr = [r for r in vr if _num(r["params"].get(facet)) == fv]
+                    fr = [r for r in vr if _key_value(r["params"].get(facet))[1] == fv]
                     k = sum(r["passed"] == 1 for r in fr)
                     st = [r["metrics"].get("analysis_stable") for r in fr if r["metrics"].get("analysis_stable")
                           is not None]
-                    lines.append(f"| {fv:g} | {k}/{len(fr)} | " + (f"{int(sum(st))}/{len(st)}" if st else "–") + " |")
+                    lines.append(f"| {fv} | {k}/{len(fr)} | " + (f"{int(sum(st))}/{len(st)}" if st else "–") + " |")
 
     # --- sensitivity ---------------------------------------------------------------------------
     lines += ["", "## Which parameters matter", ""]
@@ -559,20 +559,26 @@ def _delta(keys, X, y):
     return np.asarray(res[key], float), np.asarray(res[f"{key}_conf"], float)
 
 
+def _levels(rows, key: str) -> list[str]:
+    """A grid key's values in the rows, as labels, numbers in order first (then the others by name)."""
+    values = {label: x for x, label in (_key_value(r["params"].get(key)) for r in rows if key in r["params"])}
+    return sorted(values, key=lambda label: (not np.isfinite(values[label]), np.nan_to_num(values[label]), label))
+
+
 def _pass_map(ax, rows, gx: str, gy: str, predicted: bool) -> None:
-    xs = sorted({_num(r["params"].get(gx)) for r in rows})
-    ys = sorted({_num(r["params"].get(gy)) for r in rows})
+    xs, ys = _levels(rows, gx), _levels(rows, gy)
     frac = np.full((len(ys), len(xs)), np.nan)
     unstable = np.zeros((len(ys), len(xs)), dtype=bool)
     for i, yv in enumerate(ys):
         for j, xv in enumerate(xs):
-            cell = [r for r in rows if _num(r["params"].get(gx)) == xv and _num(r["params"].get(gy)) == yv]
+            cell = [r for r in rows if _key_value(r["params"].get(gx))[1] == xv
+                    and _key_value(r["params"].get(gy))[1] == yv]
             if cell:
                 frac[i, j] = sum(r["passed"] == 1 for r in cell) / len(cell)
                 unstable[i, j] = predicted and any(r["metrics"].get("analysis_stable") == 0.0 for r in cell)
     ax.imshow(frac, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
-    ax.set_xticks(range(len(xs)), [f"{x:.3g}" for x in xs], rotation=30, fontsize=8)
-    ax.set_yticks(range(len(ys)), [f"{y:.3g}" for y in ys], fontsize=8)
+    ax.set_xticks(range(len(xs)), xs, rotation=30, fontsize=8)
+    ax.set_yticks(range(len(ys)), ys, fontsize=8)
     for i in range(len(ys)):
         for j in range(len(xs)):
             if unstable[i, j]:
