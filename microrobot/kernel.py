@@ -200,32 +200,31 @@ def _stop_holds(c, t, qpos, axes, sensors, contacts, run) -> bool:
 
 
 @numba.njit(cache=True, inline="always")
+def _along(g, xpos, xmat, aabb, a):
+    """Geom g's bounding box projected on the direction a: (centre, half extent) along a [m]."""
+    centre, half = 0.0, 0.0
+    for r in range(3):
+        c = xpos[g, r]
+        for q in range(3):
+            c += xmat[g, 3 * r + q] * aabb[g, q]
+        centre += a[r] * c
+    for q in range(3):
+        half += abs(a[0] * xmat[g, q] + a[1] * xmat[g, 3 + q] + a[2] * xmat[g, 6 + q]) * aabb[g, 3 + q]
+    return centre, half
+
+
+@numba.njit(cache=True, inline="always")
 def _separation(tool, work, xpos, xmat, aabb, a) -> float:
     """Lower bound on the distance between any tool geom and any work geom: their separation along
     the approach direction a, from their bounding boxes (module doc)."""
     gap = math.inf
     for ti in range(tool.shape[0]):
-        g = tool[ti]
-        front = 0.0
-        for r in range(3):
-            c = xpos[g, r]
-            for q in range(3):
-                c += xmat[g, 3 * r + q] * aabb[g, q]
-            front += a[r] * c
-        for q in range(3):
-            front += abs(a[0] * xmat[g, q] + a[1] * xmat[g, 3 + q] + a[2] * xmat[g, 6 + q]) * aabb[g, 3 + q]
+        centre, half = _along(tool[ti], xpos, xmat, aabb, a)
+        front = centre + half
         for wi in range(work.shape[0]):
-            w = work[wi]
-            back = 0.0
-            for r in range(3):
-                c = xpos[w, r]
-                for q in range(3):
-                    c += xmat[w, 3 * r + q] * aabb[w, q]
-                back += a[r] * c
-            for q in range(3):
-                back -= abs(a[0] * xmat[w, q] + a[1] * xmat[w, 3 + q] + a[2] * xmat[w, 6 + q]) * aabb[w, 3 + q]
-            if back - front < gap:
-                gap = back - front
+            centre_w, half_w = _along(work[wi], xpos, xmat, aabb, a)
+            if centre_w - half_w - front < gap:
+                gap = centre_w - half_w - front
     return gap
 
 
