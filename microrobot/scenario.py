@@ -76,7 +76,7 @@ class RecordParams:
 class SteppingParams:
     """Adaptive time stepping (kernel.py): the large step dt_max_s where nothing can touch, dt_s elsewhere."""
 
-    adaptive: bool = param(True, "-", "take the large step dt_max_s while no contact can occur within it (and "
+    adaptive: bool = param(False, "-", "take the large step dt_max_s while no contact can occur within it (and "
                            "within settle_s after it), every axis is under a sampled controller and no free body "
                            "moves; dt_s otherwise")
     dt_max_s: float = param(0.0, "s", "the large step (0: control.sample_period_s); a whole multiple of dt_s that "

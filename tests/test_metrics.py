@@ -28,6 +28,7 @@ def _same(a, b) -> bool:
 
 
 FIXED = {"stepping.adaptive": False}
+ADAPTIVE = {"stepping.adaptive": True}
 
 
 def _agree(runs: dict) -> None:
@@ -49,7 +50,7 @@ def test_with_adaptive_stepping_too(run_scenario):
     """Adaptive stepping needs rows on its large steps' ends (every_n a multiple of them: 10 here);
     then decimating further changes no metric either."""
     name = "motion_point_to_point"
-    runs = {n: run_scenario(name, **SHORT[name], **{"record.every_n_steps": n}) for n in (10, 1000)}
+    runs = {n: run_scenario(name, **SHORT[name], **ADAPTIVE, **{"record.every_n_steps": n}) for n in (10, 1000)}
     for r in runs.values():
         assert json.loads((r.out_dir / "metrics.json").read_text())["large_steps"] > 4000
     _agree(runs)
