@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from microrobot.scenario import Scenario
@@ -81,12 +82,54 @@ class _Moments:
         return math.sqrt(self.m2 / self.w)
 
 
-def _segments(labels: np.ndarray):
-    """(label, start, stop) of each run of equal labels in the non-decreasing array `labels`."""
-    cuts = np.flatnonzero(labels[1:] != labels[:-1]) + 1
-    starts = np.r_[0, cuts]
-    stops = np.r_[cuts, len(labels)]
-    return [(int(labels[a]), int(a), int(b)) for a, b in zip(starts, stops)]
+@numba.njit(cache=True)
+def _open_loop_scan(t, h, x, v, f, period, v_s, x0):
+    """One pass over a chunk of one axis's full-rate rows (open loop): max |x - x0|, max |v|, the time
+    with |v| < v_s and in all, and per drive cycle met in the chunk (first cycle c0 on) sum h*x, sum h, the
+    trapezoid integral of f dx over the pairs of rows within the cycle, its first and last (f, x); per
+    half cycle (first h0) the min and max of x. Cycles and halves as floor(t/period + 1e-9) and
+    floor(2t/period + 1e-9): t is non-decreasing."""
+    n = t.shape[0]
+    c0 = int(math.floor(t[0] / period + 1e-9))
+    h0 = int(math.floor(2.0 * t[0] / period + 1e-9))
+    nc = int(math.floor(t[n - 1] / period + 1e-9)) - c0 + 1
+    nh = int(math.floor(2.0 * t[n - 1] / period + 1e-9)) - h0 + 1
+    cyc = np.zeros((nc, 7))  # sum h*x, sum h, integral, f_first, x_first, f_last, x_last
+    seen = np.zeros(nc, dtype=np.bool_)
+    halves = np.empty((nh, 2))
+    half_seen = np.zeros(nh, dtype=np.bool_)
+    peak, vmax, stuck, total = 0.0, 0.0, 0.0, 0.0
+    prev_c = -1
+    for i in range(n):
+        d = abs(x[i] - x0)
+        if d > peak:
+            peak = d
+        av = abs(v[i])
+        if av > vmax:
+            vmax = av
+        if av < v_s:
+            stuck += h[i]
+        total += h[i]  # summed as stuck is, so that a run stuck throughout has a fraction of exactly 1
+        c = int(math.floor(t[i] / period + 1e-9)) - c0
+        if not seen[c]:
+            seen[c] = True
+            cyc[c, 3], cyc[c, 4] = f[i], x[i]
+        elif c == prev_c:
+            cyc[c, 2] += 0.5 * (f[i] + f[i - 1]) * (x[i] - x[i - 1])
+        cyc[c, 0] += h[i] * x[i]
+        cyc[c, 1] += h[i]
+        cyc[c, 5], cyc[c, 6] = f[i], x[i]
+        prev_c = c
+        k = int(math.floor(2.0 * t[i] / period + 1e-9)) - h0
+        if not half_seen[k]:
+            half_seen[k] = True
+            halves[k, 0], halves[k, 1] = x[i], x[i]
+        else:
+            if x[i] < halves[k, 0]:
+                halves[k, 0] = x[i]
+            if x[i] > halves[k, 1]:
+                halves[k, 1] = x[i]
+    return peak, vmax, stuck, total, c0, cyc, seen, h0, halves, half_seen
 
 
 class OpenLoopMetrics:
@@ -126,50 +169,49 @@ class OpenLoopMetrics:
         t, h = rows[:, self.t_col], rows[:, self.h_col]
         self.t_end = float(t[-1] + h[-1])
         self.peak_contact = max(self.peak_contact, float(np.max(rows[:, self.f_col])))
-        cycle = np.floor(t / self.period + 1e-9).astype(np.int64)
-        half = np.floor(2.0 * t / self.period + 1e-9).astype(np.int64)
-        cycle_segments, half_segments = _segments(cycle), _segments(half)
         prev = []
         for a, (_, _, v_s, ci, vi, fi) in enumerate(self.axes):
             x, v, f = rows[:, ci], rows[:, vi], rows[:, fi]
             if self.rows == 0:
                 self.x0[a] = x[0]
-            self.peak[a] = max(self.peak[a], float(np.max(np.abs(x - self.x0[a]))))
-            av = np.abs(v)
-            self.vmax[a] = max(self.vmax[a], float(np.max(av)))
-            self.stuck[a] += float(np.sum(h[av < v_s]))
-            self._cycles(a, cycle, cycle_segments, x, f, h)
-            self._halves(a, half_segments, x)
-            prev.append((int(cycle[-1]), float(f[-1]), float(x[-1])))
+            peak, vmax, stuck, total, c0, cyc, seen, h0, halves, half_seen = _open_loop_scan(
+                t, h, x, v, f, self.period, v_s, self.x0[a])
+            self.peak[a] = max(self.peak[a], peak)
+            self.vmax[a] = max(self.vmax[a], vmax)
+            self.stuck[a] += stuck
+            self._cycles(a, c0, cyc, seen, x, f)
+            self._halves(a, h0, halves, half_seen)
+            prev.append((int(c0 + np.flatnonzero(seen)[-1]), float(f[-1]), float(x[-1])))
         self.prev = prev
         self.rows += len(rows)
-        self.time += float(np.sum(h))
+        self.time += total  # the same h for every axis
 
-    def _cycles(self, a: int, cycle: np.ndarray, segments, x: np.ndarray, f: np.ndarray, h: np.ndarray) -> None:
+    def _cycles(self, a: int, c0: int, cyc: np.ndarray, seen: np.ndarray, x: np.ndarray, f: np.ndarray) -> None:
         stats = self.cycles[a]
-        terms = 0.5 * (f[1:] + f[:-1]) * np.diff(x)  # trapezoid of f dx between row i and row i + 1
-        for c, lo, hi in segments:
-            xs, hs = x[lo:hi], h[lo:hi]
+        first = True
+        for j in np.flatnonzero(seen):
+            c = c0 + int(j)
             st = stats.get(c)
             if st is None:
-                st = stats[c] = [0.0, 0.0, 0.0, float(f[lo]), float(x[lo]), 0.0, 0.0]
-            st[0] += float(np.sum(hs * xs))
-            st[1] += float(np.sum(hs))
-            st[2] += float(np.sum(terms[lo:hi - 1]))  # the pairs within the cycle
-            if lo == 0 and self.prev is not None and self.prev[a][0] == c:  # the pair across the chunks
+                st = stats[c] = [0.0, 0.0, 0.0, float(cyc[j, 3]), float(cyc[j, 4]), 0.0, 0.0]
+            st[0] += float(cyc[j, 0])
+            st[1] += float(cyc[j, 1])
+            st[2] += float(cyc[j, 2])  # the pairs within the cycle and the chunk
+            if first and self.prev is not None and self.prev[a][0] == c:  # the pair across the chunks
                 _, f0, x0 = self.prev[a]
                 st[2] += 0.5 * (f0 + float(f[0])) * (float(x[0]) - x0)
-            st[5], st[6] = float(f[hi - 1]), float(x[hi - 1])
+            first = False
+            st[5], st[6] = float(cyc[j, 5]), float(cyc[j, 6])
         latest = sorted(stats)[-2:]
         for c in list(stats):
             if c != 0 and c not in latest:
                 del stats[c]
 
-    def _halves(self, a: int, segments, x: np.ndarray) -> None:
+    def _halves(self, a: int, h0: int, halves: np.ndarray, half_seen: np.ndarray) -> None:
         hs = self.halves[a]
-        for h, lo_i, hi_i in segments:
-            xs = x[lo_i:hi_i]
-            lo, hi = float(np.min(xs)), float(np.max(xs))
+        for j in np.flatnonzero(half_seen):
+            h = h0 + int(j)
+            lo, hi = float(halves[j, 0]), float(halves[j, 1])
             if h in hs:
                 hs[h] = [min(hs[h][0], lo), max(hs[h][1], hi)]
             else:
