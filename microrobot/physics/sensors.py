@@ -94,6 +94,9 @@ class ForceSensorRecord:
     tare: float = 0.0  # N
     reading: float = 0.0  # N, the register: the physical reading of the latest step
     measured: float = 0.0  # N, what the controller saw at the latest sample
+    # The force on the tool from what it touches, world frame (x, y, z) [N], as the controller saw it at
+    # the latest sample (tared, noisy, quantized): the lateral components admittance control reads.
+    vector: np.ndarray = array_field((3,), "measured force on the tool, world x, y, z [N]")
 
 
 @numba.njit(cache=True, inline="always")
