@@ -17,10 +17,8 @@ import numpy as np
 
 from microrobot import columns as columns_mod
 from microrobot import records
-from microrobot.control.estimator import discretize
-from microrobot.control.registry import FORCE, MODES, MOTION, OPEN_LOOP
-from microrobot.control.sliding_mode import switching_bounds
-from microrobot.control.open_loop import KINDS as DRIVE_KINDS
+from microrobot.control import registry as controllers
+from microrobot.control.kind import AxisSetup
 from microrobot.kernel import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNING, NON_FINITE, ROWS_FULL, WHAT,
                                AxisRecord, RunRecord, StopRecord, run_until)
 from microrobot.metrics import RunMetrics
@@ -158,33 +156,15 @@ class Simulation:
     def _axis(self, a) -> AxisRecord:
         s, st = self.scenario, self.scenario.layout.axes[a.name]
         scale, c = s.uncertainty.scale, s.control
-        g = c.gains_of(a.name)
-        load = a.load if c.gravity_feedforward else 0.0
-        nominal_ripple = st.ripple.record()
         rec = AxisRecord(qpos_adr=a.qpos_adr, dof_adr=a.dof_adr, actuator=a.actuator, range_lo=a.range_lo,
                          range_hi=a.range_hi, friction=st.friction.scaled(scale), ripple=st.ripple.record(scale),
                          K_f=st.motor.K_f)
         sens = s.sensors.effective()
         rec.encoder.resolution = getattr(sens, a.kind.encoder_key) if a.kind.encoder_key else 0.0
-        rec.control.mode = OPEN_LOOP if c.mode == "open_loop" else MOTION
-        sv = rec.control.servo
-        sv.phi, sv.lam, sv.eps, sv.eta, sv.k_obs = g.phi, g.lambda_, g.eps, g.eta, g.k
-        sv.delta0, sv.delta1 = switching_bounds(st.friction, nominal_ripple, a.moving_mass, c.parameter_bound)
-        sv.mass, sv.K_f, sv.current_limit_a, sv.load = a.moving_mass, st.motor.K_f, st.motor.current_limit_a, load
-        sv.period_s, sv.friction, sv.ripple = c.sample_period_s, st.friction, nominal_ripple
-        rec.control.reference.start = st.home
-        f = rec.control.force
-        # desired_n stays 0 until force control starts (task.py sets it): f_desired is what was asked.
-        f.sensor, f.direction, f.desired_n = FORCE_SENSOR, s.layout.pressing_direction(a.name), 0.0
-        f.K_p, f.K_i, f.feedforward = g.K_p, g.K_i, int(c.estimator.feedforward)
-        f.Ad, f.Bd = discretize(c.estimator, c.sample_period_s)
-        d = rec.control.drive
-        driven = a.name == s.drive.axis
-        d.kind = DRIVE_KINDS.index(s.drive.kind)
-        d.amplitude_n = s.drive.amplitude_n if driven else 0.0
-        d.frequency_hz = s.drive.frequency_hz
-        d.ramp_rate_n_per_s = s.drive.ramp_rate_n_per_s if driven else 0.0
-        d.load, d.K_f, d.current_limit_a = load, st.motor.K_f, st.motor.current_limit_a
+        # Every controller kind fills its own records (control/registry.py KINDS).
+        controllers.fill_axis(rec.control, AxisSetup(
+            scenario=s, axis=a, stage=st, gains=c.gains_of(a.name), load=a.load if c.gravity_feedforward else 0.0,
+            tool_sensor=FORCE_SENSOR))
         return rec
 
     def _tool_force_sensor(self) -> ForceSensorRecord:
@@ -306,14 +286,9 @@ class Simulation:
         return self.axes[self.axis_names.index(name)]
 
     def set_mode(self, axis: str, mode: str) -> None:
-        """Switch axis `axis` to controller `mode` (control/registry.py MODES) from the next step.
-        Force control takes over from where the axis is (force_pi.py)."""
-        rec = self.axis(axis)
-        if MODES.index(mode) == FORCE and int(rec["control"]["mode"]) != FORCE:
-            rec["control"]["force"]["started"] = 0
-        if MODES.index(mode) != FORCE:  # no desired force outside force control (the f_desired column)
-            rec["control"]["force"]["desired_n"] = 0.0
-        rec["control"]["mode"] = MODES.index(mode)
+        """Switch axis `axis` to controller `mode` (control/registry.py MODES) from the next step; what
+        entering a mode does is its kind's on_enter (force control takes over from where the axis is)."""
+        controllers.set_mode(self.axis(axis)["control"], mode)
 
     def set_force_law(self, axis: str, sensor: int, desired_n: float, direction: float) -> None:
         """What force control on `axis` regulates: force sensor `sensor` to desired_n [N], pressing
@@ -442,15 +417,9 @@ class Simulation:
         self.model.pair_margin[p] = self._geom_bits[("pair", p)] if enabled else -1e9
 
     def set_gains(self, axis: str, **gains: float) -> None:
-        """Change servo or force-law gains of `axis` (SlidingModeRecord / ForceLawRecord field names)."""
-        c = self.axis(axis)["control"]
-        for key, value in gains.items():
-            for part in ("servo", "force"):
-                if key in c[part].dtype.names:
-                    c[part][key] = value
-                    break
-            else:
-                raise KeyError(f"{key}: not a gain of the servo or the force law")
+        """Change controller gains of `axis` by record field name (the controller kinds' tunable records:
+        SlidingModeRecord, ForceLawRecord, ...; control/registry.py set_gains)."""
+        controllers.set_gains(self.axis(axis)["control"], gains)
 
     def _dof_description(self, dof: int) -> str:
         """What MuJoCo's DOF index is in this model, with its state before the failing step."""

@@ -1,1 +1,2 @@
-"""Per-axis commands: open-loop drives now; the closed-loop controllers build on the same loop."""
+"""Per-axis controllers: each module declares a controller kind (kind.py), registry.py lists them and
+holds the compiled per-step dispatch; config.py the scenario keys generated from them."""

@@ -3,22 +3,13 @@ from __future__ import annotations
 
 import dataclasses
 
+from microrobot.control import registry
 from microrobot.control.estimator import EstimatorParams
-from microrobot.control.registry import MODES
 from microrobot.params import param, section
 
 
-@dataclasses.dataclass(frozen=True)
-class ControlGains:
-    """Sliding-mode, observer and force gains (the paper's values by default), in the axis's units."""
-
-    phi: float = param(128.3, "1/s", "sliding-mode gain phi", "positive")
-    lambda_: float = param(311.7, "1/s", "sliding-surface slope lambda", "positive", key="lambda")
-    eps: float = param(0.2, "m/s (rad/s)", "boundary-layer width epsilon of the smooth switching law", "positive")
-    eta: float = param(1.4, "-", "switching-gain factor eta (> 1)", "positive")
-    k: float = param(5.0, "1/s", "friction-observer gain k", "nonnegative")
-    K_p: float = param(2000.0, "-", "proportional force gain", "nonnegative")
-    K_i: float = param(5000.0, "1/s", "integral force gain", "nonnegative")
+# The flat gains of every controller kind ([control.gains], [control.axes.A.gains]): control/registry.py KINDS.
+ControlGains = registry.gains_dataclass(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,9 +23,7 @@ class AxisControlParams:
 class ControlParams:
     """Which controller runs, how often, and with which gains."""
 
-    mode: str = param("open_loop", "-", "open_loop: the [drive]; motion: every axis tracks its [[moves]]; "
-                      "force: the force axis runs PI force control of [force], the others track their moves",
-                      choices=MODES)
+    mode: str = param("open_loop", "-", registry.run_mode_doc(), choices=registry.RUN_MODES)
     sample_period_s: float = param(1e-5, "s", "controller sample period, a multiple of dt_s "
                                    "(zero-order hold between samples; = dt_s is the continuous case)",
                                    "positive")

@@ -19,8 +19,18 @@ import dataclasses
 import numba
 import numpy as np
 
-from microrobot.control.estimator import estimator_update
+from microrobot.control.estimator import discretize, estimator_update
+from microrobot.control.kind import AxisSetup, ControllerKind
+from microrobot.params import param
 from microrobot.records import array_field
+
+
+@dataclasses.dataclass(frozen=True)
+class ForceGains:
+    """The PI force law's gains."""
+
+    K_p: float = param(2000.0, "-", "proportional force gain", "nonnegative")
+    K_i: float = param(5000.0, "1/s", "integral force gain", "nonnegative")
 
 
 @dataclasses.dataclass
@@ -70,3 +80,30 @@ def force_reference(fl, x_m: float, f_measured: float, period_s: float, phi: flo
         xd_dot, xd_ddot = 0.0, 0.0
     estimator_update(fl.y, x_d, fl.Ad, fl.Bd)
     return x_d, xd_dot, xd_ddot
+
+
+def fill(c, setup: AxisSetup) -> None:
+    """The force law: the tool's sensor, pressing direction, gains and the estimator's matrices."""
+    s, g = setup.scenario, setup.gains
+    f = c.force
+    # desired_n stays 0 until force control starts (task.py sets it): f_desired is what was asked.
+    f.sensor, f.direction, f.desired_n = setup.tool_sensor, s.layout.pressing_direction(setup.axis.name), 0.0
+    f.K_p, f.K_i, f.feedforward = g.K_p, g.K_i, int(s.control.estimator.feedforward)
+    f.Ad, f.Bd = discretize(s.control.estimator, s.control.sample_period_s)
+
+
+def on_enter(c, entering: bool) -> None:
+    """Force control takes over from where the axis is (x_0, the estimator: force_reference)."""
+    if entering:
+        c["force"]["started"] = 0
+
+
+def on_idle(c) -> None:
+    """No desired force outside force control (the f_desired column)."""
+    c["force"]["desired_n"] = 0.0
+
+
+KIND = ControllerKind("force", records=(("force", ForceLawRecord),), fill=fill, gains=ForceGains,
+                      on_enter=on_enter, on_idle=on_idle, tunable=("force",),
+                      run_doc="the force axis runs PI force control of [force], the others track their moves",
+                      run_starts="motion")

@@ -14,6 +14,7 @@ import math
 
 import numba
 
+from microrobot.control.kind import AxisSetup, ControllerKind
 from microrobot.params import param
 
 SINE, RAMP = range(2)
@@ -54,3 +55,18 @@ def drive_current(d, t: float) -> float:
         f_drive = d.ramp_rate_n_per_s * t
     u = (f_drive + d.load) / d.K_f
     return min(max(u, -d.current_limit_a), d.current_limit_a)
+
+
+def fill(c, setup: AxisSetup) -> None:
+    """The drive of one axis: the [drive] on its `axis`, the static load on every other."""
+    s, st = setup.scenario, setup.stage
+    d = c.drive
+    driven = setup.axis.name == s.drive.axis
+    d.kind = KINDS.index(s.drive.kind)
+    d.amplitude_n = s.drive.amplitude_n if driven else 0.0
+    d.frequency_hz = s.drive.frequency_hz
+    d.ramp_rate_n_per_s = s.drive.ramp_rate_n_per_s if driven else 0.0
+    d.load, d.K_f, d.current_limit_a = setup.load, st.motor.K_f, st.motor.current_limit_a
+
+
+KIND = ControllerKind("open_loop", records=(("drive", DriveRecord),), fill=fill, run_doc="the [drive]")
