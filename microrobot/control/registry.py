@@ -7,7 +7,10 @@ at a phase boundary through sim.set_mode):
   motion     reference (control/trajectory.py) -> sliding mode with friction
              observer (control/sliding_mode.py), every control sample (control/motion.py);
   force      PI force law + trajectory estimator (control/force_pi.py) -> the same
-             sliding mode, every control sample.
+             sliding mode, every control sample;
+  admittance reference + the offset of a virtual mass-spring-damper driven by the
+             measured force of the axis's direction (control/admittance.py) -> the
+             same sliding mode, every control sample.
 
 Each controller module declares a ControllerKind (control/kind.py: its name,
 kernel records, gains, how it fills its records, what entering its mode does);
@@ -36,19 +39,21 @@ import typing
 
 import numba
 
-from microrobot.control import force_pi, motion, open_loop
+from microrobot.control import admittance, force_pi, motion, open_loop
+from microrobot.control.admittance import admittance_reference
 from microrobot.control.force_pi import force_reference
 from microrobot.control.kind import AxisSetup, ControllerKind
 from microrobot.control.open_loop import drive_current
 from microrobot.control.sliding_mode import servo_sample
 from microrobot.control.trajectory import reference
 
-KINDS: tuple[ControllerKind, ...] = (open_loop.KIND, motion.KIND, force_pi.KIND)
+KINDS: tuple[ControllerKind, ...] = (open_loop.KIND, motion.KIND, force_pi.KIND, admittance.KIND)
 
 MODES = tuple(k.name for k in KINDS)
 OPEN_LOOP = MODES.index("open_loop")
 MOTION = MODES.index("motion")
 FORCE = MODES.index("force")
+ADMITTANCE = MODES.index("admittance")
 RUN_MODES = tuple(k.name for k in KINDS if k.run_doc is not None)  # the choices of control.mode
 
 
@@ -156,6 +161,8 @@ def control_step(t: float, sample: bool, ax, sensors) -> float:
         if c.mode == FORCE:
             x_d, xd_dot, xd_ddot = force_reference(c.force, e.x_m, sensors[c.force.sensor].measured, sv.period_s,
                                                    sv.phi, sv.lam)
+        elif c.mode == ADMITTANCE:
+            x_d, xd_dot, xd_ddot = admittance_reference(t, c, sensors)
         else:
             x_d, xd_dot, xd_ddot = reference(t, c.reference)
         servo_sample(sv, c.out, e.x_m, e.v_m, x_d, xd_dot, xd_ddot)
