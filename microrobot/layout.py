@@ -40,7 +40,7 @@ MAX_PARTS = 10_000  # parts per layout: far more than a tray holds; keeps model 
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*$")
 # Names the builder gives to its own bodies, geoms and sites: stage names must differ.
 RESERVED_NAMES = ("world", "base", "tool", "gripper", "tip", "wafer", "wafer_surface", "chuck", "fixture",
-                  "force_sensor", "flexure", "finger_left", "finger_right", "fingertip_left", "fingertip_right",
+                  "force_sensor", "flexure", "flexure_x", "flexure_y", "flexure_sensor", "finger_left", "finger_right", "fingertip_left", "fingertip_right",
                   "part", "parts_tray", "tool_mount", "work_mount")
 
 
@@ -99,6 +99,17 @@ class ToolParams:
     stiffness_n_per_m: float = param(0.0, "N/m", "gripper: stiffness of the flexure that carries the fingers and "
                                      "the tip along the approach (0: rigid); a compliant gripper", "nonnegative")
     damping_ns_per_m: float = param(0.0, "N*s/m", "gripper: damping of that flexure", "nonnegative")
+    stiffness_x_n_per_m: float = param(0.0, "N/m", "compliant gripper: stiffness of the flexure along x (0: rigid "
+                                       "laterally, the force sensor's lateral components then come from the "
+                                       "flexure's constraint force); > 0 adds an x slide to the flexure body, read "
+                                       "as deflection x stiffness (approach -z; with stiffness_y_n_per_m)",
+                                       "nonnegative")
+    stiffness_y_n_per_m: float = param(0.0, "N/m", "compliant gripper: stiffness of the flexure along y (as "
+                                       "stiffness_x_n_per_m)", "nonnegative")
+    damping_x_ns_per_m: float = param(0.0, "N*s/m", "compliant gripper: damping of the flexure's x slide",
+                                      "nonnegative")
+    damping_y_ns_per_m: float = param(0.0, "N*s/m", "compliant gripper: damping of the flexure's y slide",
+                                      "nonnegative")
     flexure_mass_kg: float = param(2e-5, "kg", "gripper: mass moving on the flexure besides the fingers",
                                    "mass")
     finger_stiffness_n_per_m: float = param(0.0, "N/m", "gripper: stiffness of each fingertip's flexure along the "
@@ -255,6 +266,12 @@ def check(layout: LayoutParams, origin) -> LayoutParams:
         key = "layout.tool.force_sensor"
         raise ScenarioError(origin(key), key, '"site" or "contact_spring" unless the tool is a gripper with a '
                             'flexure (layout.tool.stiffness_n_per_m > 0)', t.force_sensor)
+    if (t.stiffness_x_n_per_m > 0) != (t.stiffness_y_n_per_m > 0) or (
+            t.stiffness_x_n_per_m > 0 and not (t.kind == "gripper" and t.stiffness_n_per_m > 0 and t.approach == "-z")):
+        key = "layout.tool.stiffness_x_n_per_m" if t.stiffness_x_n_per_m > 0 else "layout.tool.stiffness_y_n_per_m"
+        raise ScenarioError(origin(key), key, "lateral flexure stiffnesses both > 0 or both 0, and > 0 only on a "
+                            "compliant gripper (layout.tool.stiffness_n_per_m > 0) approaching along -z",
+                            getattr(t, key.rsplit(".", 1)[1]))
     if t.kind == "gripper" and t.tip_below_fingers_m < -t.finger_length_m / 2:
         key = "layout.tool.tip_below_fingers_m"
         raise ScenarioError(origin(key), key, f">= -finger_length_m/2 = {-t.finger_length_m / 2} (a backstop "

@@ -7,8 +7,9 @@ and a layout, through mujoco.MjSpec, it builds:
   body per stage in stacking order (stage_kinds.py: each body sits at its
   parent's origin and adds one joint, so a joint moves the tool, or the wafer,
   along or about its own axis by the joint value);
-- the tool: a probe tip on an arm, or a gripper body with the force-sensor site,
-  two fingers (the second coupled to the first by a joint equality) and a probe tip;
+- the tool, by its kind (plant/tool_kinds.py): a probe tip on an arm, or a gripper
+  body with the force-sensor site, two fingers (the second coupled to the first by a
+  joint equality) and a probe tip; its force sensors and contact monitors;
 - the wafer: on a chuck at the end of the work chain with its 3 x 3 target sites
   and the parts tray (approach -z), or standing on a fixture across a horizontal
   approach (the paper's single-stage bench);
@@ -36,18 +37,19 @@ from microrobot.layout import APPROACH_VECTORS, LayoutParams
 from microrobot import structure
 from microrobot.physics import contact, geometric_errors
 from microrobot.resources import mjcf_dir
+from microrobot.plant import tool_kinds
+from microrobot.plant.tool_kinds import (FINGER_SLOTS, GRIPPER_BODY_HALF, MICRO_SOLIMP, ToolHandles, finger_reach,
+                                         tip_reach)
+from microrobot.plant.tool_kinds import micro_contact as _micro_contact
 from microrobot.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, StageKind, box_inertia, set_inertial
 
 CHUCK_TOP_Z = 0.01  # m, chuck surface above the base
-GRIPPER_BODY_HALF = (0.004, 0.004, 0.0025)  # m
-PARK_POS_M = (0.0, 0.0, -0.1)
-PART_RGBA = (0.85, 0.8, 0.3, 1.0)  # where the handled part waits, under the base, while no part is in play
-MICRO_SOLIMP = (0.9, 0.999, 1e-6, 0.5, 2)  # the `micro` default class's solimp (mjcf/robot.xml)
+PARK_POS_M = (0.0, 0.0, -0.1)  # where the handled part waits, under the base, while no part is in play
+PART_RGBA = (0.85, 0.8, 0.3, 1.0)  # the tray's parts drawn as geoms (parts_as_geoms)
 ERROR_ARMATURE = {"slide": 1e-3, "hinge": 1e-6}  # kg, kg*m^2 on a geometric error's joint (see _add_errors)
 TIP_CONTACT_SENSOR = "tip_wafer_contact"
 TIP_GAP_SENSOR = "tip_wafer_gap"
 TIP_GAP_CUTOFF_M = 0.5  # gaps beyond this read as this (far beyond any stage travel)
-FINGER_SLOTS = 4  # contacts a finger monitor reports (a box face on a box gives up to 4)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,7 +65,6 @@ class AxisInfo:
     range_hi: float
     moving_mass: float  # kg (kg*m^2): what this motor moves, the controller's nominal mass
     load: float  # N (N*m): the static load the motor holds at home (gravity on a vertical axis)
-    in_tool_chain: bool
     direction: np.ndarray  # unit vector of the joint axis
 
 
@@ -77,21 +78,9 @@ class BuiltModel:
     tip_contact_adr: int  # sensordata address of the tip-wafer contact sensor (one slot)
     tip_gap_adr: int  # sensordata address of the tip-wafer distance sensor
     approach: np.ndarray  # unit vector: the direction the tip moves to press on the wafer
-    # The tool's site force sensor (layout.tool.force_sensor = "site"): its sensordata address,
-    # the pressing direction in its frame, its reading with the robot held still at home (the
-    # weight below it) [N] and the mass below it [kg], whose inertia it also feels.
-    force_site_adr: int = -1
-    force_site_axis: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    force_sensor_static_n: float = 0.0
-    force_sensor_mass_kg: float = 0.0
+    tool: ToolHandles  # the tool's force sensors (by name) and bodies (plant/tool_kinds.py)
     handled_part: int = -1  # body id of the physical part that is picked (-1: no parts)
     handled_part_qpos_adr: int = -1  # its free joint's qpos address (position, then quaternion wxyz)
-    # The compliant gripper's flexure: its jointpos sensor's sensordata address and stiffness [N/m].
-    flexure_sensor_adr: int = -1
-    flexure_stiffness_n_per_m: float = 0.0
-    # The compliant fingers' grip-force sensor: the left fingertip flexure's jointpos sensor.
-    fingertip_sensor_adr: int = -1
-    finger_stiffness_n_per_m: float = 0.0
     # The geometric errors' joints (qpos addresses): what a planner's nominal kinematics sets to 0.
     error_qpos_adr: list[int] = dataclasses.field(default_factory=list)
     # Contact monitors (monitors.py): (name, sensordata address, slots), the tip-wafer pair first.
@@ -104,18 +93,10 @@ class BuiltModel:
     def axis_names(self) -> tuple[str, ...]:
         return tuple(a.name for a in self.axes)
 
-
-
-def tip_reach(layout: LayoutParams) -> float:
-    """Distance from the tool body's origin to the tip sphere's centre, along the approach [m]."""
-    if layout.tool.kind == "gripper":
-        return 2 * GRIPPER_BODY_HALF[2] + layout.tool.finger_length_m + layout.tool.tip_below_fingers_m
-    return layout.tool.probe_length_m
-
-
-def finger_reach(layout: LayoutParams) -> float:
-    """Distance from the tool body's origin to the finger ends, along the approach [m]."""
-    return 2 * GRIPPER_BODY_HALF[2] + layout.tool.finger_length_m
+    @property
+    def force_sensor_mass_kg(self) -> float:
+        """The mass below the tool's force sensor, whose inertia it feels [kg] (0: none, e.g. a flexure)."""
+        return self.tool.sensors["tool"].mass_kg if self.tool.sensors["tool"].source == tool_kinds.SITE else 0.0
 
 
 def _add_errors(spec, stage_body, name: str, st, guide, dt: float):
@@ -154,91 +135,12 @@ def satisfy_joint_equalities(model: mujoco.MjModel, data: mujoco.MjData) -> None
         data.qpos[a1] = model.qpos0[a1] + c[0] + dq * (c[1] + dq * (c[2] + dq * (c[3] + dq * c[4])))
 
 
-def _add_tool(spec, parent, layout: LayoutParams, approach: np.ndarray):
-    """The tool with its force-sensor site and tip; for a gripper, its body, flexure and fingers.
-
-    A massless probe is part of the last stage's body (a child body of its own would
-    change how MuJoCo weighs the stage in its contact model: body_invweight0). A compliant
-    gripper hangs its fingers and tip from a flexure along the approach; the flexure's spring
-    is preloaded so that gravity leaves it at 0."""
-    t = layout.tool
-    if t.kind == "probe" and t.body_mass_kg == 0:
-        body = parent
-    else:
-        body = parent.add_body(name="gripper" if t.kind == "gripper" else "tool")
-        set_inertial(body, t.body_mass_kg, box_inertia(t.body_mass_kg, GRIPPER_BODY_HALF))
-    visual = spec.find_default("visual")
-    body.add_site(name="force_sensor", pos=[0, 0, 0], size=[0.002, 0, 0])
-    reach = tip_reach(layout)
-    carrier = body
-    if t.kind == "gripper":
-        body.add_geom(default=visual, name="gripper_body", type=GEOM.mjGEOM_BOX, size=list(GRIPPER_BODY_HALF),
-                      pos=[0, 0, -GRIPPER_BODY_HALF[2]], rgba=(0.75, 0.75, 0.78, 1))
-        if t.stiffness_n_per_m > 0:
-            carrier = body.add_body(name="flexure")
-            grip = layout.axes[layout.gripper_axis]
-            tips = 2 * t.fingertip_mass_kg if t.finger_stiffness_n_per_m > 0 else 0.0
-            carried = t.flexure_mass_kg + 2 * grip.carriage_mass_kg + tips
-            sag = carried * 9.81 / t.stiffness_n_per_m  # along the approach, under gravity (approach -z)
-            carrier.add_joint(name="flexure", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(approach),
-                              stiffness=t.stiffness_n_per_m, damping=t.damping_ns_per_m,
-                              springref=-sag if layout.tool.approach == "-z" else 0.0, range=[-1e-3, 1e-3])
-            set_inertial(carrier, t.flexure_mass_kg, box_inertia(t.flexure_mass_kg, (5e-4, 5e-4, 5e-4)))
-        _add_fingers(spec, carrier, layout)
-    else:
-        arm_half = (reach / 2 - 1e-4) * np.abs(approach) + 5e-4 * (1 - np.abs(approach))
-        body.add_geom(default=visual, name="arm", type=GEOM.mjGEOM_BOX, size=list(arm_half),
-                      pos=list(approach * (reach / 2)), rgba=(0.7, 0.7, 0.7, 1))
-    carrier.add_geom(name="tip", type=GEOM.mjGEOM_SPHERE, size=[t.tip_radius_m, 0, 0], pos=list(approach * reach),
-                     rgba=(0.95, 0.6, 0.1, 1), contype=0, conaffinity=0, density=0)
-    carrier.add_site(name="tip", pos=list(approach * (reach + t.tip_radius_m)), size=[t.tip_radius_m / 2, 0, 0])
-    return body
-
-
-def _add_fingers(spec, body, layout: LayoutParams) -> None:
-    """Two fingers on the gripper stage's drive (the second mirrors the first). With compliant
-    fingers each finger geom sits on a fingertip flexure along the opening direction."""
-    name = layout.gripper_axis
-    grip = layout.axes[name]
-    t = layout.tool
-    opening = np.array(DIRECTION_VECTORS[grip.direction])
-    finger_half = (1e-4, 5e-4, t.finger_length_m / 2)
-    z_finger = -2 * GRIPPER_BODY_HALF[2] - finger_half[2]
-    # The bodies are modelled at home (qpos0 = home): each finger's inner face is then
-    # home from the axis, so the gripper stage at 0 closes the fingers onto each other.
-    for side, sign in (("left", -1.0), ("right", 1.0)):
-        f = body.add_body(name=f"finger_{side}", pos=list(sign * grip.home * opening))
-        f.add_joint(name=name if side == "left" else f"{name}_follower", type=mujoco.mjtJoint.mjJNT_SLIDE,
-                    axis=list(sign * opening), range=[grip.min_pos, grip.max_pos])
-        set_inertial(f, grip.carriage_mass_kg, box_inertia(grip.carriage_mass_kg, finger_half))  # one finger's drive
-        holder = f
-        if t.finger_stiffness_n_per_m > 0:
-            holder = f.add_body(name=f"fingertip_{side}")
-            # The joint axis points at the part, as the approach flexure's points at the wafer: what the
-            # fingertip grips pushes it back (negative deflection), the sensor reads -k * deflection.
-            holder.add_joint(name=f"fingertip_{side}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(-sign * opening),
-                             stiffness=t.finger_stiffness_n_per_m, damping=t.finger_damping_ns_per_m,
-                             range=[-2e-4, 2e-4])
-            set_inertial(holder, t.fingertip_mass_kg, box_inertia(t.fingertip_mass_kg, finger_half))
-        g = holder.add_geom(default=spec.find_default("micro"), name=f"finger_{side}", type=GEOM.mjGEOM_BOX,
-                            size=list(finger_half), pos=list(sign * finger_half[0] * opening + np.array([0, 0, z_finger])),
-                            rgba=(0.8, 0.8, 0.85, 1), density=0)
-        _micro_contact(g, layout)
-
-
-def _micro_contact(g, layout: LayoutParams) -> None:
-    """Contact settings of the micro-scale surfaces (parts, fingers, tray, wafer surface)."""
-    p = layout.parts
-    g.solref = [p.contact_timeconst_s, 1.0]
-    g.friction = [p.friction, 0.005, 0.0001]
-
-
 def _add_chuck(spec, parent, layout: LayoutParams, parts_as_geoms: bool) -> None:
     """Chuck with the process wafer lying on it, its target sites and the parts tray.
 
     The wafer is drawn (and touched by the tip) as a disc; parts and fingers touch a box of the same
     top surface (box-box contacts are MuJoCo primitives, exact at the nanometre). Parts that are not
-    in play are not simulated (the task keeps their poses: task.py); the one in play is the
+    in play are not simulated (the task keeps their poses: pick_and_place.py); the one in play is the
     handled part, a free body (_add_handled_part)."""
     w, p = layout.wafer, layout.parts
     chuck = parent.add_body(name="chuck")
@@ -358,7 +260,8 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     for name in tool_chain:
         parent = layout.kind(name).add_body(parent, name, layout.axes[name], offsets[name])
         parent = _add_errors(spec, parent, name, layout.axes[name], offsets[name], dt)
-    tool_body = _add_tool(spec, parent, layout, approach)
+    kind = tool_kinds.KINDS[layout.tool.kind]
+    tool_body = kind.add_bodies(spec, parent, layout, approach)
     parent = spec.body("work_mount")
     for name in work_chain:
         parent = layout.kind(name).add_body(parent, name, layout.axes[name], offsets[name])
@@ -370,19 +273,7 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
         face = np.array([origin[i] + approach[i] * (reach + r) for i in range(3)]) + approach * clearance
         _add_fixture(parent, layout, face, approach)
 
-    gripper = layout.gripper_axis
-    if gripper is not None:
-        # The second finger mirrors the first. The coupling is as stiff as the micro-contacts (MuJoCo's
-        # default time constant of 20 ms would let a gripped part push the second finger open).
-        eq = spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{gripper}_follower", name2=gripper,
-                               data=[0, 1, 0, 0, 0] + [0] * 7)
-        if n_parts:
-            eq.solref, eq.solimp = [layout.parts.contact_timeconst_s, 1.0], list(MICRO_SOLIMP)
-        spec.add_exclude(bodyname1="finger_left", bodyname2="finger_right")
-        if layout.tool.finger_stiffness_n_per_m > 0:
-            spec.add_exclude(bodyname1="fingertip_left", bodyname2="fingertip_right")
-            spec.add_sensor(name="fingertip_pos", type=mujoco.mjtSensor.mjSENS_JOINTPOS,
-                            objtype=mujoco.mjtObj.mjOBJ_JOINT, objname="fingertip_left")
+    kind.add_constraints(spec, layout)
     for name, st in layout.axes.items():
         spec.add_actuator(name=f"{name}_motor", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
                           gear=[st.motor.K_f, 0, 0, 0, 0, 0],
@@ -390,26 +281,18 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
                           ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE)
     pair = spec.add_pair(name="tip_wafer", geomname1="tip", geomname2="wafer", condim=1)
     pair.solimp = contact.solimp_for()
-    spec.add_sensor(name=TIP_CONTACT_SENSOR, type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
-                    objname="tip", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="wafer",
-                    intprm=[_contact_dataspec(), 1, 1])
+    for mon in kind.monitors(layout):  # the tool's contact monitors (the tip-wafer pair first)
+        ref = dict(reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=mon.ref) if mon.ref else {}
+        spec.add_sensor(name=f"{mon.name}_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=mon.geom, intprm=[_contact_dataspec(), 1, mon.slots],
+                        **ref)
     # The tip-wafer distance at any gap (the contact sensor sees only touching pairs): the tip_gap
     # column. A sensor, read after the step: it changes no dynamics (~0.3 % of a step's cost).
     spec.add_sensor(name=TIP_GAP_SENSOR, type=mujoco.mjtSensor.mjSENS_GEOMDIST, objtype=mujoco.mjtObj.mjOBJ_GEOM,
                     objname="tip", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="wafer", cutoff=TIP_GAP_CUTOFF_M)
-    if gripper is not None:  # each finger against whatever it touches (a part, the wafer)
-        for side in ("left", "right"):
-            spec.add_sensor(name=f"finger_{side}_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
-                            objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=f"finger_{side}",
-                            intprm=[_contact_dataspec(), 1, FINGER_SLOTS])
     if n_parts:
         _add_handled_part(spec, layout)
-    if layout.tool.force_sensor == "site":
-        spec.add_sensor(name="force_sensor", type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE,
-                        objname="force_sensor")
-    if layout.tool.force_sensor == "flexure":
-        spec.add_sensor(name="flexure_pos", type=mujoco.mjtSensor.mjSENS_JOINTPOS, objtype=mujoco.mjtObj.mjOBJ_JOINT,
-                        objname="flexure")
+    kind.add_sensors(spec, layout)  # what the tool's force sensors read (sensors that change no dynamics)
     if with_structure:
         structure.add(spec, layout, offsets, tool_body.name)
     return spec
@@ -452,14 +335,16 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
             actuator=int(model.actuator(f"{n}_motor").id), range_lo=float(model.jnt_range[j, 0]),
             range_hi=float(model.jnt_range[j, 1]),
             moving_mass=float(M[dof, dof] * (2.0 if kind.fingers else 1.0)), load=float(data.qfrc_bias[dof]),
-            in_tool_chain=n in layout.stack.tool, direction=np.array(DIRECTION_VECTORS[layout.axes[n].direction])))
+            direction=np.array(DIRECTION_VECTORS[layout.axes[n].direction])))
     approach = np.array(APPROACH_VECTORS[layout.tool.approach])
+    tip_contact_adr = int(model.sensor(TIP_CONTACT_SENSOR).adr[0])
+    K_eff = contact.effective_stiffness(float(model.pair_solref[0, 0]), inv_weight)
     built = BuiltModel(
         model=model, layout=layout, axes=axes,
-        contact_stiffness_n_per_m=contact.effective_stiffness(float(model.pair_solref[0, 0]), inv_weight),
-        contact_damping_ns_per_m=B, tip_contact_adr=int(model.sensor(TIP_CONTACT_SENSOR).adr[0]),
+        contact_stiffness_n_per_m=K_eff,
+        contact_damping_ns_per_m=B, tip_contact_adr=tip_contact_adr,
         tip_gap_adr=int(model.sensor(TIP_GAP_SENSOR).adr[0]),
-        approach=approach,
+        approach=approach, tool=tool_kinds.KINDS[layout.tool.kind].handles(model, data, layout, tip_contact_adr, K_eff, B),
         monitors=[(model.sensor(i).name.removesuffix("_contact"), int(model.sensor_adr[i]),
                    int(model.sensor_intprm[i, 2])) for i in range(model.nsensor)
                   if model.sensor_type[i] == mujoco.mjtSensor.mjSENS_CONTACT])
@@ -468,22 +353,6 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
     if "part" in [model.body(b).name for b in range(model.nbody)]:
         built.handled_part = model.body("part").id
         built.handled_part_qpos_adr = int(model.jnt_qposadr[model.body_jntadr[built.handled_part]])
-    if layout.tool.finger_stiffness_n_per_m > 0 and layout.gripper_axis is not None:
-        built.fingertip_sensor_adr = int(model.sensor("fingertip_pos").adr[0])
-        built.finger_stiffness_n_per_m = layout.tool.finger_stiffness_n_per_m
-    if layout.tool.force_sensor == "flexure":
-        built.flexure_sensor_adr = int(model.sensor("flexure_pos").adr[0])
-        built.flexure_stiffness_n_per_m = layout.tool.stiffness_n_per_m
-    if layout.tool.force_sensor == "site":
-        # The site force sensor reads the force the tool's parent exerts on it, in the site
-        # frame: the wafer pushing the tip back lowers it along the approach direction.
-        site_rot = data.site("force_sensor").xmat.reshape(3, 3)
-        axis = site_rot.T @ approach
-        m_sub = float(model.body_subtreemass[tool])
-        built.force_site_adr = int(model.sensor("force_sensor").adr[0])
-        built.force_site_axis = axis
-        built.force_sensor_static_n = float(axis @ (site_rot.T @ (-m_sub * model.opt.gravity)))
-        built.force_sensor_mass_kg = m_sub
     return built
 
 

@@ -26,11 +26,12 @@ from microrobot.kernel import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNIN
 from microrobot.metrics import RunMetrics
 from microrobot.model import BuiltModel, build, satisfy_joint_equalities
 from microrobot.monitors import ContactMonitorRecord, summary
-from microrobot.physics.sensors import CONTACT, FLEXURE, SITE, SPRING, ForceSensorRecord, seed_state
+from microrobot.physics.sensors import CONTACT, SITE, SPRING, ForceSensorRecord, lateral_seed_state, seed_state
 from microrobot.scenario import Scenario
 
-FORCE_SENSOR = 0  # index of the tool's force sensor (the one force control uses)
-TIP_WAFER = 0  # index of the tip-wafer contact monitor
+# The tool's force sensor's index, for task.py alone until its rewrite (branch tasks): new code looks
+# sensors up by name, sim.sensor_names.index("tool") (the tool kind declares "tool" first).
+FORCE_SENSOR = 0
 # How far a free body may go before it counts as having left the workspace [m], around the base.
 WORKSPACE_MARGIN_M = 0.05
 # Metrics rows (one per physics step) the kernel writes before they go to the metrics: ~1 ms of
@@ -90,20 +91,11 @@ class Simulation:
         self.contacts = records.array_of(ContactMonitorRecord, [
             ContactMonitorRecord(adr=adr, num=num, gap_adr=self.built.tip_gap_adr if name == "tip_wafer" else -1)
             for name, adr, num in self.built.monitors])
-        self.sensor_names = ["tool"]
-        sensors = [self._tool_force_sensor()]
-        if "finger_left" in self.monitor_names:  # the grip-force sensor on the left finger
-            self.sensor_names.append("grip")
-            sens = s.sensors.effective()
-            rec = ForceSensorRecord(noise_std_n=sens.grip_noise_std_n, resolution_n=sens.grip_resolution_n,
-                                    rng=np.uint64(seed_state(s.sensors.seed, len(sensors))))
-            if self.built.fingertip_sensor_adr >= 0:  # a compliant fingertip: its deflection times its stiffness
-                rec.source, rec.adr = FLEXURE, self.built.fingertip_sensor_adr
-                rec.stiffness_n_per_m = self.built.finger_stiffness_n_per_m
-            else:  # rigid fingers: the finger's contact normal force
-                rec.source, rec.monitor = CONTACT, self.monitor_names.index("finger_left")
-            sensors.append(rec)
+        # The tool kind's force sensors, in declaration order ("tool", then "grip": plant/tool_kinds.py).
+        self.sensor_names = list(self.built.tool.sensors)
+        sensors = [self._force_sensor(i, h) for i, h in enumerate(self.built.tool.sensors.values())]
         self.sensors = records.array_of(ForceSensorRecord, sensors)
+        self.axes["control"]["force"]["sensor"] = self.sensor_names.index("tool")  # what force control reads
         self.stops = np.zeros(MAX_STOPS, dtype=records.dtype_of(StopRecord))
         self._stop_list: list[Stop] = []
         self._geom_bits: dict[int, tuple[int, int]] = {}
@@ -115,7 +107,7 @@ class Simulation:
         closed_loop = s.control.mode != "open_loop"
         self.column_registry = columns_mod.for_run(
             [(a.name, a.kind.unit) for a in self.built.axes], closed_loop, self.force_axis,
-            FORCE_SENSOR if self.force_axis is not None else None,
+            self.sensor_names.index("tool") if self.force_axis is not None else None,
             self.sensor_names.index("grip") if s.task.kind == "pick_and_place" else None,
             self.monitor_names if s.task.kind == "pick_and_place" else None)  # the part's forces: only in play
         self.columns = [c.name for c in self.column_registry]  # the rows' columns, in order
@@ -187,20 +179,27 @@ class Simulation:
         d.load, d.K_f, d.current_limit_a = load, st.motor.K_f, st.motor.current_limit_a
         return rec
 
-    def _tool_force_sensor(self) -> ForceSensorRecord:
-        b, sens = self.built, self.scenario.sensors.effective()
-        rec = ForceSensorRecord(noise_std_n=sens.force_noise_std_n, resolution_n=sens.force_resolution_n,
-                                rng=np.uint64(seed_state(sens.seed, FORCE_SENSOR)))
-        if b.flexure_sensor_adr >= 0:
-            rec.source, rec.adr, rec.stiffness_n_per_m = FLEXURE, b.flexure_sensor_adr, b.flexure_stiffness_n_per_m
-        elif b.force_site_adr >= 0:
-            rec.source, rec.adr, rec.axis = SITE, b.force_site_adr, b.force_site_axis
+    def _force_sensor(self, index: int, h) -> ForceSensorRecord:
+        """Force sensor `index`'s kernel record from its handle (plant/tool_kinds.py ForceSensorHandle)."""
+        s = self.scenario
+        sens = s.sensors.effective()
+        rec = ForceSensorRecord(source=h.source, adr=h.adr, stiffness_n_per_m=h.stiffness_n_per_m,
+                                damping_ns_per_m=h.damping_ns_per_m,
+                                monitor=self.monitor_names.index(h.monitor) if h.monitor else 0,
+                                noise_std_n=getattr(sens, f"{h.params}_noise_std_n"),
+                                resolution_n=getattr(sens, f"{h.params}_resolution_n"),
+                                rng=np.uint64(seed_state(sens.seed, index)),
+                                lateral=h.lateral, lat_adr=h.lat_adr, lat_adr2=h.lat_adr2, lat_k1=h.lat_k1,
+                                lat_k2=h.lat_k2, quat_adr=h.quat_adr,
+                                lateral_noise_std_n=getattr(sens, f"{h.params}_lateral_noise_std_n", 0.0),
+                                lateral_resolution_n=getattr(sens, f"{h.params}_lateral_resolution_n", 0.0),
+                                rng_lateral=np.uint64(lateral_seed_state(sens.seed, index)))
+        rec.axis, rec.lat1, rec.lat2 = np.array(h.axis), np.array(h.lat1), np.array(h.lat2)
+        rec.frame_quat, rec.lat_reading = np.array(h.static_quat), np.array(h.static_lateral)
+        if h.source == SITE:
             # Until the first step the register holds the reading with the robot held still,
             # so a tare at t = 0 removes the weight below the sensor.
-            rec.reading = b.force_sensor_static_n
-        else:
-            rec.source, rec.adr = SPRING, b.tip_contact_adr
-            rec.stiffness_n_per_m, rec.damping_ns_per_m = b.contact_stiffness_n_per_m, b.contact_damping_ns_per_m
+            rec.reading = h.static_n
         return rec
 
     def _stepping_arrays(self):
@@ -327,8 +326,6 @@ class Simulation:
 
     def reset_monitor(self, name: str) -> None:
         """Restart contact monitor `name`'s statistics (per-phase peaks)."""
-        from microrobot.monitors import ContactMonitorRecord
-
         i = self.monitor_names.index(name)
         keep = {k: self.contacts[i][k] for k in ("adr", "num", "peak_window_s", "gap_adr")}
         records.fill(self.contacts[i], ContactMonitorRecord(**{k: v.item() for k, v in keep.items()}))
@@ -411,7 +408,7 @@ class Simulation:
 
     def contact_stats(self) -> dict[str, float | None]:
         """The tip-wafer monitor's full-rate statistics and the largest current (metrics.json)."""
-        out = summary(self.contacts[TIP_WAFER])
+        out = summary(self.contacts[self.monitor_names.index("tip_wafer")])
         out["max_current_a"] = float(self.run[0]["max_abs_current_a"])
         return out
 
