@@ -1,8 +1,12 @@
-"""The output columns: one registry of (name, unit, source) for every time-series column.
+"""The output columns: one registry of (name, unit, group, source) for every time-series column.
 
-The same registry gives the kernel's row writes (each column is gathered from
-a field of a kernel record, viewed as flat float64), the header of the
-time-series files, the recorder's panels and the README's column table
+Each record declares its own columns beside its dataclass (records.ColumnSpec: the field it
+reads, its unit, the panel group the recorder draws it in, the sensor or monitor it belongs
+to by name): the axis outputs in kernel.py, the force sensors' in physics/sensors.py, the
+contact monitors' in monitors.py; the controller outputs below (control/ is the controllers'
+own). This module gathers them for a run: the same registry gives the kernel's row writes
+(each column is gathered from a field of a kernel record, viewed as flat float64), the header
+of the time-series files, the recorder's panels (by group) and the README's column table
 (`microrobot columns`). Units follow the stage kind (m or rad, N or N*m).
 
   t                              s      time of the row (the state at the start of the step)
@@ -12,6 +16,12 @@ time-series files, the recorder's panels and the README's column table
   tip_gap                        m      the tip-wafer distance (MuJoCo's geom distance sensor)
   f_measured, f_desired          N      force control: what the force sensor gave the
                                         controller, and what it was asked for
+  f_measured_x, _y, _z           N      closed loop with a site or flexure force sensor: its
+                                        measured force vector, world frame
+  f_grip, f_part_wafer, f_part_finger   N   pick-and-place
+
+Adding a column: a ColumnSpec beside its record's dataclass, and its line in for_run below
+(when a run has it).
 """
 from __future__ import annotations
 
@@ -19,10 +29,15 @@ import dataclasses
 
 import numpy as np
 
-from microrobot.records import dtype_of, flat_offset
+from microrobot.kernel import AXIS_COLUMNS, AxisRecord
+from microrobot.monitors import CONTACT_COLUMN, GAP_COLUMN, PART_COLUMNS, ContactMonitorRecord
+from microrobot.physics.sensors import FLEXURE, GRIP_COLUMN, MEASURED_COLUMN, SITE, VECTOR_COLUMNS, ForceSensorRecord
+from microrobot.records import ColumnSpec, dtype_of, flat_offset
 
-# Which flat record array a column reads (kernel.run_until's `flats`).
-FLAT_AXES, FLAT_SENSORS, FLAT_CONTACTS = range(3)
+# The flat record arrays a column may read, by name: kernel.run_until's `flats` is built in this order
+# (sim.py: tuple(flats[name] for name in FLATS)), a column's `flat` is its index here.
+FLATS = ("axes", "sensors", "contacts")
+RECORDS = {"axes": AxisRecord, "sensors": ForceSensorRecord, "contacts": ContactMonitorRecord}
 UNITS = {  # per stage kind's unit: linear (m) / rotary (rad)
     "position": {"m": "m", "rad": "rad"},
     "velocity": {"m": "m/s", "rad": "rad/s"},
@@ -31,45 +46,20 @@ UNITS = {  # per stage kind's unit: linear (m) / rotary (rad)
     "current": {"m": "A", "rad": "A"},
 }
 
-
-@dataclasses.dataclass(frozen=True)
-class ColumnSpec:
-    """A kind of column: what it is and which record field holds it."""
-
-    key: str  # the column name (for axis columns: A.key)
-    quantity: str  # a key of UNITS, or a plain unit for non-axis columns
-    field: str  # dotted path of the record field
-    doc: str
-
-
-AXIS_COLUMNS = (
-    ColumnSpec("pos", "position", "out.pos", "position (true, from MuJoCo)"),
-    ColumnSpec("vel", "velocity", "out.vel", "velocity (true)"),
-    ColumnSpec("z", "position", "out.z", "LuGre bristle deflection of the plant"),
-    ColumnSpec("f_friction", "force", "out.f_friction", "plant friction force (LuGre)"),
-    ColumnSpec("f_ripple", "force", "out.f_ripple", "plant force ripple"),
-    ColumnSpec("current", "current", "out.current", "motor current"),
-    ColumnSpec("f_motor", "force", "out.f_motor", "motor force K_f * current"),
-)
+# The controller's outputs (control/registry.py AxisControlRecord), per axis in closed loop, and the force
+# law's desired force on the force axis.
 CONTROL_COLUMNS = (
-    ColumnSpec("pos_des", "position", "control.out.x_d", "position reference x_d"),
-    ColumnSpec("vel_des", "velocity", "control.out.v_d", "its rate (the estimator's under force control)"),
-    ColumnSpec("acc_des", "acceleration", "control.out.a_d", "its acceleration"),
-    ColumnSpec("s", "velocity", "control.out.s", "sliding surface s = e2 + lambda*e1"),
-    ColumnSpec("f_friction_est", "force", "control.out.f_hat", "the observer's friction estimate"),
+    ColumnSpec("pos_des", "position", "control.out.x_d", "position reference x_d", "motion"),
+    ColumnSpec("vel_des", "velocity", "control.out.v_d", "its rate (the estimator's under force control)", "motion"),
+    ColumnSpec("acc_des", "acceleration", "control.out.a_d", "its acceleration", "motion"),
+    ColumnSpec("s", "velocity", "control.out.s", "sliding surface s = e2 + lambda*e1", "motion"),
+    ColumnSpec("f_friction_est", "force", "control.out.f_hat", "the observer's friction estimate", "motion"),
 )
-CONTACT_COLUMN = ColumnSpec("f_contact", "N", "force_n", "tip-wafer contact force (MuJoCo's solved normal force)")
-GAP_COLUMN = ColumnSpec("tip_gap", "m", "gap_m", "tip-wafer gap: MuJoCo's distance between the tip and the wafer "
-                        "(negative: penetration)")
-MEASURED_COLUMN = ColumnSpec("f_measured", "N", "measured", "force-sensor reading the controller used (tared "
-                             "once force control starts)")
 DESIRED_COLUMN = ColumnSpec("f_desired", "N", "control.force.desired_n", "desired contact force (0 while force "
-                            "control is off)")
-GRIP_COLUMN = ColumnSpec("f_grip", "N", "measured", "grip-force sensor reading (a gripper; tared before each grasp)")
-# A pick-and-place run's handled part: the true contact forces on it (contact monitors).
-PART_COLUMNS = (ColumnSpec("f_part_wafer", "N", "force_n", "part-wafer contact force (MuJoCo's, true)"),
-                ColumnSpec("f_part_finger", "N", "force_n", "part-left finger contact force (true)"))
-PART_MONITORS = {"f_part_wafer": "part_wafer", "f_part_finger": "part_finger_left"}
+                            "control is off)", "force", "", "force control")
+PLAIN_COLUMNS = (CONTACT_COLUMN, GAP_COLUMN, MEASURED_COLUMN, DESIRED_COLUMN, GRIP_COLUMN, *PART_COLUMNS,
+                 *VECTOR_COLUMNS)  # every column that is no axis's, in a run's order
+TIME_DOC = "time of the row (the state at the start of the physics step)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,9 +69,9 @@ class Column:
     name: str
     unit: str
     doc: str
-    group: str  # "time", "axis", "force"
-    owner: str  # the axis (group "axis"), else ""
-    flat: int  # FLAT_* (-1: time)
+    group: str  # the panel it is drawn in (ColumnSpec.group; "time" for t)
+    owner: str  # the axis (an axis column), else ""
+    flat: int  # index into FLATS (-1: time)
     index: int  # float64 index within that flat array
 
 
@@ -89,41 +79,38 @@ def _unit(spec: ColumnSpec, kind_unit: str) -> str:
     return UNITS[spec.quantity][kind_unit] if spec.quantity in UNITS else spec.quantity
 
 
-def for_run(axes, closed_loop: bool, force_axis: int | None, force_sensor: int | None,
-            grip_sensor: int | None = None, monitors: list[str] | None = None) -> list[Column]:
-    """The columns of a run. axes: (name, kind unit 'm' or 'rad') in axis order; closed_loop: any
-    axis under motion or force control; force_axis/force_sensor: indices under force control;
-    grip_sensor: index of the grip-force sensor; monitors: the contact monitors' names, in order
-    (a handled part's monitors add its contact forces)."""
-    from microrobot.kernel import AxisRecord
-    from microrobot.monitors import ContactMonitorRecord
-    from microrobot.physics.sensors import ForceSensorRecord
+def _column(spec: ColumnSpec, flat: str, i: int, name: str | None = None, unit: str | None = None,
+            owner: str = "") -> Column:
+    dt = dtype_of(RECORDS[flat])
+    return Column(name or spec.key, unit or spec.quantity, spec.doc, spec.group, owner, FLATS.index(flat),
+                  i * (dt.itemsize // 8) + flat_offset(dt, spec.field))
 
-    def index(cls, i: int, path: str) -> int:
-        dt = dtype_of(cls)
-        return i * (dt.itemsize // 8) + flat_offset(dt, path)
 
-    cols = [Column("t", "s", "time of the row (the state at the start of the physics step)", "time", "", -1, 0)]
+def for_run(axes, closed_loop: bool, force_axis: int | None, sensors: list[tuple[str, int]],
+            monitors: list[str], part_in_play: bool = False) -> list[Column]:
+    """The columns of a run. axes: (name, kind unit 'm' or 'rad') in axis order; closed_loop: any axis
+    under motion or force control; force_axis: the index of the axis under force control (None: none);
+    sensors: (name, source) of the force sensors in record order (sim.sensor_names); monitors: the
+    contact monitors' names in record order; part_in_play: a task that handles parts (their forces,
+    the grip force)."""
+    cols = [Column("t", "s", TIME_DOC, "time", "", -1, 0)]
     specs = AXIS_COLUMNS + (CONTROL_COLUMNS if closed_loop else ())
     for j, (name, kind_unit) in enumerate(axes):
-        cols += [Column(f"{name}.{c.key}", _unit(c, kind_unit), c.doc, "axis", name, FLAT_AXES,
-                        index(AxisRecord, j, c.field)) for c in specs]
-    cols.append(Column(CONTACT_COLUMN.key, "N", CONTACT_COLUMN.doc, "force", "", FLAT_CONTACTS,
-                       index(ContactMonitorRecord, 0, CONTACT_COLUMN.field)))
-    cols.append(Column(GAP_COLUMN.key, "m", GAP_COLUMN.doc, "gap", "", FLAT_CONTACTS,
-                       index(ContactMonitorRecord, 0, GAP_COLUMN.field)))
+        cols += [_column(c, "axes", j, f"{name}.{c.key}", _unit(c, kind_unit), name) for c in specs]
+    names = [n for n, _ in sensors]
+    tool_source = dict(sensors).get("tool")
+    for c in (CONTACT_COLUMN, GAP_COLUMN):
+        cols.append(_column(c, "contacts", monitors.index(c.of)))
     if force_axis is not None:
-        cols.append(Column(MEASURED_COLUMN.key, "N", MEASURED_COLUMN.doc, "force", "", FLAT_SENSORS,
-                           index(ForceSensorRecord, force_sensor, MEASURED_COLUMN.field)))
-        cols.append(Column(DESIRED_COLUMN.key, "N", DESIRED_COLUMN.doc, "force", "", FLAT_AXES,
-                           index(AxisRecord, force_axis, DESIRED_COLUMN.field)))
-    if grip_sensor is not None:
-        cols.append(Column(GRIP_COLUMN.key, "N", GRIP_COLUMN.doc, "force", "", FLAT_SENSORS,
-                           index(ForceSensorRecord, grip_sensor, GRIP_COLUMN.field)))
+        cols.append(_column(MEASURED_COLUMN, "sensors", names.index(MEASURED_COLUMN.of)))
+        cols.append(_column(DESIRED_COLUMN, "axes", force_axis))
+    if part_in_play and GRIP_COLUMN.of in names:
+        cols.append(_column(GRIP_COLUMN, "sensors", names.index(GRIP_COLUMN.of)))
     for c in PART_COLUMNS:
-        if monitors and PART_MONITORS[c.key] in monitors:
-            cols.append(Column(c.key, "N", c.doc, "force", "", FLAT_CONTACTS,
-                               index(ContactMonitorRecord, monitors.index(PART_MONITORS[c.key]), c.field)))
+        if part_in_play and c.of in monitors:
+            cols.append(_column(c, "contacts", monitors.index(c.of)))
+    if closed_loop and tool_source in (SITE, FLEXURE):  # last: the columns before keep their places
+        cols += [_column(c, "sensors", names.index(c.of)) for c in VECTOR_COLUMNS]
     return cols
 
 
@@ -132,15 +119,23 @@ def sources(columns: list[Column]) -> np.ndarray:
     return np.array([[c.flat, c.index] for c in columns], dtype=np.int64)
 
 
+def group_of(name: str) -> str:
+    """The declared group of column `name` (a run's registry carries it; this is for rows given by name)."""
+    if name == "t":
+        return "time"
+    if "." in name:
+        key = name.split(".", 1)[1]
+        return next((c.group for c in AXIS_COLUMNS + CONTROL_COLUMNS if c.key == key), "motion")
+    return next((c.group for c in PLAIN_COLUMNS if c.key == name), "signals")
+
+
 def reference_table() -> str:
     """The column reference as a Markdown table (README, `microrobot columns`)."""
-    lines = ["| column | unit | meaning |", "|---|---|---|", "| `t` | s | time of the row (the state at the start "
-             "of the physics step) |"]
+    lines = ["| column | unit | meaning |", "|---|---|---|", f"| `t` | s | {TIME_DOC} |"]
     for c in AXIS_COLUMNS + CONTROL_COLUMNS:
         units = " / ".join(dict.fromkeys(UNITS[c.quantity].values()))
         scope = "" if c in AXIS_COLUMNS else " (closed loop)"
         lines.append(f"| `A.{c.key}` | {units} | {c.doc}{scope} |")
-    for c, scope in ((CONTACT_COLUMN, ""), (GAP_COLUMN, ""), (MEASURED_COLUMN, " (force control)"), (DESIRED_COLUMN, " (force control)"),
-                     (GRIP_COLUMN, " (pick-and-place)")) + tuple((c, " (pick-and-place runs only)") for c in PART_COLUMNS):
-        lines.append(f"| `{c.key}` | {c.quantity} | {c.doc}{scope} |")
+    for c in PLAIN_COLUMNS:
+        lines.append(f"| `{c.key}` | {c.quantity} | {c.doc}{f' ({c.scope})' if c.scope else ''} |")
     return "\n".join(lines)

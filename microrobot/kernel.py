@@ -80,7 +80,7 @@ from microrobot.monitors import update as update_monitor
 from microrobot.physics.lugre import LuGreParams, lugre_force_and_update, lugre_mean_force_and_update
 from microrobot.physics.ripple import RippleRecord, ripple_force
 from microrobot.physics.sensors import EncoderRecord, encoder_sample, read_force, sample_force
-from microrobot.records import array_field
+from microrobot.records import ColumnSpec, array_field
 
 # What run_until returns (RunRecord.status).
 RUNNING, EVENT, ROWS_FULL, BUDGET_SPENT, END, NON_FINITE, JOINT_LIMIT, MUJOCO_WARNING = range(8)
@@ -116,6 +116,18 @@ class AxisOutputs:
     f_ripple: float = 0.0  # N (N*m)
     current: float = 0.0  # A
     f_motor: float = 0.0  # K_f * current, N (N*m)
+
+
+# Its columns, A.key for every axis A of a run (columns.py; quantities per stage kind: columns.UNITS).
+AXIS_COLUMNS = (
+    ColumnSpec("pos", "position", "out.pos", "position (true, from MuJoCo)", "motion"),
+    ColumnSpec("vel", "velocity", "out.vel", "velocity (true)", "motion"),
+    ColumnSpec("z", "position", "out.z", "LuGre bristle deflection of the plant", "motion"),
+    ColumnSpec("f_friction", "force", "out.f_friction", "plant friction force (LuGre)", "motion"),
+    ColumnSpec("f_ripple", "force", "out.f_ripple", "plant force ripple", "motion"),
+    ColumnSpec("current", "current", "out.current", "motor current", "motion"),
+    ColumnSpec("f_motor", "force", "out.f_motor", "motor force K_f * current", "motion"),
+)
 
 
 @dataclasses.dataclass

@@ -26,9 +26,21 @@ import numba
 from microrobot.physics.contact import SENSOR_DIST as SLOT_DIST
 from microrobot.physics.contact import SENSOR_FOUND as SLOT_FOUND
 from microrobot.physics.contact import SENSOR_NORMAL_FORCE as SLOT_NORMAL_FORCE
+from microrobot.records import ColumnSpec
 
 SLOT_SIZE = 8  # one slot of the contact sensor: found, force (3, contact frame: normal first), dist, linvel (3)
 PEAK_WINDOW_S = 0.05  # peak_force_n: the largest force within this time after first contact
+
+# The columns contact monitors give a run (columns.py): the tip-wafer pair's in every run, the handled
+# part's (its monitors exist in pick-and-place layouts) while a part is in play.
+CONTACT_COLUMN = ColumnSpec("f_contact", "N", "force_n", "tip-wafer contact force (MuJoCo's solved normal force)",
+                            "force", "tip_wafer")
+GAP_COLUMN = ColumnSpec("tip_gap", "m", "gap_m", "tip-wafer gap: MuJoCo's distance between the tip and the wafer "
+                        "(negative: penetration)", "gap", "tip_wafer")
+PART_COLUMNS = (ColumnSpec("f_part_wafer", "N", "force_n", "part-wafer contact force (MuJoCo's, true)", "grip",
+                           "part_wafer", "pick-and-place runs only"),
+                ColumnSpec("f_part_finger", "N", "force_n", "part-left finger contact force (true)", "grip",
+                           "part_finger_left", "pick-and-place runs only"))
 
 
 @dataclasses.dataclass

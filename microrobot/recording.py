@@ -16,13 +16,15 @@ nanoseconds: Rerun's resolution):
   scene/<body>/sites/<site>          static: the site's pose in its body (no shape)
   <tip entity>/closeup               the close-up view's frame: the tip, in millimetres
 
-Signals (one scalar series per column, SeriesLines name carries the unit)
-  axes/<axis>/<quantity>             per-axis columns (`x.pos` -> axes/x/pos), SI
-  force/<name>                       plain columns in newtons (f_contact, f_measured,
-                                     f_desired), shown in uN: the one display scaling;
-                                     timeseries.csv stays SI
-  gap/tip_wafer                      the tip_gap column (m), shown in um
-  signals/<name>                     any other plain column, SI
+Signals (one scalar series per column, SeriesLines name carries the unit), by the
+column's declared group (columns.py; records.ColumnSpec.group):
+  axes/<axis>/<quantity>             group "motion": per-axis columns (`x.pos` -> axes/x/pos), SI
+  force/<name>                       groups "force" (f_contact, f_measured, f_desired),
+                                     "grip" (f_grip, the part's forces) and "force_vector"
+                                     (f_measured_x, _y, _z): shown in uN, the one display
+                                     scaling; timeseries.csv stays SI. One panel per group.
+  gap/tip_wafer                      group "gap": the tip_gap column (m), shown in um
+  signals/<name>                     any other column (group "signals"), SI
 
 Events
   events                             TextLog: first contact, contact lost/regained
@@ -72,6 +74,8 @@ import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+
+from microrobot.columns import group_of
 
 if TYPE_CHECKING:
     from microrobot.model import BuiltModel
@@ -143,12 +147,19 @@ AXIS_GROUPS = (
     ("bristle deflection", ("z",)),
 )
 FORCE_ORDER = ("f_contact", "f_measured", "f_desired")
+# The groups drawn in newtons (under force/, in uN), one panel each: (group, panel title, row share).
+FORCE_PANELS = (("force", "Contact force [uN]", 3), ("grip", "Grip and part forces [uN]", 3),
+                ("force_vector", "Measured force vector, world [uN]", 2))
+FORCE_GROUPS = tuple(g for g, _, _ in FORCE_PANELS)
+# Columns drawn only while force control uses the sensor (f_desired > 0): the tool sensor's readings.
+MASKED_UNTIL_FORCE = ("f_measured", "f_measured_x", "f_measured_y", "f_measured_z")
 FORCE_LABEL = {"f_contact": "f_contact (true)"}
 
 # Series colours, so that lines sharing a view differ: true values blue, desired green,
 # estimates orange, measured red, the motor force purple; other columns get Rerun's own.
 _BLUE, _GREEN, _ORANGE, _RED, _PURPLE = (31, 119, 180), (44, 160, 44), (255, 127, 14), (214, 39, 40), (148, 103, 189)
-_COLOURS = {"f_measured": _RED, "f_desired": _GREEN, "f_motor": _PURPLE, "tip_gap": _BLUE}
+_COLOURS = {"f_measured": _RED, "f_desired": _GREEN, "f_motor": _PURPLE, "tip_gap": _BLUE,
+            "f_measured_x": _RED, "f_measured_y": _GREEN, "f_measured_z": _BLUE}
 _COLOUR_NAMES = {_BLUE: "blue", _GREEN: "green", _ORANGE: "orange", _RED: "red", _PURPLE: "purple"}
 _TRUE_QUANTITIES = ("pos", "vel", "z", "f_friction", "f_ripple", "current", "s", "f_contact")
 
@@ -173,18 +184,20 @@ def _part(name: str) -> str:
     return rr.escape_entity_path_part(name)
 
 
-def entity_path(column: str, unit: str = "") -> str:
-    """timeseries.csv column -> Rerun entity path.
+def entity_path(column: str, unit: str = "", group: str | None = None) -> str:
+    """timeseries.csv column -> Rerun entity path, by the column's group (None: its declared one,
+    columns.group_of; the unit is not consulted).
 
-    "x.pos" -> "axes/x/pos"; a plain column in newtons -> "force/<name>" (logged in uN);
-    any other plain column -> "signals/<name>".
+    "x.pos" -> "axes/x/pos"; a column of a force group -> "force/<name>" (logged in uN);
+    tip_gap -> "gap/tip_wafer"; any other column -> "signals/<name>".
     """
+    group = group or group_of(column)
     if "." in column:
         axis, quantity = column.split(".", 1)
         return f"{AXES}/{_part(axis)}/{_part(quantity)}"
     if column == GAP_COLUMN:
         return GAP
-    if unit == "N":
+    if group in FORCE_GROUPS:
         return f"{FORCE}/{_part(column)}"
     return f"{SIGNALS}/{_part(column)}"
 
@@ -250,6 +263,7 @@ class _Series:
     column: int  # index into the rows
     path: str
     scale: float  # display scaling (1 for SI, 1e6 for the force panel)
+    group: str = "signals"  # the column's declared group: its panel
 
 
 class _Scene:
@@ -485,8 +499,11 @@ class Recorder:
                  contact_threshold_n: float = 0.0, send_interval_s: float | None = None,
                  free_qpos_adr: np.ndarray | None = None, viewer: str | None = None,
                  focus_axis: str | None = None):
-        if units is None:  # the run's column registry (columns.Column): names and units from it
+        if units is None:  # the run's column registry (columns.Column): names, units, groups from it
+            groups = [c.group for c in columns]
             columns, units = [c.name for c in columns], [c.unit for c in columns]
+        else:  # names and units: the groups the columns declare (columns.py)
+            groups = [group_of(c) for c in columns]
         if columns[0] != "t":
             raise ValueError(f"column 0 must be t, got {columns[0]!r}")
         self.columns, self.units = list(columns), list(units)
@@ -508,15 +525,15 @@ class Recorder:
         self._contact_events = 0
         self._contact_col = self.columns.index("f_contact") if "f_contact" in self.columns else None
 
-        self.series = [_Series(i, entity_path(c, u), _display_scale(entity_path(c, u)))
-                       for i, (c, u) in enumerate(zip(self.columns, self.units)) if i > 0]
+        self.series = [_Series(i, entity_path(c, u, g), _display_scale(entity_path(c, u, g)), g)
+                       for i, (c, u, g) in enumerate(zip(self.columns, self.units, groups)) if i > 0]
         self._value_cols = np.array([s.column for s in self.series], dtype=np.int64)
         self.scene = _Scene(built, self.columns, free_qpos_adr) if built is not None else None
         self.focus_axis = focus_axis
-        # f_measured is drawn only while force control uses it (f_desired > 0): before, it is the
-        # untared sensor (the gripper's weight, ~ -0.5 N), which would flatten the touch-down to a line.
+        # f_measured (and its vector) is drawn only while force control uses it (f_desired > 0): before, it
+        # is the untared sensor (the gripper's weight, ~ -0.5 N), which would flatten the touch-down to a line.
         names = [self.columns[x.column] for x in self.series]
-        self._measured = (names.index("f_measured"), self.columns.index("f_desired")) \
+        self._measured = ([names.index(n) for n in MASKED_UNTIL_FORCE if n in names], self.columns.index("f_desired")) \
             if "f_measured" in names and "f_desired" in self.columns else None
         # What the data held, per series (display units), for the blueprint sent at close():
         # panels only where there is data, y ranges that keep constant signals flat.
@@ -577,12 +594,12 @@ class Recorder:
                     line_grid=rrb.LineGrid3D(visible=True, spacing=0.1)))
         right, shares = [], []
         order = {name: i for i, name in enumerate(FORCE_ORDER)}
-        forces = sorted((k for k, x in enumerate(self.series) if x.path.startswith(FORCE + "/")
-                         and (not final or self._nonzero[k])),
+        for group, title, share in FORCE_PANELS:  # one panel per declared group
+            ks = sorted((k for k, x in enumerate(self.series) if x.group == group and (not final or self._nonzero[k])),
                         key=lambda k: order.get(self.columns[self.series[k].column], len(order)))
-        if forces:
-            right.append(self._plot("Contact force [uN]", forces, final))
-            shares.append(3)
+            if ks:
+                right.append(self._plot(title, ks, final))
+                shares.append(share)
         gaps = [k for k, x in enumerate(self.series) if x.path == GAP]
         if gaps:
             k = gaps[0]
@@ -599,7 +616,7 @@ class Recorder:
             right.append(rrb.Tabs(*axis_panels, name="Axes", active_tab=focus))
             shares.append(6)
         others = [k for k, x in enumerate(self.series) if x.path.startswith(SIGNALS + "/")
-                  and (not final or self._nonzero[k])]
+                  and (not final or self._nonzero[k])]  # the groups without a panel of their own
         if others:
             right.append(self._plot("Other signals", others, final))
             shares.append(2)
@@ -632,9 +649,10 @@ class Recorder:
 
     def _axis_names(self) -> list[str]:
         names: list[str] = []
-        for c in self.columns[1:]:
-            if "." in c and c.split(".", 1)[0] not in names:
-                names.append(c.split(".", 1)[0])
+        for x in self.series:  # the "motion" group: A.quantity columns, one panel per axis A
+            axis = self.columns[x.column].split(".", 1)[0]
+            if x.group == "motion" and axis not in names:
+                names.append(axis)
         return names
 
     def _axis_panel(self, axis: str, final: bool = False) -> rrb.Container:
@@ -699,8 +717,10 @@ class Recorder:
     def _send(self, rows: np.ndarray, bins: np.ndarray) -> None:
         values = rows[:, self._value_cols]  # a copy: masking leaves the rows alone
         if self._measured is not None:
-            k, desired = self._measured
-            values[rows[:, desired] == 0.0, k] = np.nan  # NaN breaks the line in the plot
+            ks, desired = self._measured
+            off = rows[:, desired] == 0.0
+            for k in ks:
+                values[off, k] = np.nan  # NaN breaks the line in the plot
         starts, imin, imax = bin_extrema(bins, values)
         t = rows[:, 0]
         fin = np.isfinite(values)

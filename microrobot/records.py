@@ -69,9 +69,14 @@ def array_of(cls: type, items: list) -> np.ndarray:
 
 
 def flat_offset(dtype: np.dtype, path: str) -> int:
-    """Index of the float64 at dotted field `path` within one record viewed as float64."""
+    """Index of the float64 at dotted field `path` within one record viewed as float64 (an element of an
+    array field by its flat index: "vector.2")."""
     offset = 0
     for part in path.split("."):
+        if dtype.subdtype is not None:  # an array field: its element `part`
+            dtype = dtype.subdtype[0]
+            offset += int(part) * dtype.itemsize
+            continue
         field_dtype, field_offset = dtype.fields[part][:2]
         offset += field_offset
         dtype = field_dtype
@@ -83,3 +88,23 @@ def flat_offset(dtype: np.dtype, path: str) -> int:
 def flat(array: np.ndarray) -> np.ndarray:
     """A structured record array viewed as one flat float64 array (shares memory)."""
     return array.view(np.float64).reshape(-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class ColumnSpec:
+    """An output column a record declares beside its dataclass (columns.py gathers them for a run).
+
+    key: the column name (an axis column: A.key); quantity: a key of columns.UNITS (per stage kind),
+    or a plain unit; field: the dotted path of the record's float64 field; group: the panel the
+    recorder draws it in ("motion", "force", "force_vector", "grip", "gap"; recording.py); of: the
+    named sensor or monitor whose record it reads ("" for an axis); scope: when a run has it (the
+    reference table's note)."""
+
+    key: str
+    quantity: str
+    field: str
+    doc: str
+    group: str = "signals"
+    of: str = ""
+    scope: str = ""
+

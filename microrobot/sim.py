@@ -107,9 +107,8 @@ class Simulation:
         closed_loop = s.control.mode != "open_loop"
         self.column_registry = columns_mod.for_run(
             [(a.name, a.kind.unit) for a in self.built.axes], closed_loop, self.force_axis,
-            self.sensor_names.index("tool") if self.force_axis is not None else None,
-            self.sensor_names.index("grip") if s.task.kind == "pick_and_place" else None,
-            self.monitor_names if s.task.kind == "pick_and_place" else None)  # the part's forces: only in play
+            [(n, int(self.sensors[i]["source"])) for i, n in enumerate(self.sensor_names)], self.monitor_names,
+            part_in_play=s.task.kind == "pick_and_place")  # the part's forces: only in play
         self.columns = [c.name for c in self.column_registry]  # the rows' columns, in order
         self.units = [c.unit for c in self.column_registry]
         self._col_src = columns_mod.sources(self.column_registry)
@@ -122,7 +121,8 @@ class Simulation:
                                                         for c in self.metric_columns[2:]], dtype=np.int64)
         self._mrows = np.empty((METRIC_ROWS, len(self.metric_columns)))
         self._rows_written = 0
-        self._flats = (records.flat(self.axes), records.flat(self.sensors), records.flat(self.contacts))
+        flats = {"axes": self.axes, "sensors": self.sensors, "contacts": self.contacts}
+        self._flats = tuple(records.flat(flats[name]) for name in columns_mod.FLATS)  # the columns' `flat` order
         # qpos addresses recorded beside the rows for the recording's 3D scene: the free bodies'
         # (micro-parts, 7 each) and every joint that is no stage's (the flexures, the second finger),
         # so that the recorded tip is where MuJoCo had it, to the flexure's deflection.

@@ -61,7 +61,7 @@ import numpy as np
 
 from microrobot.params import param
 from microrobot.physics.contact import spring_force
-from microrobot.records import array_field
+from microrobot.records import ColumnSpec, array_field
 
 SPRING, SITE, CONTACT, FLEXURE = range(4)
 SOURCE_NAMES = {SPRING: "spring", SITE: "site", CONTACT: "contact", FLEXURE: "flexure"}
@@ -142,6 +142,18 @@ class ForceSensorRecord:
     lateral_noise_std_n: float = 0.0
     lateral_resolution_n: float = 0.0
     rng_lateral: np.uint64 = 0  # the lateral components' noise generator state (splitmix64)
+
+
+# The columns force sensors give a run (columns.py): the tool's pressing component under force control,
+# its world vector in closed loop (a site or flexure sensor), the grip force in pick-and-place.
+MEASURED_COLUMN = ColumnSpec("f_measured", "N", "measured", "force-sensor reading the controller used (tared "
+                             "once force control starts)", "force", "tool", "force control")
+VECTOR_COLUMNS = tuple(ColumnSpec(f"f_measured_{a}", "N", f"vector.{i}", f"measured force on the tool from what it "
+                                  f"touches, world {a} (the force sensor's vector: tared with f_measured, lateral "
+                                  "noise sensors.force_lateral_*)", "force_vector", "tool",
+                                  "closed loop, a site or flexure force sensor") for i, a in enumerate("xyz"))
+GRIP_COLUMN = ColumnSpec("f_grip", "N", "measured", "grip-force sensor reading (a gripper; tared before each grasp)",
+                         "grip", "grip", "pick-and-place")
 
 
 @numba.njit(cache=True, inline="always")
