@@ -92,10 +92,9 @@ STOP_TIME = 0  # t >= value [s]
 STOP_AXIS_NEAR = 1  # |position of axis `index` - value| <= tol
 STOP_SENSOR_ABOVE = 2  # measured value of force sensor `index` >= value [N]
 STOP_SENSOR_BELOW = 3  # measured value of force sensor `index` <= value [N]
-STOP_CONTACT = 4  # contact monitor `index` force > value [N]
-STOP_NO_CONTACT = 5  # contact monitor `index` force <= value [N]
 STOP_BODY_OUTSIDE = 6  # free body with qpos address `index` outside the run's workspace box
-STOP_CONTACT_ABOVE = 7  # contact monitor `index` force > value [N] (a collision limit)
+STOP_CONTACT_ABOVE = 7  # contact monitor `index` force > value [N] (a guarded move's contact, a collision limit)
+# (4 and 5 were a second name for STOP_CONTACT_ABOVE and an unused "no contact" kind; the numbers stay free.)
 MAX_STOPS = 16
 
 # MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets
@@ -198,10 +197,8 @@ def _stop_holds(c, t, qpos, axes, sensors, contacts, run) -> bool:
         return sensors[c.index].measured >= c.value
     if k == STOP_SENSOR_BELOW:
         return sensors[c.index].measured <= c.value
-    if k == STOP_CONTACT or k == STOP_CONTACT_ABOVE:
+    if k == STOP_CONTACT_ABOVE:
         return contacts[c.index].force_n > c.value
-    if k == STOP_NO_CONTACT:
-        return contacts[c.index].force_n <= c.value
     if k == STOP_BODY_OUTSIDE:
         for i in range(3):
             p = qpos[c.index + i]

@@ -148,9 +148,10 @@ AXIS_GROUPS = (
 )
 FORCE_ORDER = ("f_contact", "f_measured", "f_desired")
 # The groups drawn in newtons (under force/, in uN), one panel each: (group, panel title, row share).
-FORCE_PANELS = (("force", "Contact force [uN]", 3), ("grip", "Grip and part forces [uN]", 3),
+FORCE_PANELS = (("force", "Contact force [uN]", 3), ("grip", "Grip and part forces [uN]", 3),  # (one row)
                 ("force_vector", "Measured force vector, world [uN]", 2))
 FORCE_GROUPS = tuple(g for g, _, _ in FORCE_PANELS)
+FORCE_ROW = ("force", "grip")  # drawn side by side in one row
 # Columns drawn only while force control uses the sensor (f_desired > 0): the tool sensor's readings.
 MASKED_UNTIL_FORCE = ("f_measured", "f_measured_x", "f_measured_y", "f_measured_z")
 FORCE_LABEL = {"f_contact": "f_contact (true)"}
@@ -594,12 +595,18 @@ class Recorder:
                     line_grid=rrb.LineGrid3D(visible=True, spacing=0.1)))
         right, shares = [], []
         order = {name: i for i, name in enumerate(FORCE_ORDER)}
-        for group, title, share in FORCE_PANELS:  # one panel per declared group
+        row = []  # one panel per declared group; contact and grip forces side by side
+        for group, title, share in FORCE_PANELS:
             ks = sorted((k for k, x in enumerate(self.series) if x.group == group and (not final or self._nonzero[k])),
                         key=lambda k: order.get(self.columns[self.series[k].column], len(order)))
-            if ks:
+            if ks and group in FORCE_ROW:
+                row.append(self._plot(title, ks, final))
+            elif ks:
                 right.append(self._plot(title, ks, final))
                 shares.append(share)
+            if group == FORCE_ROW[-1] and row:
+                right.append(row[0] if len(row) == 1 else rrb.Horizontal(*row))
+                shares.append(3)
         gaps = [k for k, x in enumerate(self.series) if x.path == GAP]
         if gaps:
             k = gaps[0]

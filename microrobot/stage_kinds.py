@@ -53,10 +53,6 @@ class StageKind:
     fingers: bool  # the stage drives a follower joint that mirrors it (the gripper's second finger)
     add_body: Callable  # (parent MjsBody, name, StageParams, visual offset) -> the stage's body
 
-    @property
-    def rate_unit(self) -> str:
-        return f"{self.unit}/s"
-
 
 def _add_linear(parent, name: str, st, visual_offset):
     body = parent.add_body(name=f"{name}_stage")

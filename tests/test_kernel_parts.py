@@ -15,7 +15,7 @@ from microrobot.control import estimator, trajectory
 from microrobot.control.force_pi import ForceLawRecord
 from microrobot.control.observer import observer_update
 from microrobot.control.registry import AxisControlRecord
-from microrobot.kernel import (END, EVENT, STOP_AXIS_NEAR, STOP_CONTACT, STOP_SENSOR_ABOVE, STOP_TIME, AxisRecord)
+from microrobot.kernel import (END, EVENT, STOP_AXIS_NEAR, STOP_CONTACT_ABOVE, STOP_SENSOR_ABOVE, STOP_TIME, AxisRecord)
 from microrobot.physics.lugre import LuGreParams, steady_state_friction
 from microrobot.sim import Simulation, Stop
 from microrobot.task import ScheduledTask
@@ -182,8 +182,8 @@ def test_time_stop_returns_at_the_first_step_at_or_after_it():
 
 def test_force_and_contact_stops_fire_at_the_touch():
     s, sim, rows = _bench(duration_s=8.0)
-    sim.set_stops([Stop(STOP_CONTACT, index=0, value=0.0), Stop(STOP_TIME, value=7.0)])
-    assert sim.run_until(rows) == EVENT and sim.fired_stop.kind == STOP_CONTACT
+    sim.set_stops([Stop(STOP_CONTACT_ABOVE, index=0, value=0.0), Stop(STOP_TIME, value=7.0)])
+    assert sim.run_until(rows) == EVENT and sim.fired_stop.kind == STOP_CONTACT_ABOVE
     assert sim.time_s == pytest.approx(5.00555, abs=2e-5)  # the scenario's first contact
     sim.set_stops([Stop(STOP_SENSOR_ABOVE, index=0, value=40e-6)])
     assert sim.run_until(rows) == EVENT

@@ -1,9 +1,19 @@
 """LuGre friction against analytic results: Stribeck curve, presliding stiffness, bristle bound."""
+import numba
 import numpy as np
 import pytest
 
-from microrobot.physics.lugre import LuGreParams, friction_step, steady_state_friction
+from microrobot.physics.lugre import LuGreParams, lugre_force_and_update, steady_state_friction
 from microrobot.records import array_of
+
+
+@numba.njit
+def friction_step(z, v, dt, params, force_out):
+    """The kernel's per-axis friction update (lugre_force_and_update), over an array of axes."""
+    for i in range(z.shape[0]):
+        f, zn = lugre_force_and_update(z[i], v[i], dt, params[i])
+        force_out[i] = f
+        z[i] = zn
 
 P = LuGreParams()  # the paper's parameters
 

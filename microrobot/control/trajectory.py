@@ -9,7 +9,7 @@ An axis's reference (its ReferenceRecord, set by the task at phase boundaries) i
                   whose duration T is the shortest that keeps |v| <= v_max,
                   |a| <= a_max and |jerk| <= j_max (peaks 1.875 D/T, 5.7735 D/T^2,
                   60 D/T^3 for a distance D). Smooth in acceleration, not time-optimal.
-Multi-axis moves (`plan_moves`) are synchronized: every axis of one move uses the
+Multi-axis moves (`plan_move`) are synchronized: every axis of one move uses the
 duration of the slowest, so the tool travels a straight line in joint space.
 """
 from __future__ import annotations

@@ -77,16 +77,6 @@ def lugre_force_and_update(z: float, v: float, dt: float, p) -> tuple[float, flo
     return force, z_next
 
 
-@numba.njit(cache=True)
-def friction_step(z: np.ndarray, v: np.ndarray, dt: float, params: np.ndarray, force_out: np.ndarray) -> None:
-    """Vectorized over axes: force_out[i] = f_f(z[i], v[i]) for LuGreParams records params[i];
-    z advanced in place by dt."""
-    for i in range(z.shape[0]):
-        f, zn = lugre_force_and_update(z[i], v[i], dt, params[i])
-        force_out[i] = f
-        z[i] = zn
-
-
 def steady_state_friction(v, p: LuGreParams):
     """Steady sliding friction sign(v)*(F_c + (F_s-F_c) exp(-(v/v_s)^2)) + sigma_2 v [N] (numpy)."""
     v = np.asarray(v, dtype=float)
