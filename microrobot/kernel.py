@@ -80,7 +80,7 @@ from microrobot.monitors import update as update_monitor
 from microrobot.physics.lugre import LuGreParams, lugre_force_and_update, lugre_mean_force_and_update
 from microrobot.physics.ripple import RippleRecord, ripple_force
 from microrobot.physics.sensors import EncoderRecord, encoder_sample, read_force, sample_force
-from microrobot.records import array_field
+from microrobot.records import ColumnSpec, array_field
 
 # What run_until returns (RunRecord.status).
 RUNNING, EVENT, ROWS_FULL, BUDGET_SPENT, END, NON_FINITE, JOINT_LIMIT, MUJOCO_WARNING = range(8)
@@ -92,10 +92,9 @@ STOP_TIME = 0  # t >= value [s]
 STOP_AXIS_NEAR = 1  # |position of axis `index` - value| <= tol
 STOP_SENSOR_ABOVE = 2  # measured value of force sensor `index` >= value [N]
 STOP_SENSOR_BELOW = 3  # measured value of force sensor `index` <= value [N]
-STOP_CONTACT = 4  # contact monitor `index` force > value [N]
-STOP_NO_CONTACT = 5  # contact monitor `index` force <= value [N]
 STOP_BODY_OUTSIDE = 6  # free body with qpos address `index` outside the run's workspace box
-STOP_CONTACT_ABOVE = 7  # contact monitor `index` force > value [N] (a collision limit)
+STOP_CONTACT_ABOVE = 7  # contact monitor `index` force > value [N] (a guarded move's contact, a collision limit)
+# (4 and 5 were a second name for STOP_CONTACT_ABOVE and an unused "no contact" kind; the numbers stay free.)
 MAX_STOPS = 16
 
 # MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets
@@ -116,6 +115,18 @@ class AxisOutputs:
     f_ripple: float = 0.0  # N (N*m)
     current: float = 0.0  # A
     f_motor: float = 0.0  # K_f * current, N (N*m)
+
+
+# Its columns, A.key for every axis A of a run (columns.py; quantities per stage kind: columns.UNITS).
+AXIS_COLUMNS = (
+    ColumnSpec("pos", "position", "out.pos", "position (true, from MuJoCo)", "motion"),
+    ColumnSpec("vel", "velocity", "out.vel", "velocity (true)", "motion"),
+    ColumnSpec("z", "position", "out.z", "LuGre bristle deflection of the plant", "motion"),
+    ColumnSpec("f_friction", "force", "out.f_friction", "plant friction force (LuGre)", "motion"),
+    ColumnSpec("f_ripple", "force", "out.f_ripple", "plant force ripple", "motion"),
+    ColumnSpec("current", "current", "out.current", "motor current", "motion"),
+    ColumnSpec("f_motor", "force", "out.f_motor", "motor force K_f * current", "motion"),
+)
 
 
 @dataclasses.dataclass
@@ -186,10 +197,8 @@ def _stop_holds(c, t, qpos, axes, sensors, contacts, run) -> bool:
         return sensors[c.index].measured >= c.value
     if k == STOP_SENSOR_BELOW:
         return sensors[c.index].measured <= c.value
-    if k == STOP_CONTACT or k == STOP_CONTACT_ABOVE:
+    if k == STOP_CONTACT_ABOVE:
         return contacts[c.index].force_n > c.value
-    if k == STOP_NO_CONTACT:
-        return contacts[c.index].force_n <= c.value
     if k == STOP_BODY_OUTSIDE:
         for i in range(3):
             p = qpos[c.index + i]
