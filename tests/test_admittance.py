@@ -103,14 +103,18 @@ def test_the_discretization_is_stable_and_matches_an_independent_exponential(T):
 
 # --- on the robot ------------------------------------------------------------------------------
 
-def _bench(**sets):
-    s = scenario_mod.load("motion_point_to_point", {"duration_s": 2.0, **sets})
+def _robot(**sets):
+    """The gantry with the rigid tool and its site force sensor, tracking nothing but holds (motion)."""
+    s = scenario_mod.load("robot_touchdown_gantry", {"duration_s": 2.0, "control.mode": "motion", "moves": [],
+                                                     "sensors.ideal": True, **sets})
     return s, Simulation(s)
 
 
 def test_an_axis_in_admittance_settles_at_its_reference_plus_f_over_k():
+    """A known lateral force pushes the real tool (MuJoCo's xfrc_applied on its body); the site force
+    sensor measures it, the x stage in admittance yields by F/K and holds there."""
     K, F = 10.0, 50e-6  # a stiffer virtual spring than the default, so that it settles within 2 s: 5 um
-    s, sim = _bench(**{"control.axes.x.gains.admittance_stiffness_n_per_m": K,
+    s, sim = _robot(**{"control.axes.x.gains.admittance_stiffness_n_per_m": K,
                        "control.axes.x.gains.admittance_mass_kg": 0.1,
                        "control.axes.x.gains.admittance_damping_ns_per_m": 2.0})  # zeta = 1, omega = 10 rad/s
     home = s.layout.axes["x"].home
@@ -119,28 +123,27 @@ def test_an_axis_in_admittance_settles_at_its_reference_plus_f_over_k():
     ad["x"], ad["v"] = 3e-6, 1e-3  # left over from an earlier admittance phase: reset on entering
     sim.set_mode("x", "admittance")
     assert float(ad["x"]) == 0.0 and float(ad["v"]) == 0.0
-    sim.sensors[0]["vector"] = [F, 0.0, 0.0]  # the force on the tool, held (no contact: the wafer is 20 mm off)
+    sim.data.xfrc_applied[sim.built.tool.root_body, 0] = F  # pushes the tool along +x, held
     rows = np.empty((sim.rows_for(s.n_steps) + 1, len(sim.columns)))
     sim.run_until(rows)
-    # The kernel of this branch samples `measured` only; the vector stays what was put there. (Should the
-    # sensor come to write it every sample, this test must use a real contact instead.)
-    assert np.array_equal(sim.sensors[0]["vector"], [F, 0.0, 0.0])
     n = sim.rows_written
     t = rows[:n, 0]
     x, x_d = rows[:n, sim.columns.index("x.pos")], rows[:n, sim.columns.index("x.pos_des")]
     expected = home + F / K
     late = t > 1.5  # 15 / omega
-    assert np.max(np.abs(x_d[late] - expected)) < 1e-4 * F / K  # the virtual system has settled
-    assert np.max(np.abs(x[late] - expected)) < 1e-3 * F / K  # and the servo holds the stage there (5 nm)
-    w = 10.0
-    early = (t > 0.05) & (t < 0.5)  # on the way: the critically damped step response (rows fall on samples)
-    np.testing.assert_allclose(x_d[early] - home, F / K * (1 - (1 + w * t[early]) * np.exp(-w * t[early])),
-                               atol=1e-8 * F / K)
-    assert float(ad["f_ext"]) == F
+    assert np.max(np.abs(x_d[late] - expected)) < 2e-3 * F / K  # the virtual system has settled (10 nm)
+    assert np.max(np.abs(x[late] - expected)) < 3e-3 * F / K  # and the servo holds the stage there
+    # What the sensor gave the controller at the end: the applied force (the stage at rest). On the way
+    # it also carries the 50 g tool's inertia, so the path is not the virtual system's alone (the
+    # discrete law itself is checked against the analytic response above).
+    # Untared (no tare in motion mode), its z component is the weight of what hangs below the sensor.
+    weight = sim.built.force_sensor_mass_kg * 9.81
+    np.testing.assert_allclose(sim.sensors[sim.sensor_names.index("tool")]["vector"], [F, 0.0, -weight], atol=1e-3 * F)
+    assert float(ad["f_ext"]) == pytest.approx(F, rel=1e-3)  # the force the virtual system last saw
 
 
 def test_reentering_keeps_the_virtual_state_and_set_virtual_rediscretizes():
-    s, sim = _bench(duration_s=0.01)
+    s, sim = _robot(duration_s=0.01)
     ad = sim.axis("x")["control"]["admittance"]
     sim.set_mode("x", "admittance")
     ad["x"] = 2e-6
