@@ -28,7 +28,7 @@ from tqdm import tqdm
 from microrobot import scenario as scenario_mod
 from microrobot.kernel import EVENT
 from microrobot.sim import Simulation
-from microrobot.task import make_task
+from microrobot.tasks.registry import make_task
 
 # Model name -> the shipped scenario whose set-up is benchmarked.
 BENCH_SCENARIOS = {"single_stage": "openloop_ripple", "robot": "robot_touchdown_gantry",

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from microrobot import scenario as scenario_mod
-from microrobot.params import ScenarioError, iter_keys
+from microrobot.params import ScenarioError
 from microrobot.rundir import RunDirError
 
 
@@ -70,7 +70,7 @@ def _cmd_run(args) -> int:
                   f"or write the recording and open it with `rerun FILE.rrd`)", file=sys.stderr)
             return 2
     from microrobot.runner import SetupError, run  # imports numba/mujoco: input is good
-    from microrobot.task import RunInterrupted, request_stop
+    from microrobot.tasks.drive import RunInterrupted, request_stop
 
     # Ctrl-C and SIGTERM only ask the run to stop; it stops at its next kernel-call boundary (< 1 s),
     # where nothing is half written, and says so in metrics.json.
@@ -99,8 +99,8 @@ def _cmd_run(args) -> int:
         return EXIT_CODES.get(result.ending, 1)
     t_end = json.loads((out_dir / "metrics.json").read_text())["t_end_s"]
     print(f"{scenario.name}: {t_end:g} s simulated in {result.wall_time_s:.2f} s -> {out_dir}")
-    if result.parts:
-        print(parts_table(result.parts, result.summary))
+    if result.table:
+        print(result.table)
         return 0
     for key, value in result.metrics.items():
         print(f"  {key} = {_fmt(value)}")
@@ -116,31 +116,6 @@ def _fmt(value, scale: float = 1.0, digits: str = ".6g") -> str:
     if isinstance(value, float):
         return format(value * scale, digits)
     return str(value)
-
-
-def parts_table(parts: list[dict], summary: dict) -> str:
-    """The per-part result table of a pick-and-place run (display units: um, mrad, uN)."""
-    head = ("part", "slot", "site", "result", "dx um", "dy um", "dtheta mrad", "peak uN", "dwell-end uN",
-            "grip uN", "cycle s")
-    rows = []
-    for k, p in enumerate(parts, 1):
-        rows.append((str(k), p["slot"], p["site"], "placed" if p["success"] else "FAILED",
-                     _fmt(p["placement_error_x_m"], 1e6, ".3f"), _fmt(p["placement_error_y_m"], 1e6, ".3f"),
-                     _fmt(p["placement_error_theta_rad"], 1e3, ".4f"), _fmt(p["peak_place_force_n"], 1e6, ".1f"),
-                     _fmt(p["force_at_dwell_end_n"], 1e6, ".1f"), _fmt(p["max_grip_force_n"], 1e6, ".1f"),
-                     _fmt(p["cycle_time_s"], 1.0, ".3f")))
-    widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
-    lines = ["  " + "  ".join(h.rjust(w) for h, w in zip(head, widths))]
-    for k, r in enumerate(rows):
-        lines.append("  " + "  ".join(c.rjust(w) for c, w in zip(r, widths)))
-        if parts[k]["failure_reason"]:
-            lines.append(f"      part {k + 1}: {parts[k]['failure_reason']}")
-    sm = summary
-    lines.append(f"  {sm['successes']}/{sm['parts']} placed; worst |dx| {_fmt(sm['worst_placement_error_x_m'], 1e6, '.3f')} um, "
-                 f"|dy| {_fmt(sm['worst_placement_error_y_m'], 1e6, '.3f')} um, "
-                 f"|dtheta| {_fmt(sm['worst_placement_error_theta_rad'], 1e3, '.4f')} mrad; "
-                 f"{sm['total_time_s']:.3f} s, {_fmt(sm['parts_per_hour'], 1.0, '.0f')} parts/hour")
-    return "\n".join(lines)
 
 
 def _cmd_columns(args) -> int:
@@ -486,7 +461,7 @@ example `axes.x.mass_kg` -> `layout.axes.x.carriage_mass_kg`, `contact.initial_g
 def keys_reference() -> str:
     """docs/keys.md: the scenario key reference (Markdown)."""
     lines = [KEYS_HEADER, "| key | type | unit | default | meaning |", "|---|---|---|---|---|"]
-    for key, tp, unit, default, doc in iter_keys(scenario_mod.Scenario):
+    for key, tp, unit, default, doc in scenario_mod.schema_keys():
         lines.append(f"| `{key}` | {tp} | {unit} | `{_toml_literal(default)}` | {doc} |")
     return "\n".join(lines) + "\n"
 

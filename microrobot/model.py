@@ -336,10 +336,11 @@ def _add_handled_part(spec, layout: LayoutParams) -> None:
 
 
 def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
-               with_structure: bool = True) -> mujoco.MjSpec:
+               with_structure: bool = True, extend=None) -> mujoco.MjSpec:
     """The layout's MjSpec (tip-wafer contact not yet calibrated: see build). parts_as_geoms adds the
     tray's parts as visual geoms of the chuck (for looking at the model, not for simulating it);
-    with_structure adds the visual-only machine structure (structure.py; no physics)."""
+    with_structure adds the visual-only machine structure (structure.py; no physics); extend(spec),
+    if given, adds what a task kind needs (its workpieces: tasks/registry.py) last, before compiling."""
     spec = mujoco.MjSpec.from_file(str(mjcf_dir() / "robot.xml"))
     spec.option.timestep = dt
     n_parts = layout.parts.rows * layout.parts.cols
@@ -412,12 +413,16 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
                         objname="flexure")
     if with_structure:
         structure.add(spec, layout, offsets, tool_body.name)
+    if extend is not None:
+        extend(spec)
     return spec
 
 
-def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_structure: bool = True) -> BuiltModel:
-    """Compile the layout at time step dt (seconds) and read back the handles the kernel needs."""
-    spec = build_spec(layout, dt, parts_as_geoms, with_structure)
+def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_structure: bool = True,
+          extend=None) -> BuiltModel:
+    """Compile the layout at time step dt (seconds) and read back the handles the kernel needs.
+    extend(spec): a task kind's additions (build_spec)."""
+    spec = build_spec(layout, dt, parts_as_geoms, with_structure, extend)
     wafer_body = "chuck" if layout.tool.approach == "-z" else "fixture"
     # Calibrating the contact needs body_invweight0, known only after compiling.
     model = spec.compile()

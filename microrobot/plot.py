@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from microrobot.output import read_timeseries
+from microrobot.tasks.registry import DEFAULT_KIND, TASK_KINDS
 
 UM, UN, MM = 1e6, 1e6, 1e3  # display scales: m -> µm, N -> µN, m -> mm
 MOVING_SPAN_M = 1e-9  # an axis whose position spans less than this over the run is not plotted as moving
@@ -125,7 +126,7 @@ def build_figures(run_dir: Path) -> list[tuple[str, object]]:
     figures = _Figures(run_dir, scenario, col, plt)
     figures.phases = phases(run_dir, float(col["t"][-1]))
     mode = scenario["control"]["mode"]
-    if scenario.get("task", {}).get("kind") == "pick_and_place":
+    if figures.pick():
         figures.pick_and_place()
     elif mode == "open_loop":
         figures.open_loop()
@@ -199,7 +200,9 @@ class _Figures:
         return out
 
     def pick(self) -> bool:
-        return self.s.get("task", {}).get("kind") == "pick_and_place"
+        """The run's task handles parts: its figure is the gripper's and the parts' forces over its phases."""
+        kind = TASK_KINDS.get(self.s.get("task", {}).get("kind", DEFAULT_KIND))
+        return kind is not None and kind.plot_parts
 
     def colour(self, kind: str) -> str:
         if kind in PHASE_COLOURS:

@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from microrobot import output
-from microrobot.model import tray_parts
 from microrobot.rundir import RunDir, RunDirError
 from microrobot.scenario import Scenario
 from microrobot.sim import MUJOCO_WARNINGS, Simulation, SimulationError
-from microrobot.task import RunInterrupted, drive, make_task, signals_deferred
+from microrobot.tasks.drive import RunInterrupted, drive, signals_deferred
+from microrobot.tasks.registry import make_task
 
 CHUNK_ROWS = 5000  # rows per kernel call at most: the batch size for files, metrics and Rerun
 CHUNK_STEPS = 50_000  # physics steps per kernel call at most (~1 s), so that progress and signals are seen
@@ -33,10 +33,11 @@ class RunResult:
     metrics: dict
     wall_time_s: float
     events: list = dataclasses.field(default_factory=list)
-    parts: list = dataclasses.field(default_factory=list)  # pick-and-place: one dict per part
+    parts: list = dataclasses.field(default_factory=list)  # a task with parts: one dict per part
     summary: dict = dataclasses.field(default_factory=dict)
-    ending: str = "done"  # done, simulation, output, SIGINT, SIGTERM: what ended it (the CLI's exit code)
+    ending: str = "done"  # done, simulation, output, internal, SIGINT, SIGTERM: what ended it (the CLI's exit code)
     replaced: str = ""  # the directory held a crashed run (killed outright), which this one replaced: how it ended
+    table: str | None = None  # the task's printed table of its results (Task.table), or None
 
 
 class _Progress:
@@ -128,7 +129,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
         logged, parts_logged = 0, 0
         part_half = s.layout.parts.size_m / 2
         if recorder is not None:  # the tray's parts, drawn riding the chuck
-            for name, pose in (task.initial_parts() if hasattr(task, "initial_parts") else tray_parts(s.layout)):
+            for name, pose in task.initial_parts():
                 recorder.log_part(0.0, name, pose, part_half)
 
         t_column = names.index("t")
@@ -144,13 +145,13 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
                     recorder.log_rows(done, free_rows[: len(done)])
                     for event in task.events[logged:]:
                         recorder.log_event(event.time_s, event.phase + (f" ({event.reason})" if event.reason else ""))
-                    for t, name, pose in getattr(task, "part_updates", [])[parts_logged:]:
+                    for t, name, pose in task.part_updates[parts_logged:]:
                         recorder.log_part(t, name, pose, part_half)
             logged = len(task.events)
-            parts_logged = len(getattr(task, "part_updates", []))
-            bar.update(sim.time_s, getattr(task, "parts_done", 0))
+            parts_logged = len(task.part_updates)
+            bar.update(sim.time_s, task.parts_done)
 
-        bar = _Progress(s.name, s.duration_s, progress, getattr(task, "parts_total", 0))
+        bar = _Progress(s.name, s.duration_s, progress, task.parts_total)
         start = time.perf_counter()
         drive(sim, task, rows, free_rows, on_rows=flush, max_steps_per_call=CHUNK_STEPS)
     except SimulationError as exc:
@@ -185,9 +186,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
             message = "; ".join(([message] if message else []) + closing)
         summary = metrics.result(sim.contact_stats()) if metrics is not None else {}
         events = [e.as_dict() for e in task.events]
-        extra = {}
-        if hasattr(task, "results"):  # pick-and-place: part by part
-            extra = {"parts": [r.as_dict() for r in task.results], "summary": task.summary(sim.time_s)}
+        extra = task.results(sim.time_s) or {}  # a task with parts: part by part ("parts", "summary")
         record = {
             "scenario": s.name,
             "status": status,
@@ -214,4 +213,5 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
     if internal is not None:
         raise internal
     return RunResult(out_dir=out_dir, status=status, message=message, metrics=summary, wall_time_s=wall,
-                     events=events, parts=extra.get("parts", []), summary=extra.get("summary", {}), ending=ending)
+                     events=events, parts=extra.get("parts", []), summary=extra.get("summary", {}), ending=ending,
+                     table=task.table(extra) if extra else None)

@@ -27,10 +27,10 @@ from microrobot.identification.experiment import IdentifyParams
 from microrobot.identification.experiment import check as check_identify
 from microrobot.layout import LayoutParams
 from microrobot.layout import check as check_layout
-from microrobot.params import ScenarioError, from_mapping, param, section
+from microrobot.params import ScenarioError, from_mapping, iter_keys, param, section
 from microrobot.physics.sensors import SensorParams
-from microrobot.pick_and_place import TaskParams
-from microrobot.pick_and_place import check as check_task
+from microrobot.tasks.params import ScheduleParams, TaskParams
+from microrobot.tasks.registry import read_params, task_keys, task_kind
 from microrobot.resources import scenarios_dir, shipped_scenarios
 
 DEFAULT_SCENARIO = "pick_and_place_gantry"
@@ -116,7 +116,8 @@ class Scenario:
     control: ControlParams = section(ControlParams, "controller")
     force: ForceParams = section(ForceParams, "force-control task")
     moves: list[MoveParams] = param([], "-", "moves, in order ([[moves]])")
-    task: TaskParams = section(TaskParams, "what the robot does: the [[moves]] schedule, or pick-and-place")
+    # task.kind selects the dataclass that reads the rest of [task] (tasks/registry.py TASK_KINDS).
+    task: TaskParams = section(ScheduleParams, "what the robot does (task.kind: tasks/registry.py)")
     identify: IdentifyParams = section(IdentifyParams, "a friction/ripple identification experiment on one "
                                        "axis (docs/identify.md)")
     sensors: SensorParams = section(SensorParams, "encoders and force sensor")
@@ -354,8 +355,19 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
     raw = {**raw, "layout": _deep_merge(read_toml(layout_path), table)}
     raw = _merge_axis_gains(raw, origin)
 
-    scenario = from_mapping(Scenario, raw, origin, replaced=replaced_key)
-    return _check_consistency(scenario, origin)
+    task = read_params(raw.get("task", {}), origin, replaced_key)  # by its kind
+    scenario = from_mapping(Scenario, {k: v for k, v in raw.items() if k != "task"}, origin, replaced=replaced_key)
+    return _check_consistency(dataclasses.replace(scenario, task=task), origin)
+
+
+def schema_keys():
+    """(dotted key, type name, unit, default, doc) of every scenario key, [task] with every kind's keys
+    (each kind's doc prefixed by its kind)."""
+    for row in iter_keys(Scenario):
+        if row[0] == "task.kind":
+            yield from task_keys()
+        elif not row[0].startswith("task."):
+            yield row
 
 
 def _merge_axis_gains(raw: dict, origin) -> dict:
@@ -436,15 +448,8 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
         if axis is None or axis not in names or layout.pressing_direction(axis) == 0.0:
             raise ScenarioError(origin("force.axis"), "force.axis", "a linear stage that moves the tip along the "
                                 f"tool's approach ({', '.join(pressing) or 'none in this layout'})", s.force.axis)
-    if s.task.kind == "pick_and_place":
-        if s.control.mode != "motion":
-            raise ScenarioError(origin("control.mode"), "control.mode", '"motion" for pick_and_place (its phases '
-                                'switch Z and the gripper to force control)', s.control.mode)
-        if s.moves:
-            raise ScenarioError(origin("moves"), "moves", "no [[moves]] with pick_and_place (the task plans them)")
-        if s.dt_s > layout.parts.contact_timeconst_s / 2:
-            raise ScenarioError(origin("dt_s"), "dt_s", f"<= layout.parts.contact_timeconst_s / 2 = "
-                                f"{layout.parts.contact_timeconst_s / 2:g} s for the micro-parts' contacts", s.dt_s)
+    check_task = task_kind(s.task.kind).check
+    if check_task is not None:
         check_task(s, origin)
     check_identify(s, layout, origin)
     if s.control.mode != "open_loop":

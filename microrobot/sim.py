@@ -2,14 +2,13 @@
 
 `Simulation` turns a validated scenario and its compiled model into the
 records kernel.run_until works on (records.py generates their layouts from the
-dataclasses), and offers the task layer (task.py) what it may change between
+dataclasses), and offers the task layer (tasks/) what it may change between
 events: an axis's mode and reference, a sensor's tare, the stop conditions.
 It never imports Rerun and writes no files: the runner does that.
 """
 from __future__ import annotations
 
 import ctypes
-import dataclasses
 import math
 
 import mujoco
@@ -28,6 +27,7 @@ from microrobot.model import BuiltModel, build, satisfy_joint_equalities
 from microrobot.monitors import ContactMonitorRecord, summary
 from microrobot.physics.sensors import CONTACT, FLEXURE, SITE, SPRING, ForceSensorRecord, seed_state
 from microrobot.scenario import Scenario
+from microrobot.tasks.registry import task_kind
 
 FORCE_SENSOR = 0  # index of the tool's force sensor (the one force control uses)
 TIP_WAFER = 0  # index of the tip-wafer contact monitor
@@ -62,28 +62,18 @@ class SimulationError(RuntimeError):
         self.time_s = time_s
 
 
-@dataclasses.dataclass(frozen=True)
-class Stop:
-    """A stop condition as the task layer states it (kernel.STOP_* kinds), with what it means."""
-
-    kind: int
-    index: int = 0
-    value: float = 0.0
-    tol: float = 0.0
-    reason: str = ""  # what holding it means, for the event log
-
-
 class Simulation:
     """The records of one run, and the kernel that advances them (see module doc)."""
 
     def __init__(self, scenario: Scenario, built: BuiltModel | None = None):
         s = scenario
         self.scenario = s
-        self.built = built if built is not None else build(s.layout, s.dt_s)
+        kind = task_kind(s.task.kind)
+        self.built = built if built is not None else build(s.layout, s.dt_s, extend=kind.model_hook(s))
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
         self.axis_names = self.built.axis_names
-        force_axis = s.force_axis or (s.layout.force_axis() if s.task.kind == "pick_and_place" else None)
+        force_axis = s.force_axis or (s.layout.force_axis() if kind.handles_parts else None)
         self.force_axis = self.axis_names.index(force_axis) if force_axis else None
         self.axes = records.array_of(AxisRecord, [self._axis(a) for a in self.built.axes])
         self.monitor_names = [name for name, _, _ in self.built.monitors]
@@ -105,7 +95,7 @@ class Simulation:
             sensors.append(rec)
         self.sensors = records.array_of(ForceSensorRecord, sensors)
         self.stops = np.zeros(MAX_STOPS, dtype=records.dtype_of(StopRecord))
-        self._stop_list: list[Stop] = []
+        self._stop_list: list = []
         self._geom_bits: dict[int, tuple[int, int]] = {}
         self.run = records.array_of(RunRecord, [RunRecord(
             end_step=s.n_steps, dt=s.dt_s, every_n=s.record.every_n_steps, steps_per_sample=s.steps_per_sample)])
@@ -116,8 +106,8 @@ class Simulation:
         self.column_registry = columns_mod.for_run(
             [(a.name, a.kind.unit) for a in self.built.axes], closed_loop, self.force_axis,
             FORCE_SENSOR if self.force_axis is not None else None,
-            self.sensor_names.index("grip") if s.task.kind == "pick_and_place" else None,
-            self.monitor_names if s.task.kind == "pick_and_place" else None)  # the part's forces: only in play
+            self.sensor_names.index("grip") if kind.handles_parts else None,
+            self.monitor_names if kind.handles_parts else None)  # the part's forces: only in play
         self.columns = [c.name for c in self.column_registry]  # the rows' columns, in order
         self.units = [c.unit for c in self.column_registry]
         self._col_src = columns_mod.sources(self.column_registry)
@@ -337,8 +327,9 @@ class Simulation:
         """Zero force sensor `sensor` at the next control sample."""
         self.sensors[sensor]["tare_pending"] = 1
 
-    def set_stops(self, stops: list[Stop]) -> None:
-        """The conditions that end the current phase (any of them)."""
+    def set_stops(self, stops: list) -> None:
+        """The conditions that end the current phase (any of them): objects with kind (kernel.STOP_*),
+        index, value, tol and reason (the task layer's tasks.base.Stop)."""
         if len(stops) > MAX_STOPS:
             raise ValueError(f"at most {MAX_STOPS} stop conditions")
         self._stop_list = list(stops)
@@ -347,7 +338,7 @@ class Simulation:
         self.run[0]["n_stops"] = len(stops)
 
     @property
-    def fired_stop(self) -> Stop:
+    def fired_stop(self):
         """The stop condition that ended the latest run_until with EVENT."""
         return self._stop_list[int(self.run[0]["event"])]
 
@@ -493,4 +484,4 @@ def multiples_in(start: int, count: int, every: int) -> int:
     return max(0, last - first + 1)
 
 
-__all__ = ["Simulation", "SimulationError", "Stop", "EVENT", "END", "CONTACT", "SPRING", "SITE"]
+__all__ = ["Simulation", "SimulationError", "EVENT", "END", "CONTACT", "SPRING", "SITE"]

@@ -20,15 +20,21 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
-import mujoco
-
 LINEAR, ROTARY, GRIPPER = "linear", "rotary", "gripper"
 DIRECTION_VECTORS = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
-GEOM = mujoco.mjtGeom
 COLOURS = {"x": (0.2, 0.45, 0.8, 1), "y": (0.25, 0.65, 0.45, 1), "z": (0.85, 0.55, 0.2, 1)}
 ROTOR_COLOUR = (0.6, 0.4, 0.75, 1)
 CARRIAGE_HALF_M = (0.03, 0.03, 0.006)  # a carriage's inertia box, and how a horizontal one is drawn
 VERTICAL_CARRIAGE_HALF_M = (0.02, 0.006, 0.02)  # how a vertical carriage is drawn: a plate before its rail
+
+
+def __getattr__(name: str):
+    """GEOM (mujoco.mjtGeom), imported only when a model is built: validating a layout imports no MuJoCo."""
+    if name == "GEOM":
+        import mujoco
+
+        return mujoco.mjtGeom
+    raise AttributeError(name)
 
 
 def box_inertia(mass: float, half: tuple[float, float, float]) -> list[float]:
@@ -59,6 +65,9 @@ class StageKind:
 
 
 def _add_linear(parent, name: str, st, visual_offset):
+    import mujoco
+
+    GEOM = mujoco.mjtGeom
     body = parent.add_body(name=f"{name}_stage")
     body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=DIRECTION_VECTORS[st.direction],
                    range=[st.min_pos, st.max_pos])
@@ -71,6 +80,9 @@ def _add_linear(parent, name: str, st, visual_offset):
 
 
 def _add_rotary(parent, name: str, st, visual_offset):
+    import mujoco
+
+    GEOM = mujoco.mjtGeom
     body = parent.add_body(name=f"{name}_stage")
     body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=DIRECTION_VECTORS[st.direction],
                    range=[st.min_pos, st.max_pos])

@@ -129,7 +129,8 @@ def test_rows_finer_than_the_large_step_mean_fixed_stepping(run_scenario):
 def test_large_steps_end_before_any_contact_and_wait_for_settling():
     """Every large step of a touch-down lies at least settle_s before the first contact, and none is
     taken in contact or within settle_s after one (the kernel's metrics rows: t, h, f_contact)."""
-    from microrobot.task import drive, make_task
+    from microrobot.tasks.drive import drive
+    from microrobot.tasks.registry import make_task
 
     s = scenario_mod.load("robot_touchdown_compliant_gantry", {**ON, "duration_s": 0.7})
     sim = Simulation(s)

@@ -18,12 +18,12 @@ from hypothesis import strategies as st
 
 from microrobot import cli
 from microrobot import scenario as scenario_mod
-from microrobot.params import ScenarioError, iter_keys
+from microrobot.params import ScenarioError
 
 BASES = ["openloop_stickslip", "force_servo_10khz", "motion_point_to_point", "robot_touchdown_gantry",
          "pick_and_place_gantry"]
 AXES = ["x", "y", "z", "theta", "grip", "q"]
-DEFAULTS = {key: default for key, _, _, default, _ in iter_keys(scenario_mod.Scenario)}
+DEFAULTS = {key: default for key, _, _, default, _ in scenario_mod.schema_keys()}
 SCHEMA_KEYS = list(DEFAULTS)
 EXTRA_KEYS = ["nonsense", "axes.x.mass_kg", "layout.axes.x", "layout", "control", "moves[0]", "layout.axes.x.friction",
               "task.parts[0].slot", "", ".", "a..b", "layout.parts.pull_off_n.finger"]

@@ -8,7 +8,8 @@ from microrobot.params import ScenarioError
 from microrobot.physics import geometric_errors
 from microrobot.sim import Simulation
 from microrobot.structure import carriage_offsets
-from microrobot.task import drive, make_task
+from microrobot.tasks.drive import drive
+from microrobot.tasks.registry import make_task
 
 
 def _settled(layout: str, errors: dict, to: dict) -> Simulation:

@@ -17,8 +17,9 @@ from microrobot.control.observer import observer_update
 from microrobot.control.registry import AxisControlRecord
 from microrobot.kernel import (END, EVENT, STOP_AXIS_NEAR, STOP_CONTACT, STOP_SENSOR_ABOVE, STOP_TIME, AxisRecord)
 from microrobot.physics.lugre import LuGreParams, steady_state_friction
-from microrobot.sim import Simulation, Stop
-from microrobot.task import ScheduledTask
+from microrobot.sim import Simulation
+from microrobot.tasks.base import Stop
+from microrobot.tasks.schedule import ScheduledTask
 
 
 # --- records --------------------------------------------------------------------------------

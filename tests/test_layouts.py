@@ -12,7 +12,7 @@ from microrobot.layout import MAX_PARTS
 from microrobot.params import ScenarioError
 from microrobot.resources import scenarios_dir
 from microrobot.sim import Simulation
-from microrobot.task import ScheduledTask
+from microrobot.tasks.schedule import ScheduledTask
 
 SHIPPED = sorted(p.stem for p in (scenarios_dir() / "layouts").glob("*.toml"))
 

@@ -98,7 +98,7 @@ def test_a_phase_timeout_fails_its_part_with_the_reason(run_scenario):
 
 
 def test_a_part_leaving_the_workspace_is_detected_with_time_and_position():
-    from microrobot.pick_and_place import PickAndPlaceTask
+    from microrobot.tasks.pick_and_place.task import PickAndPlaceTask
     from microrobot.sim import Simulation
 
     s = scenario.load(DEMO, {**IDEAL, "task.parts": [{"slot": "0_0", "site": "a"}], "duration_s": 2.0})
@@ -106,15 +106,15 @@ def test_a_part_leaving_the_workspace_is_detected_with_time_and_position():
     task = PickAndPlaceTask(s, sim)
     task.start(sim)
     rows = np.empty((20000, len(sim.columns)))
-    while not task.part_active:
+    while not task.part.active:
         if sim.run_until(rows) == 1:
             task.on_event(sim)
     # Knock it off the tray: it falls past the chuck.
-    sim.data.qvel[task.part_dof:task.part_dof + 3] = [0.0, 3.0, 0.0]
-    while task.results[0].failure_reason == "":
+    sim.data.qvel[task.part.dof_adr:task.part.dof_adr + 3] = [0.0, 3.0, 0.0]
+    while task.parts[0].failure_reason == "":
         if sim.run_until(rows) == 1:
             task.on_event(sim)
-    reason = task.results[0].failure_reason
+    reason = task.parts[0].failure_reason
     assert "left the workspace at t = " in reason and ") m" in reason
 
 

@@ -10,7 +10,8 @@ from conftest import cli, cli_in_process
 from microrobot import model, scenario
 from microrobot.output import read_timeseries
 from microrobot.sim import Simulation, SimulationError
-from microrobot.task import ScheduledTask, drive
+from microrobot.tasks.drive import drive
+from microrobot.tasks.schedule import ScheduledTask
 
 LAYOUTS = ["gantry", "wafer_stage"]
 AXES = ["x", "y", "z", "theta", "grip"]

@@ -5,7 +5,8 @@ import pytest
 
 from microrobot import model, scenario, structure
 from microrobot.sim import Simulation
-from microrobot.task import drive, make_task
+from microrobot.tasks.drive import drive
+from microrobot.tasks.registry import make_task
 
 
 def _rows(s, with_structure: bool) -> np.ndarray:

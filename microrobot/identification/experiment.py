@@ -28,6 +28,7 @@ import math
 
 from microrobot.control.trajectory import SINE, set_hold, set_ramp
 from microrobot.params import ScenarioError, param
+from microrobot.tasks.registry import DEFAULT_KIND
 
 EXPERIMENTS = ("", "stribeck", "presliding", "ripple")
 DEFAULT_SPEEDS = [2e-4, 4e-4, 7e-4, 1e-3, 1.5e-3, 2.5e-3, 4e-3, 7e-3, 0.015, 0.03, 0.06, 0.1]
@@ -143,9 +144,9 @@ def check(s, layout, origin) -> None:
     if s.control.mode != "motion":
         raise ScenarioError(origin("control.mode"), "control.mode", '"motion" for an identification experiment '
                             "(the stage's own servo runs it)", s.control.mode)
-    if s.moves or s.task.kind != "schedule":
+    if s.moves or s.task.kind != DEFAULT_KIND:
         key = "moves" if s.moves else "task.kind"
-        raise ScenarioError(origin(key), key, "no [[moves]] and task.kind = \"schedule\" with identify.experiment "
+        raise ScenarioError(origin(key), key, f"no [[moves]] and task.kind = \"{DEFAULT_KIND}\" with identify.experiment "
                             "(the experiment plans the moves)")
     st = layout.axes[p.axis]
     d, reach = direction(layout, p.axis), stroke(p)

@@ -24,7 +24,7 @@ from microrobot.rundir import claim, lock_is_held
 from microrobot.sweeps import execute
 from microrobot.sweeps.spec import SweepSpec
 from microrobot.sweeps.store import Store
-from microrobot.task import RunInterrupted
+from microrobot.tasks.drive import RunInterrupted
 
 MARKER = ".microrobot-sweep"
 EXECUTORS = ("local", "dask")

@@ -39,6 +39,7 @@ from microrobot import model as model_mod
 from microrobot import scenario as scenario_mod
 from microrobot.physics.lugre import LuGreParams
 from microrobot.physics.ripple import RippleParams
+from microrobot.tasks.registry import task_kind
 
 MODEL_CACHE_SIZE = 8  # compiled models a worker keeps
 _models: dict[str, model_mod.BuiltModel] = {}
@@ -46,16 +47,18 @@ stats = {"built": 0, "reused": 0}  # this process's model cache counts
 
 
 def model_key(s) -> str:
-    """What the compiled model depends on: the layout without its friction and ripple, and dt."""
+    """What the compiled model depends on: the layout without its friction and ripple, dt, and the task
+    where its kind adds to the model (registry.TaskKind.extend_model)."""
     axes = {n: dataclasses.replace(st, friction=LuGreParams(), ripple=RippleParams()) for n, st in s.layout.axes.items()}
-    return repr((dataclasses.replace(s.layout, axes=axes), s.dt_s))
+    task = s.task if task_kind(s.task.kind).extend_model is not None else None
+    return repr((dataclasses.replace(s.layout, axes=axes), s.dt_s, task))
 
 
 def _built(s) -> model_mod.BuiltModel:
     key = model_key(s)
     built = _models.get(key)
     if built is None:
-        built = model_mod.build(s.layout, s.dt_s)
+        built = model_mod.build(s.layout, s.dt_s, extend=task_kind(s.task.kind).model_hook(s))
         if len(_models) >= MODEL_CACHE_SIZE:
             _models.pop(next(iter(_models)))
         _models[key] = built

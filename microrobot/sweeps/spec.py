@@ -319,7 +319,7 @@ def metric_names(s) -> set[str]:
     """The metric names a run of scenario s reports (its mode's metrics, a pick-and-place summary,
     analysis_stable for force scenarios), found by running the metric accumulators on two blank rows."""
     from microrobot.sim import Simulation
-    from microrobot.task import make_task
+    from microrobot.tasks.registry import make_task
 
     sim = Simulation(s)
     m = sim.metrics
@@ -328,8 +328,7 @@ def metric_names(s) -> set[str]:
     m.add(rows)
     names = set(m.result(sim.contact_stats()))
     task = make_task(s, sim)
-    if hasattr(task, "summary"):
-        names |= set(task.summary(0.0))
+    names |= set((task.results(0.0) or {}).get("summary", {}))
     if s.control.mode == "force":
         names.add("analysis_stable")
     return names

@@ -1,44 +1,25 @@
-"""The task layer: what happens at phase boundaries, in Python, while the kernel runs the steps between.
+"""task.kind = "schedule": the task of the bench and robot scenarios.
 
-A task starts phases. A phase sets modes, references, gains or switches on the
-simulation and names the conditions that end it (sim.Stop: a time, an axis
-within a tolerance of a position, a force or contact threshold, a body leaving
-the workspace). The kernel runs until one of them holds and returns at that
-exact step; the task then records an Event (time, phase, what ended it) and
-starts the next phase. Between events nothing of this module runs.
-
-ScheduledTask is the task of the shipped scenarios: the `[[moves]]` and the
-switch to force control at `force.start_s`, on one timeline planned up front
-(each move starts where and when the one before it ends, dwell included), so
-that a move's reference is exactly the one a precomputed schedule gives.
+ScheduledTask runs the `[[moves]]` and the switch to force control at `force.start_s` on one
+timeline planned up front (each move starts where and when the one before it ends, dwell included),
+so that a move's reference is exactly the one a precomputed schedule gives; an identification
+experiment (identify.experiment) plans its axis's references instead.
 """
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import signal
-import threading
 
 import mujoco
 import numpy as np
 
 from microrobot.control.trajectory import SINE, plan_move, set_segment
 from microrobot.identification.experiment import plan as plan_experiment
-from microrobot.kernel import END, EVENT, MAX_STOPS, STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_TIME
+from microrobot.kernel import MAX_STOPS, STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_TIME
+from microrobot.model import tray_parts
+from microrobot.physics.sensors import SITE
 from microrobot.scenario import Scenario
-from microrobot.sim import FORCE_SENSOR, SITE, Simulation, SimulationError, Stop
-
-
-@dataclasses.dataclass(frozen=True)
-class Event:
-    """A phase boundary: when, which phase begins, and what ended the one before it."""
-
-    time_s: float
-    phase: str
-    reason: str
-
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
+from microrobot.sim import FORCE_SENSOR, Simulation, SimulationError
+from microrobot.tasks.base import Stop, Task
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,12 +30,11 @@ class _Action:
     forcing: bool = False  # from here on the force axis is under force control
 
 
-class ScheduledTask:
+class ScheduledTask(Task):
     """[[moves]] and force.start_s as timed phases (see module doc)."""
 
     def __init__(self, scenario: Scenario, sim: Simulation):
-        self.scenario = scenario
-        self.events: list[Event] = []
+        super().__init__(scenario, sim)
         self._actions = self._plan(scenario, sim)
         self._next = 0
         self._phase = "start"
@@ -96,6 +76,10 @@ class ScheduledTask:
         # Stable by time: at equal times moves come before the switch to force control.
         return sorted(actions, key=lambda a: a.time_s)
 
+    def initial_parts(self) -> list:
+        """The tray's parts (a layout with parts), drawn riding the chuck."""
+        return tray_parts(self.scenario.layout)
+
     def start(self, sim: Simulation) -> None:
         """Begin: apply what starts at t = 0 and arm the stop for the next phase."""
         self._advance(sim, "start")
@@ -104,24 +88,24 @@ class ScheduledTask:
         """The kernel stopped on this task's condition: start the phases that are due (or fail the
         run on a guard: a collision outside force control, a body leaving the workspace)."""
         stop = sim.fired_stop
-        if stop.reason.startswith("guard:"):
+        if stop.guard:
             f, pos = 0.0, ""
             if stop.kind == STOP_CONTACT_ABOVE:
                 f = float(sim.contacts[stop.index]["force_n"])
             else:
                 p = sim.data.qpos[stop.index:stop.index + 3]
                 pos = f"({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) m"
-            raise SimulationError(stop.reason[len("guard:"):].format(t=sim.time_s, f=f, pos=pos), sim.time_s)
+            raise SimulationError(stop.reason.format(t=sim.time_s, f=f, pos=pos), sim.time_s)
         self._advance(sim, stop.reason)
 
     def _guards(self, sim: Simulation) -> list[Stop]:
-        out = [Stop(kind=STOP_BODY_OUTSIDE, index=adr, reason=f"guard:body {name} left the workspace at t = {{t:.6g}} "
-                    f"s, at {{pos}}") for adr, name in self._free]
+        out = [Stop(kind=STOP_BODY_OUTSIDE, index=adr, reason=f"body {name} left the workspace at t = {{t:.6g}} "
+                    f"s, at {{pos}}", guard=True) for adr, name in self._free]
         if not self._forcing:
             where = "in open loop" if self.scenario.control.mode == "open_loop" else "under motion control"
             out += [Stop(kind=STOP_CONTACT_ABOVE, index=i, value=self._limit_n,
-                         reason=f"guard:collision: {name} contact force {{f:.4g}} N above task.collision_limit_n = "
-                                f"{self._limit_n:g} N {where} at t = {{t:.6g}} s (phase: {self._phase})")
+                         reason=f"collision: {name} contact force {{f:.4g}} N above task.collision_limit_n = "
+                                f"{self._limit_n:g} N {where} at t = {{t:.6g}} s (phase: {self._phase})", guard=True)
                     for i, name in enumerate(sim.monitor_names) if not name.startswith("part_")]
         return out[: MAX_STOPS - 1]
 
@@ -131,7 +115,7 @@ class ScheduledTask:
             action = self._actions[self._next]
             action.apply(sim)
             self._forcing = self._forcing or action.forcing
-            self.events.append(Event(time_s=t, phase=action.name, reason=reason))
+            self.log(t, action.name, reason)
             self._phase = action.name
             self._next += 1
         if self._next < len(self._actions):
@@ -139,77 +123,6 @@ class ScheduledTask:
             sim.set_stops([Stop(kind=STOP_TIME, value=due, reason=f"time {due:g} s")] + self._guards(sim))
         else:
             sim.set_stops(self._guards(sim))
-
-
-def make_task(scenario: Scenario, sim: Simulation):
-    """The task a scenario asks for (scenario.task.kind)."""
-    if scenario.task.kind == "pick_and_place":
-        from microrobot.pick_and_place import PickAndPlaceTask
-
-        return PickAndPlaceTask(scenario, sim)
-    return ScheduledTask(scenario, sim)
-
-
-def drive(sim: Simulation, task, rows: np.ndarray, free_rows: np.ndarray | None = None, on_rows=None,
-          max_steps_per_call: int = 200_000) -> None:
-    """Run `sim` to the end of its run under `task`: the kernel between events, the task at them.
-
-    After every kernel call, on_rows(rows written) if given (the rows buffer is then reused).
-    Raises SimulationError as Simulation.run_until does, after on_rows has seen the rows before it.
-    """
-    _stop_request[0] = None
-    task.start(sim)
-    while True:
-        with signals_deferred():  # SIGINT / SIGTERM land between kernel calls, never inside one's bookkeeping
-            try:
-                status = sim.run_until(rows, free_rows, max_steps_per_call)
-            finally:
-                if on_rows is not None:
-                    on_rows(rows[: sim.rows_written])
-        _check_stop()  # a stop asked for by the CLI's signal handlers (request_stop)
-        if status == EVENT:
-            task.on_event(sim)
-        elif status == END:
-            return
-
-
-class RunInterrupted(BaseException):
-    """The run was asked to stop (SIGINT, SIGTERM). A BaseException, as KeyboardInterrupt is: libraries
-    that catch Exception (Rerun logs and swallows those) let it by."""
-
-    def __init__(self, signal_name: str):
-        super().__init__(signal_name)
-        self.signal_name = signal_name
-
-
-_stop_request: list[str | None] = [None]  # set by a signal handler, acted on by drive() between kernel calls
-
-
-def request_stop(signal_name: str) -> None:
-    """Ask the running drive() to stop at its next kernel-call boundary (safe in a signal handler: it
-    only sets a flag, so the stop is raised in one known place, never inside a library's call)."""
-    _stop_request[0] = signal_name
-
-
-def _check_stop() -> None:
-    name, _stop_request[0] = _stop_request[0], None
-    if name is not None:
-        raise RunInterrupted(name)
-
-
-@contextlib.contextmanager
-def signals_deferred():
-    """Hold SIGINT and SIGTERM back while the block runs (main thread only); they are delivered, and
-    their Python handlers raise, as it ends."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    held = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _segments(segments):

@@ -1,0 +1,64 @@
+"""The handled micro-part: the one free body that takes a resting part's place when it is picked.
+
+Parts not in play (in the tray, or placed and released) are not simulated: the task keeps their
+poses in the chuck frame and they ride the chuck. The physical part is activated at a slot (put
+where the resting part is, its weight on) and parked under the base again (its weight compensated)
+when its cycle ends. Its contact monitors are model.PART_PAIRS.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from microrobot.model import PARK_POS_M, PART_PAIRS
+
+
+class HandledPart:
+    """The physical part (see module doc); poses in the chuck frame through `kin` (ChuckKinematics)."""
+
+    monitors = tuple(name for name, *_ in PART_PAIRS)  # its contact monitors, by name
+
+    def __init__(self, sim, kin):
+        m = sim.model
+        self.kin = kin
+        self.body = sim.built.handled_part
+        self.qpos_adr = sim.built.handled_part_qpos_adr
+        self.dof_adr = int(m.jnt_dofadr[m.body_jntadr[self.body]])
+        self.active = False
+
+    def activate(self, sim, centre_chuck) -> None:
+        """The part becomes physical with its centre at centre_chuck (x, y, z in the chuck frame),
+        aligned with the chuck, at rest."""
+        m, d = sim.model, sim.data
+        pos = self.kin.to_world(d, np.array(centre_chuck))
+        quat = d.xquat[self.kin.chuck].copy()
+        a = self.qpos_adr
+        d.qpos[a:a + 3], d.qpos[a + 3:a + 7] = pos, quat
+        d.qvel[self.dof_adr:self.dof_adr + 6] = 0.0
+        m.body_gravcomp[self.body] = 0.0
+        self.active = True
+
+    def park(self, sim) -> None:
+        """Out of play: under the base, weight compensated; the backstop's contact with it back on."""
+        m, d = sim.model, sim.data
+        sim.set_pair_enabled("part_tip", True)
+        a = self.qpos_adr
+        d.qpos[a:a + 3], d.qpos[a + 3:a + 7] = PARK_POS_M, (1.0, 0.0, 0.0, 0.0)
+        d.qvel[self.dof_adr:self.dof_adr + 6] = 0.0
+        m.body_gravcomp[self.body] = 1.0
+        self.active = False
+
+    def pose(self, d) -> np.ndarray:
+        """Its centre (x, y, z) and yaw in the chuck frame."""
+        return self.kin.body_pose(d, self.body)
+
+    def world_text(self, d) -> str:
+        p = d.xpos[self.body]
+        return f"({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) m"
+
+    def reset_monitors(self, sim) -> None:
+        for name in self.monitors:
+            sim.reset_monitor(name)
+
+    def peak_force(self, sim, monitor: str) -> float:
+        """The largest force contact monitor `monitor` saw since its reset [N]."""
+        return float(sim.contacts[sim.monitor_names.index(monitor)]["max_force_n"])

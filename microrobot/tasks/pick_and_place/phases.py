@@ -1,0 +1,161 @@
+"""Pick-and-place's phases (task.phases composes a cycle from these; params.py documents them):
+
+  move      jerk-limited, synchronized lateral move at a safe travel height (Z goes up first), to
+            above the part or above its site
+  approach  Z down to a stand-off above the part, a guarded descent until the force sensor feels
+            the part's top against the backstop between the fingers, then a light seating force
+  grasp     the fingers close under force control until the grip-force sensor reads the grip force
+  lift      Z up to the travel height, the part in the fingers (checked: it came along)
+  rotate    the rotary stage turns the part to the site's orientation
+  place     guarded descent onto the wafer, then the placement force for the dwell time
+  release   the fingers open (strategy "press": Z presses harder while they open, so that the
+            part-wafer friction holds the part against finger adhesion)
+  retract   Z up to the travel height (checked: the part stayed on the wafer)
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from microrobot.tasks import skills
+from microrobot.tasks.base import Phase, PhaseFailed
+from microrobot.tasks.pick_and_place.params import PHASES as PHASE_NAMES
+
+TOOL, GRIP = "tool", "grip"  # force sensors (sim.sensor_names)
+TRAVEL_GUARDS = ("tip_wafer", "finger_left", "finger_right")  # no contact above the limit while travelling
+
+
+@dataclasses.dataclass
+class PickContext(skills.Context):
+    """One part's cycle: the task's parameters and geometry, the part, its job and result."""
+
+    p: object = None  # PickAndPlaceParams
+    part: object = None  # HandledPart
+    z_axis: str = ""
+    grip: str = ""
+    lateral: list = dataclasses.field(default_factory=list)
+    direction: float = 1.0  # the Z axis moves the tip along the approach by this sign
+    z_wafer: float = 0.0  # wafer and tray top, chuck frame
+    size: float = 0.0  # the part's edge
+    finger_depth: float = 0.0  # the finger ends below the tip's lowest point
+    holding: bool = False
+    grasped: bool = False
+    job: object = None  # PartParams
+    index: int = 0
+    result: object = None  # PartResult
+    site: object = None  # SiteParams
+    slot_xy: tuple = (0.0, 0.0)
+    task: object = None  # the PickAndPlaceTask (its part log and measurement)
+
+    def z_for_height(self, height: float, below_tip: bool = True) -> float:
+        """The Z axis position that puts the tool's lowest point `height` above the wafer top.
+        below_tip: the finger ends and a held part count as the lowest point (lateral moves)."""
+        depth = (max(self.finger_depth, self.size) if self.holding else self.finger_depth) if below_tip else 0.0
+        lowest_now = self.kin.tip_height(self.sim.data) - depth
+        dz = (self.z_wafer + height) - lowest_now
+        # A linear stage along the approach moves the tip by its own displacement (times the sign).
+        return self.sim.position(self.z_axis) - self.direction * dz
+
+    def descend(self, surface_z: float, carried: bool = False, monitor: str | None = None):
+        """Fast to the stand-off above `surface_z` (chuck frame), tare, guarded descent to contact."""
+        ap = self.p.approach
+        depth = self.size if carried else 0.0  # what hangs below the tip's lowest point
+        standoff = self.z_for_height(surface_z - self.z_wafer + ap.standoff_m + depth, below_tip=False)
+        yield from skills.descend_to_contact(self, self.z_axis, standoff, self.direction, TOOL,
+                                             ap.descent_speed_m_per_s, ap.contact_threshold_n, ap.timeout_s, monitor)
+
+    def up_to_travel(self):
+        self.sim.set_mode(self.z_axis, "motion")
+        yield from skills.move_axes(self, {self.z_axis: self.z_for_height(self.p.travel_height_m)})
+
+
+def move(ctx: PickContext):
+    site = ctx.site
+    target = (site.x_m, site.y_m) if ctx.grasped else ctx.slot_xy
+    yaw = None if (ctx.grasped and "rotate" in ctx.p.phases) else (site.theta_rad if ctx.grasped else 0.0)
+    yield from skills.move_over(ctx, ctx.z_axis, ctx.z_for_height(ctx.p.travel_height_m), ctx.lateral, target, yaw)
+
+
+def rotate(ctx: PickContext):
+    site = ctx.site
+    yield from skills.move_over(ctx, ctx.z_axis, ctx.z_for_height(ctx.p.travel_height_m), ctx.lateral,
+                                (site.x_m, site.y_m), site.theta_rad)
+
+
+def approach(ctx: PickContext):
+    ap = ctx.p.approach
+    ctx.part.activate(ctx.sim, (ctx.slot_xy[0], ctx.slot_xy[1], ctx.z_wafer + ctx.size / 2))
+    ctx.task.part_updates.append((ctx.sim.time_s, ctx.job.slot, None))
+    ctx.part.reset_monitors(ctx.sim)
+    yield from ctx.descend(ctx.z_wafer + ctx.size)
+    yield from skills.force_hold(ctx, ctx.z_axis, TOOL, ap.seat_force_n, ctx.direction, ap.seat_s)
+
+
+def grasp(ctx: PickContext):
+    g = ctx.p.grasp
+    force = ctx.job.grip_force_n or g.grip_force_n
+    # Fast to a small gap, close at constant speed until the fingertips feel the part, then force
+    # control of the grip (closing presses the part) to the grip force.
+    yield from skills.grasp(ctx, ctx.grip, GRIP, ctx.size / 2 + g.gap_m, g.close_speed_m_per_s, force,
+                            min(0.5 * force, ctx.p.approach.contact_threshold_n), g.settle_s, g.timeout_s)
+    ctx.holding = True
+    if ctx.p.backstop == "pick":
+        ctx.sim.set_pair_enabled("part_tip", False)
+    ctx.grasped = True
+
+
+def lift(ctx: PickContext):
+    yield from ctx.up_to_travel()
+    # The part must have come along: its bottom near where the fingers carry it.
+    carried = ctx.kin.tip_height(ctx.sim.data) - ctx.size
+    bottom = ctx.part.pose(ctx.sim.data)[2] - ctx.size / 2
+    if abs(bottom - carried) > 20e-6:
+        raise PhaseFailed(f"lift: the part was not carried (its bottom {bottom * 1e3:.4g} mm, the fingers' "
+                          f"{carried * 1e3:.4g} mm above the chuck)")
+
+
+def place(ctx: PickContext):
+    pl, r, site, sim = ctx.p.place, ctx.result, ctx.site, ctx.sim
+    yield from ctx.descend(ctx.z_wafer, carried=True, monitor="part_wafer")
+    yield from skills.force_hold(ctx, ctx.z_axis, TOOL, pl.force_n, ctx.direction, pl.dwell_s, "dwell")
+    c = sim.contacts[sim.monitor_names.index("part_wafer")]
+    r.force_at_dwell_end_n = float(c["force_n"])
+    x, y = ctx.part.pose(sim.data)[:2]
+    r.pre_release_error_x_m, r.pre_release_error_y_m = float(x - site.x_m), float(y - site.y_m)
+    r.peak_place_force_n = float(c["max_force_n"])
+    if r.peak_place_force_n > pl.max_force_n:
+        raise PhaseFailed(f"place: peak force {r.peak_place_force_n:.3g} N above the limit {pl.max_force_n:g} N")
+
+
+def release(ctx: PickContext):
+    rl = ctx.p.release
+    if rl.strategy == "press":  # press first, then open: the wafer's friction must hold by then
+        yield from skills.press(ctx, ctx.z_axis, TOOL, rl.press_force_n, ctx.direction, rl.timeout_s)
+    # Relax the grip before opening: a finger that lets go first would otherwise push the part
+    # across the wafer with what the other still squeezes.
+    yield from skills.relax_grip(ctx, ctx.grip, GRIP, rl.relax_force_n, rl.timeout_s)
+    ctx.holding = False
+    yield from skills.release(ctx, ctx.grip, ctx.layout.axes[ctx.grip].home)
+
+
+def retract(ctx: PickContext):
+    yield from ctx.up_to_travel()
+    ctx.result.max_grip_force_n = ctx.part.peak_force(ctx.sim, "part_finger_left")
+    bottom = ctx.part.pose(ctx.sim.data)[2] - ctx.size / 2
+    if bottom - ctx.z_wafer > 5e-6:
+        raise PhaseFailed(f"release: the part left the wafer with the gripper (its bottom "
+                          f"{(bottom - ctx.z_wafer) * 1e6:.3g} um above the wafer after the retract)")
+    ctx.task.measure(ctx)
+    ctx.task.park(ctx)
+
+
+PHASES: dict[str, Phase] = {ph.name: ph for ph in (
+    Phase("move", move, TRAVEL_GUARDS, "task.travel_height_m, task.move_*"),
+    Phase("approach", approach, (), "task.approach"),
+    Phase("grasp", grasp, (), "task.grasp"),
+    Phase("lift", lift, TRAVEL_GUARDS, "task.travel_height_m"),
+    Phase("rotate", rotate, TRAVEL_GUARDS, "task.travel_height_m, task.move_*"),
+    Phase("place", place, (), "task.approach, task.place"),
+    Phase("release", release, (), "task.release"),
+    Phase("retract", retract, TRAVEL_GUARDS, "task.travel_height_m"),
+)}
+assert tuple(PHASES) == PHASE_NAMES, "params.PHASES names the registered phases"

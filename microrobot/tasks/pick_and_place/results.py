@@ -1,0 +1,84 @@
+"""Pick-and-place's results: one PartResult per part (metrics.json `parts`), the summary and the
+CLI's table."""
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass
+class PartResult:
+    """What became of one part (metrics.json `parts`)."""
+
+    slot: str
+    site: str
+    success: bool = False
+    failure_reason: str = ""
+    placement_error_x_m: float | None = None
+    placement_error_y_m: float | None = None
+    placement_error_theta_rad: float | None = None
+    # The part against its site at the end of the dwell, still gripped: the placement before the
+    # release disturbs it (the difference is what opening the fingers moved it by).
+    pre_release_error_x_m: float | None = None
+    pre_release_error_y_m: float | None = None
+    peak_place_force_n: float | None = None
+    force_at_dwell_end_n: float | None = None
+    max_grip_force_n: float | None = None
+    cycle_time_s: float | None = None
+    final_pose: tuple | None = None  # (x, y, z, yaw) in the chuck frame, for the recorder
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("final_pose")
+        return d
+
+
+def summary(results: list[PartResult], t_end_s: float) -> dict:
+    ok = [r for r in results if r.success]
+    placed = [r for r in results if r.placement_error_x_m is not None]
+
+    def worst(key):
+        vals = [abs(getattr(r, key)) for r in placed]
+        return max(vals) if vals else None
+
+    return {"parts": len(results), "successes": len(ok), "failures": len(results) - len(ok),
+            "worst_placement_error_x_m": worst("placement_error_x_m"),
+            "worst_placement_error_y_m": worst("placement_error_y_m"),
+            "worst_placement_error_theta_rad": worst("placement_error_theta_rad"),
+            "total_time_s": t_end_s,
+            "parts_per_hour": len(ok) / t_end_s * 3600.0 if t_end_s > 0 else None}
+
+
+def _fmt(value, scale: float = 1.0, digits: str = ".6g") -> str:
+    """A metric for the terminal: `never` where there is no value."""
+    if value is None:
+        return "never"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return format(value * scale, digits)
+    return str(value)
+
+
+def parts_table(parts: list[dict], summary: dict) -> str:
+    """The per-part result table of a pick-and-place run (display units: um, mrad, uN)."""
+    head = ("part", "slot", "site", "result", "dx um", "dy um", "dtheta mrad", "peak uN", "dwell-end uN",
+            "grip uN", "cycle s")
+    rows = []
+    for k, p in enumerate(parts, 1):
+        rows.append((str(k), p["slot"], p["site"], "placed" if p["success"] else "FAILED",
+                     _fmt(p["placement_error_x_m"], 1e6, ".3f"), _fmt(p["placement_error_y_m"], 1e6, ".3f"),
+                     _fmt(p["placement_error_theta_rad"], 1e3, ".4f"), _fmt(p["peak_place_force_n"], 1e6, ".1f"),
+                     _fmt(p["force_at_dwell_end_n"], 1e6, ".1f"), _fmt(p["max_grip_force_n"], 1e6, ".1f"),
+                     _fmt(p["cycle_time_s"], 1.0, ".3f")))
+    widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
+    lines = ["  " + "  ".join(h.rjust(w) for h, w in zip(head, widths))]
+    for k, r in enumerate(rows):
+        lines.append("  " + "  ".join(c.rjust(w) for c, w in zip(r, widths)))
+        if parts[k]["failure_reason"]:
+            lines.append(f"      part {k + 1}: {parts[k]['failure_reason']}")
+    sm = summary
+    lines.append(f"  {sm['successes']}/{sm['parts']} placed; worst |dx| {_fmt(sm['worst_placement_error_x_m'], 1e6, '.3f')} um, "
+                 f"|dy| {_fmt(sm['worst_placement_error_y_m'], 1e6, '.3f')} um, "
+                 f"|dtheta| {_fmt(sm['worst_placement_error_theta_rad'], 1e3, '.4f')} mrad; "
+                 f"{sm['total_time_s']:.3f} s, {_fmt(sm['parts_per_hour'], 1.0, '.0f')} parts/hour")
+    return "\n".join(lines)
