@@ -2,14 +2,13 @@
 
 `Simulation` turns a validated scenario and its compiled model into the
 records kernel.run_until works on (records.py generates their layouts from the
-dataclasses), and offers the task layer (task.py) what it may change between
+dataclasses), and offers the task layer (tasks/) what it may change between
 events: an axis's mode and reference, a sensor's tare, the stop conditions.
 It never imports Rerun and writes no files: the runner does that.
 """
 from __future__ import annotations
 
 import ctypes
-import dataclasses
 import math
 
 import mujoco
@@ -26,10 +25,8 @@ from microrobot.model import BuiltModel, build, satisfy_joint_equalities
 from microrobot.monitors import ContactMonitorRecord, summary
 from microrobot.physics.sensors import CONTACT, SITE, SPRING, ForceSensorRecord, lateral_seed_state, seed_state
 from microrobot.scenario import Scenario
+from microrobot.tasks.registry import task_kind
 
-# The tool's force sensor's index, for task.py alone until its rewrite (branch tasks): new code looks
-# sensors up by name, sim.sensor_names.index("tool") (the tool kind declares "tool" first).
-FORCE_SENSOR = 0
 # How far a free body may go before it counts as having left the workspace [m], around the base.
 WORKSPACE_MARGIN_M = 0.05
 # Metrics rows (one per physics step) the kernel writes before they go to the metrics: ~1 ms of
@@ -61,28 +58,18 @@ class SimulationError(RuntimeError):
         self.time_s = time_s
 
 
-@dataclasses.dataclass(frozen=True)
-class Stop:
-    """A stop condition as the task layer states it (kernel.STOP_* kinds), with what it means."""
-
-    kind: int
-    index: int = 0
-    value: float = 0.0
-    tol: float = 0.0
-    reason: str = ""  # what holding it means, for the event log
-
-
 class Simulation:
     """The records of one run, and the kernel that advances them (see module doc)."""
 
     def __init__(self, scenario: Scenario, built: BuiltModel | None = None):
         s = scenario
         self.scenario = s
-        self.built = built if built is not None else build(s.layout, s.dt_s)
+        kind = task_kind(s.task.kind)
+        self.built = built if built is not None else build(s.layout, s.dt_s, extend=kind.model_hook(s))
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
         self.axis_names = self.built.axis_names
-        force_axis = s.force_axis or (s.layout.force_axis() if s.task.kind == "pick_and_place" else None)
+        force_axis = s.force_axis or (s.layout.force_axis() if kind.handles_parts else None)
         self.force_axis = self.axis_names.index(force_axis) if force_axis else None
         self.axes = records.array_of(AxisRecord, [self._axis(a) for a in self.built.axes])
         self.monitor_names = [name for name, _, _ in self.built.monitors]
@@ -95,7 +82,7 @@ class Simulation:
         self.sensors = records.array_of(ForceSensorRecord, sensors)
         self.axes["control"]["force"]["sensor"] = self.sensor_names.index("tool")  # what force control reads
         self.stops = np.zeros(MAX_STOPS, dtype=records.dtype_of(StopRecord))
-        self._stop_list: list[Stop] = []
+        self._stop_list: list = []
         self._geom_bits: dict[int, tuple[int, int]] = {}
         self.run = records.array_of(RunRecord, [RunRecord(
             end_step=s.n_steps, dt=s.dt_s, every_n=s.record.every_n_steps, steps_per_sample=s.steps_per_sample)])
@@ -106,7 +93,7 @@ class Simulation:
         self.column_registry = columns_mod.for_run(
             [(a.name, a.kind.unit) for a in self.built.axes], closed_loop, self.force_axis,
             [(n, int(self.sensors[i]["source"])) for i, n in enumerate(self.sensor_names)], self.monitor_names,
-            part_in_play=s.task.kind == "pick_and_place")  # the part's forces: only in play
+            part_in_play=kind.handles_parts)  # the part's forces: only in play
         self.columns = [c.name for c in self.column_registry]  # the rows' columns, in order
         self.units = [c.unit for c in self.column_registry]
         self._col_src = columns_mod.sources(self.column_registry)
@@ -156,7 +143,7 @@ class Simulation:
         # Every controller kind fills its own records (control/registry.py KINDS).
         controllers.fill_axis(rec.control, AxisSetup(
             scenario=s, axis=a, stage=st, gains=c.gains_of(a.name), load=a.load if c.gravity_feedforward else 0.0,
-            tool_sensor=FORCE_SENSOR))
+            tool_sensor=list(self.built.tool.sensors).index("tool")))
         return rec
 
     def _force_sensor(self, index: int, h) -> ForceSensorRecord:
@@ -309,8 +296,9 @@ class Simulation:
         """Zero force sensor `sensor` at the next control sample."""
         self.sensors[sensor]["tare_pending"] = 1
 
-    def set_stops(self, stops: list[Stop]) -> None:
-        """The conditions that end the current phase (any of them)."""
+    def set_stops(self, stops: list) -> None:
+        """The conditions that end the current phase (any of them): objects with kind (kernel.STOP_*),
+        index, value, tol and reason (the task layer's tasks.base.Stop)."""
         if len(stops) > MAX_STOPS:
             raise ValueError(f"at most {MAX_STOPS} stop conditions")
         self._stop_list = list(stops)
@@ -319,7 +307,7 @@ class Simulation:
         self.run[0]["n_stops"] = len(stops)
 
     @property
-    def fired_stop(self) -> Stop:
+    def fired_stop(self):
         """The stop condition that ended the latest run_until with EVENT."""
         return self._stop_list[int(self.run[0]["event"])]
 
@@ -459,4 +447,4 @@ def multiples_in(start: int, count: int, every: int) -> int:
     return max(0, last - first + 1)
 
 
-__all__ = ["Simulation", "SimulationError", "Stop", "EVENT", "END", "CONTACT", "SPRING", "SITE"]
+__all__ = ["Simulation", "SimulationError", "EVENT", "END", "CONTACT", "SPRING", "SITE"]
