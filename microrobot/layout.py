@@ -143,7 +143,12 @@ class PartsParams:
 
     rows: int = param(0, "-", f"rows of parts (rows * cols <= {MAX_PARTS})", "nonnegative")
     cols: int = param(0, "-", "columns of parts", "nonnegative")
-    size_m: float = param(300e-6, "m", "cube edge length (100-500 um)", "positive")
+    size_m: float = param(300e-6, "m", "cube edge length (100-500 um); a pin's width (square section)", "positive")
+    height_m: float = param(0.0, "m", "the part's height (a pin's length, its axis vertical); 0: size_m (a cube)",
+                            "nonnegative")
+    pocket_tolerance_m: float = param(0.0, "m", "a part rests off its tray slot's nominal centre by a seeded uniform "
+                                      "offset within +-this in x and y (sensors.seed; 0: exactly on it)",
+                                      "nonnegative")
     pitch_m: float = param(1e-3, "m", "grid pitch", "positive")
     tray_y_m: float = param(0.046, "m", "tray centre, y, in the chuck frame (beside the wafer)")
     density_kg_per_m3: float = param(2330.0, "kg/m^3", "part material density (silicon)", "positive")

@@ -314,12 +314,13 @@ def _add_handled_part(spec, layout: LayoutParams) -> None:
     While no part is in play it waits under the base, its weight compensated (gravcomp)."""
     p = layout.parts
     h = p.size_m / 2
+    hz = (p.height_m or p.size_m) / 2  # a pin: its length along z
     b = spec.worldbody.add_body(name="part", pos=list(PARK_POS_M))
     b.gravcomp = 1.0
     b.add_freejoint(name="part")
-    mass = p.density_kg_per_m3 * p.size_m ** 3
-    set_inertial(b, mass, [max(i, p.min_inertia_kg_m2) for i in box_inertia(mass, (h, h, h))])
-    b.add_geom(name="part", type=GEOM.mjGEOM_BOX, size=[h, h, h], density=0, rgba=(0.95, 0.75, 0.15, 1),
+    mass = p.density_kg_per_m3 * (p.size_m ** 2 * p.height_m if p.height_m else p.size_m ** 3)
+    set_inertial(b, mass, [max(i, p.min_inertia_kg_m2) for i in box_inertia(mass, (h, h, hz))])
+    b.add_geom(name="part", type=GEOM.mjGEOM_BOX, size=[h, h, hz], density=0, rgba=(0.95, 0.75, 0.15, 1),
                contype=0, conaffinity=0)
     for name, other, key, slots in PART_PAIRS:
         pair = spec.add_pair(name=name, geomname1="part", geomname2=other, condim=1 if other == "tip" else 3)
@@ -487,8 +488,12 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
     return built
 
 
-def _contact_dataspec() -> int:
-    """Bit field of the contact sensor's data="found force dist linvel"."""
+def _contact_dataspec(frame: bool = False) -> int:
+    """Bit field of the contact sensor's data="found force dist linvel" (frame: "found force dist normal
+    tangent linvel", for a monitor that sums its force vectors in the world frame: monitors.py)."""
     c = mujoco.mjtConDataField
-    return (1 << int(c.mjCONDATA_FOUND)) | (1 << int(c.mjCONDATA_FORCE)) | (1 << int(c.mjCONDATA_DIST)) | \
+    bits = (1 << int(c.mjCONDATA_FOUND)) | (1 << int(c.mjCONDATA_FORCE)) | (1 << int(c.mjCONDATA_DIST)) | \
         (1 << int(c.mjCONDATA_LINVEL))
+    if frame:
+        bits |= (1 << int(c.mjCONDATA_NORMAL)) | (1 << int(c.mjCONDATA_TANGENT))
+    return bits

@@ -16,18 +16,37 @@ physics step and keeps, at the physics rate rather than the row rate:
 
 The statistic rules are the ones the bench always had; every contact pair of a
 layout (tip-wafer, finger-part, part-wafer, part-tray) is one more monitor.
+
+A monitor whose sensor also reports the contact frame (data = "found force dist normal
+tangent linvel": model._contact_dataspec(frame=True); record slot = SLOT_SIZE_FRAME, frame = 1)
+also sums its contacts' force vectors in the world frame:
+
+  force_world[3]      sum over the reported contacts of f_n*n + f_t1*t1 + f_t2*(n x t1) [N]: the
+                      force ON the sensor's first object (objname) FROM the second (refname), world x, y, z
+
+MuJoCo's contact sensor gives each contact's force in its contact frame, normal first, and that
+frame's normal n and first tangent t1 in world coordinates, n pointing from the sensor's first object
+towards its second whatever the geoms' order in the pair: f_n*n + ... is the force ON the second
+object; force_world is minus that sum, the force on the first (tests/test_chamfer.py checks it against
+mujoco.mj_contactForce and the contact frame, for both geom orders). configure() sets slot and frame
+from each sensor's data specification.
 """
 from __future__ import annotations
 
 import dataclasses
 
 import numba
+import numpy as np
 
 from microrobot.physics.contact import SENSOR_DIST as SLOT_DIST
 from microrobot.physics.contact import SENSOR_FOUND as SLOT_FOUND
 from microrobot.physics.contact import SENSOR_NORMAL_FORCE as SLOT_NORMAL_FORCE
+from microrobot.records import array_field
 
 SLOT_SIZE = 8  # one slot of the contact sensor: found, force (3, contact frame: normal first), dist, linvel (3)
+# With the contact frame: found, force (3), dist, normal (3), tangent (3), linvel (3) (mjtConDataField order).
+SLOT_SIZE_FRAME = 14
+SLOT_NORMAL, SLOT_TANGENT = 5, 8
 PEAK_WINDOW_S = 0.05  # peak_force_n: the largest force within this time after first contact
 
 
@@ -48,6 +67,9 @@ class ContactMonitorRecord:
     max_penetration_m: float = 0.0
     gap_adr: int = -1  # sensordata address of the pair's geom-distance sensor (-1: none)
     gap_m: float = 0.0
+    slot: int = SLOT_SIZE  # sensordata values per contact slot
+    frame: int = 0  # 1: the slots hold the contact frame, force_world is summed
+    force_world: np.ndarray = array_field((3,), "sum of the contacts' force vectors, world frame [N] (see module doc)")
 
 
 @numba.njit(cache=True, inline="always")
@@ -55,12 +77,23 @@ def update(c, sensordata, t: float) -> float:
     """Read monitor c after the physics step that started at time t; returns its force [N]."""
     f = 0.0
     pen = 0.0
+    fx = fy = fz = 0.0
     for k in range(c.num):
-        a = c.adr + k * SLOT_SIZE
+        a = c.adr + k * c.slot
         if sensordata[a + SLOT_FOUND] > 0.0:
             f += sensordata[a + SLOT_NORMAL_FORCE]
             if -sensordata[a + SLOT_DIST] > pen:
                 pen = -sensordata[a + SLOT_DIST]
+            if c.frame != 0:
+                fn, f1, f2 = sensordata[a + 1], sensordata[a + 2], sensordata[a + 3]
+                nx, ny, nz = sensordata[a + SLOT_NORMAL], sensordata[a + SLOT_NORMAL + 1], sensordata[a + SLOT_NORMAL + 2]
+                tx, ty, tz = sensordata[a + SLOT_TANGENT], sensordata[a + SLOT_TANGENT + 1], \
+                    sensordata[a + SLOT_TANGENT + 2]
+                fx += fn * nx + f1 * tx + f2 * (ny * tz - nz * ty)
+                fy += fn * ny + f1 * ty + f2 * (nz * tx - nx * tz)
+                fz += fn * nz + f1 * tz + f2 * (nx * ty - ny * tx)
+    if c.frame != 0:
+        c.force_world[0], c.force_world[1], c.force_world[2] = -fx, -fy, -fz  # on the first object
     c.force_n = f
     c.penetration_m = pen
     if c.gap_adr >= 0:
@@ -91,3 +124,26 @@ def summary(c) -> dict[str, float | None]:
         "max_force_n": float(c["max_force_n"]),
         "max_penetration_m": float(c["max_penetration_m"]),
     }
+
+
+def slot_layout(dataspec: int) -> tuple[int, int]:
+    """(slot size, frame flag) of a contact sensor's data specification (mjtConDataField bits): the
+    two layouts a monitor reads, "found force dist linvel" and that with "normal tangent"."""
+    import mujoco
+
+    c = mujoco.mjtConDataField
+    base = (1 << int(c.mjCONDATA_FOUND)) | (1 << int(c.mjCONDATA_FORCE)) | (1 << int(c.mjCONDATA_DIST)) | \
+        (1 << int(c.mjCONDATA_LINVEL))
+    frame = (1 << int(c.mjCONDATA_NORMAL)) | (1 << int(c.mjCONDATA_TANGENT))
+    if dataspec == base:
+        return SLOT_SIZE, 0
+    if dataspec == base | frame:
+        return SLOT_SIZE_FRAME, 1
+    raise ValueError(f"a contact monitor's sensor reads found force dist linvel [normal tangent], not bits {dataspec:#x}")
+
+
+def configure(contacts, model, names) -> None:
+    """Set each monitor record's slot size and frame flag from its contact sensor (NAME_contact) in model."""
+    for i, name in enumerate(names):
+        slot, frame = slot_layout(int(model.sensor_intprm[model.sensor(f"{name}_contact").id, 0]))
+        contacts[i]["slot"], contacts[i]["frame"] = slot, frame
