@@ -29,11 +29,18 @@ frame's normal n and first tangent t1 in world coordinates, n pointing from the 
 towards its second whatever the geoms' order in the pair: f_n*n + ... is the force ON the second
 object; force_world is minus that sum, the force on the first (tests/test_chamfer.py checks it against
 mujoco.mj_contactForce and the contact frame, for both geom orders). configure() sets slot and frame
-from each sensor's data specification.
+from each sensor's data specification. Such a monitor also keeps, about the world z axis (the
+insertion axis of a -z approach), until reset_vector():
+
+  max_axial_n, max_lateral_n  the largest |force_world z| and |force_world x, y| [N]
+  ratio_hist[RATIO_BINS]      while ratio_on = 1 (the task arms it), each step with contact counts
+                              |lateral| / |axial| into a bin of width RATIO_MAX / RATIO_BINS (the last
+                              bin takes what is beyond): ratio_median() reads its median
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numba
 import numpy as np
@@ -47,6 +54,7 @@ SLOT_SIZE = 8  # one slot of the contact sensor: found, force (3, contact frame:
 # With the contact frame: found, force (3), dist, normal (3), tangent (3), linvel (3) (mjtConDataField order).
 SLOT_SIZE_FRAME = 14
 SLOT_NORMAL, SLOT_TANGENT = 5, 8
+RATIO_BINS, RATIO_MAX = 2048, 4.0  # the |lateral| / |axial| histogram: 2e-3 wide bins
 PEAK_WINDOW_S = 0.05  # peak_force_n: the largest force within this time after first contact
 
 
@@ -70,6 +78,10 @@ class ContactMonitorRecord:
     slot: int = SLOT_SIZE  # sensordata values per contact slot
     frame: int = 0  # 1: the slots hold the contact frame, force_world is summed
     force_world: np.ndarray = array_field((3,), "sum of the contacts' force vectors, world frame [N] (see module doc)")
+    max_axial_n: float = 0.0
+    max_lateral_n: float = 0.0
+    ratio_on: int = 0  # 1: count |lateral| / |axial| into ratio_hist every step with contact
+    ratio_hist: np.ndarray = array_field((RATIO_BINS,), "histogram of |lateral| / |axial| (see module doc)")
 
 
 @numba.njit(cache=True, inline="always")
@@ -94,6 +106,14 @@ def update(c, sensordata, t: float) -> float:
                 fz += fn * nz + f1 * tz + f2 * (nx * ty - ny * tx)
     if c.frame != 0:
         c.force_world[0], c.force_world[1], c.force_world[2] = -fx, -fy, -fz  # on the first object
+        axial, lateral = abs(fz), math.sqrt(fx * fx + fy * fy)
+        if axial > c.max_axial_n:
+            c.max_axial_n = axial
+        if lateral > c.max_lateral_n:
+            c.max_lateral_n = lateral
+        if c.ratio_on != 0 and axial > 0.0:
+            b = int(lateral / axial * (RATIO_BINS / RATIO_MAX))
+            c.ratio_hist[min(b, RATIO_BINS - 1)] += 1.0
     c.force_n = f
     c.penetration_m = pen
     if c.gap_adr >= 0:
@@ -147,3 +167,22 @@ def configure(contacts, model, names) -> None:
     for i, name in enumerate(names):
         slot, frame = slot_layout(int(model.sensor_intprm[model.sensor(f"{name}_contact").id, 0]))
         contacts[i]["slot"], contacts[i]["frame"] = slot, frame
+
+
+def reset_vector(c) -> None:
+    """Restart a frame monitor's vector statistics (numpy record c), keeping its layout."""
+    c["max_axial_n"], c["max_lateral_n"], c["ratio_on"] = 0.0, 0.0, 0
+    c["ratio_hist"][:] = 0.0
+
+
+def ratio_median(hist) -> float | None:
+    """The median of a ratio_hist (linear within its bin; None: no count)."""
+    hist = np.asarray(hist, dtype=float)
+    n = hist.sum()
+    if n <= 0:
+        return None
+    cum = np.cumsum(hist)
+    b = int(np.searchsorted(cum, n / 2))
+    below = cum[b - 1] if b > 0 else 0.0
+    width = RATIO_MAX / RATIO_BINS
+    return float((b + (n / 2 - below) / hist[b]) * width)

@@ -30,7 +30,7 @@ import pytest
 
 from microrobot import records
 from microrobot.model import _contact_dataspec
-from microrobot.monitors import ContactMonitorRecord, configure, update
+from microrobot.monitors import ContactMonitorRecord, configure, ratio_median, update
 from microrobot.plant.hole_plate import ContactSettings, HoleGeometry, add_hole_plate, hole_boxes
 
 PIN_HALF = (100e-6, 100e-6, 300e-6)
@@ -86,6 +86,7 @@ def _slide(gamma, mu, dt, x0, T, force=FORCE_N, check_frames=False, swap=False):
     mon = records.array_of(ContactMonitorRecord, [ContactMonitorRecord(adr=int(m.sensor("pin_hole_contact").adr[0]),
                                                                        num=SLOTS)])
     configure(mon, m, ["pin_hole"])
+    mon[0]["ratio_on"] = 1
     pin = m.body("pin").id
     rows, f6 = [], np.zeros(6)
     for _ in range(int(round(T / dt))):
@@ -102,6 +103,7 @@ def _slide(gamma, mu, dt, x0, T, force=FORCE_N, check_frames=False, swap=False):
                 ref += f if m.geom_bodyid[con.geom[1]] == pin else -f
             np.testing.assert_allclose(mon[0]["force_world"], ref, rtol=1e-9, atol=1e-15)
         rows.append((d.time, d.qpos[0], d.qpos[2], *mon[0]["force_world"], d.ncon))
+    _slide.last = mon[0]
     return np.array(rows), g
 
 
@@ -145,6 +147,13 @@ def test_world_vector_against_mj_contact_force(swap):
     touching = r[:, 6] > 0
     assert touching.sum() > 500
     assert np.all(r[touching, 5] > 0) and np.median(r[touching, 3]) < 0
+    # The monitor's accumulators: peaks and the histogram's median against the rows'.
+    mon = _slide.last
+    lateral, axial = np.hypot(r[touching, 3], r[touching, 4]), np.abs(r[touching, 5])
+    assert mon["max_axial_n"] == pytest.approx(axial.max(), rel=1e-12)
+    assert mon["max_lateral_n"] == pytest.approx(lateral.max(), rel=1e-12)
+    assert mon["ratio_hist"].sum() == touching.sum()
+    assert ratio_median(mon["ratio_hist"]) == pytest.approx(np.median(lateral / axial), abs=2e-3)
 
 
 def test_centred_pin_enters_without_contact():
