@@ -19,6 +19,8 @@ import dataclasses
 import math
 
 from microrobot.params import ScenarioError, param, section
+from microrobot.tasks.params import TaskParams, check_part_task
+from microrobot.tasks.pick_and_place.params import ApproachParams, GraspParams, ReleaseParams
 
 SEARCH_STRATEGIES = ("spiral", "none")
 LATERAL_MODES = ("admittance", "motion")
@@ -102,6 +104,36 @@ class SearchParams:
     timeout_s: float = param(3.0, "s", "the search fails after this", "positive")
 
 
+@dataclasses.dataclass(frozen=True)
+class InsertionParams(TaskParams):
+    """task.kind = "insertion": the holes, the pins and their cycle (module doc)."""
+
+    kind: str = param("insertion", "-", "what the robot does (registry.TASK_KINDS)")
+    sites: list[HoleSiteParams] = param([], "-", "the holes on the process wafer ([[task.sites]])")
+    parts: list[PinJobParams] = param([], "-", "the pins, in order ([[task.parts]])")
+    travel_height_m: float = param(1e-3, "m", "lateral moves: the held pin's lowest point this far above the "
+                                   "plate", "positive")
+    move_tolerance_m: float = param(1e-6, "m", "a move has arrived when every linear axis is this close", "positive")
+    move_tolerance_rad: float = param(5e-6, "rad", "and every rotary axis this close", "positive")
+    move_timeout_s: float = param(2.0, "s", "a move fails after this", "positive")
+    collision_limit_n: float = param(1e-3, "N", "a contact force above this while travelling is a crash: the "
+                                     "pin in play fails", "positive")
+    hole: HoleParams = section(HoleParams, "the holes and their plate")
+    insert: InsertParams = section(InsertParams, "chamfer crossing and insertion")
+    search: SearchParams = section(SearchParams, "finding the hole")
+    approach: ApproachParams = section(ApproachParams, "coming down onto the pin and onto the plate")
+    grasp: GraspParams = section(GraspParams, "grasp")
+    release: ReleaseParams = section(ReleaseParams, "release (strategy press: with task.insert.force_n)")
+
+
+def grip_depth(layout) -> float:
+    """How far the fingers reach down a held pin from its top [m]: the backstop's lowest point above the
+    finger ends (a backstop tip; else the part's own size)."""
+    t = layout.tool
+    return -(t.tip_below_fingers_m + t.tip_radius_m) if t.tip_below_fingers_m + t.tip_radius_m < 0 else \
+        layout.parts.size_m
+
+
 def hole_width(s) -> float:
     """Side of the square hole [m]: the pin's width plus the clearance on both sides."""
     return s.layout.parts.size_m + 2 * s.task.hole.clearance_m
@@ -115,10 +147,15 @@ def chamfer_depth(h: HoleParams) -> float:
 def check(s, origin, grip_depth_m: float | None = None) -> None:
     """Cross-checks of an insertion task against its layout (one-line errors naming the key).
 
-    grip_depth_m: how far the fingers reach down the pin from its top (what they cover; None: the
-    finger width, 200 um, the gripper's default footprint); the pin sticks out below the fingers by
-    height - grip_depth_m, the most it can go into a hole."""
+    grip_depth_m: how far the fingers reach down the pin from its top (None: grip_depth(layout)); the pin
+    sticks out below the fingers by height - grip_depth_m, the most it can go into a hole."""
+    check_part_task(s, origin)
     t, lay = s.task, s.layout
+    if lay.gripper_axis is None or lay.parts.rows * lay.parts.cols == 0:
+        raise ScenarioError(origin("task.kind"), "task.kind", "a layout with a gripper and parts "
+                            "(layout.parts.rows, cols) for insertion", t.kind)
+    if grip_depth_m is None:
+        grip_depth_m = grip_depth(lay)
     h, p = t.hole, lay.parts
     width = hole_width(s)
     if p.size_m >= width:
@@ -141,7 +178,7 @@ def check(s, origin, grip_depth_m: float | None = None) -> None:
         raise ScenarioError(origin("task.insert.depth_m"), "task.insert.depth_m",
                             f"<= task.hole.depth_m = {h.depth_m:g} m", t.insert.depth_m)
     height = p.height_m or p.size_m
-    covered = grip_depth_m if grip_depth_m is not None else p.size_m
+    covered = grip_depth_m
     reach = height - covered
     if t.insert.depth_m >= reach:
         raise ScenarioError(origin("task.insert.depth_m"), "task.insert.depth_m",
@@ -164,3 +201,16 @@ def check(s, origin, grip_depth_m: float | None = None) -> None:
             key = f"task.sites[{i}]"
             raise ScenarioError(origin(key), key, f"a hole on the wafer (its plate piece within {r_ok:g} m of the "
                                 "wafer's centre)", (site.x_m, site.y_m))
+    if not t.parts:
+        raise ScenarioError(origin("task.parts"), "task.parts", "at least one pin ([[task.parts]])")
+    for i, job in enumerate(t.parts):
+        key = f"task.parts[{i}].site"
+        if job.site not in names:
+            raise ScenarioError(origin(key), key, f"one of the holes ({', '.join(names) or 'none defined'})", job.site)
+        key = f"task.parts[{i}].slot"
+        try:
+            r, c = (int(v) for v in job.slot.split("_"))
+        except ValueError:
+            raise ScenarioError(origin(key), key, "a tray slot ROW_COL, e.g. \"0_1\"", job.slot) from None
+        if not (0 <= r < p.rows and 0 <= c < p.cols):
+            raise ScenarioError(origin(key), key, f"a slot of the {p.rows} x {p.cols} tray", job.slot)
