@@ -19,6 +19,7 @@ from microrobot.params import ScenarioError
 from microrobot.tasks.params import ScheduleParams, TaskParams
 from microrobot.tasks.pick_and_place.params import PickAndPlaceParams
 from microrobot.tasks.pick_and_place.params import check as check_pick_and_place
+from microrobot.tasks.insertion import params as insertion
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +59,10 @@ TASK_KINDS: dict[str, TaskKind] = {
     "pick_and_place": TaskKind("pick_and_place", PickAndPlaceParams, "microrobot.tasks.pick_and_place.task:"
                                "PickAndPlaceTask", "the parts from the tray to the sites, through task.phases",
                                check=check_pick_and_place, handles_parts=True, plot_parts=True),
+    "insertion": TaskKind("insertion", insertion.InsertionParams, "microrobot.tasks.insertion.task:InsertionTask",
+                          "pins from the tray into chamfered holes, under hybrid force/admittance control",
+                          check=insertion.check, extend_model="microrobot.tasks.insertion.model:extend_model",
+                          handles_parts=True),
 }
 
 
