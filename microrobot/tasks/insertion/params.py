@@ -70,16 +70,17 @@ class InsertParams:
 
     depth_m: float = param(250e-6, "m", "how deep the pin's end goes below the plate's top surface", "positive")
     force_n: float = param(60e-6, "N", "axial force the insertion axis presses with (force control)", "positive")
-    max_force_n: float = param(300e-6, "N", "an axial force at or above this while the pin does not advance is "
-                               "blocked (jammed)", "positive")
+    max_force_n: float = param(90e-6, "N", "an axial force at or above this while the pin does not advance is "
+                               "blocked (jammed); below what tilts the pin in the fingers (a stalled pin's force is "
+                               "raised by half per stall_s up to this)", "positive")
     lateral: str = param("admittance", "-", "admittance: the lateral axes' reference yields to the measured lateral "
                          "force (control.gains.admittance_*); motion: they hold their position (a rigid robot)",
                          choices=LATERAL_MODES)
     approach_speed_m_per_s: float = param(50e-6, "m/s", "guarded descent onto the plate", "positive")
-    stall_speed_m_per_s: float = param(20e-6, "m/s", "the pin advances slower than this ...", "positive")
+    stall_speed_m_per_s: float = param(5e-6, "m/s", "the pin advances slower than this ...", "positive")
     stall_s: float = param(0.05, "s", "... for this long: it does not advance (blocked if the axial force is at "
                            "max_force_n, else stalled)", "positive")
-    timeout_s: float = param(1.0, "s", "no insertion to depth_m within this: the pin fails", "positive")
+    timeout_s: float = param(10.0, "s", "no insertion to depth_m within this: the pin fails", "positive")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,7 +102,7 @@ class SearchParams:
     force_n: float = param(30e-6, "N", "axial force the pin slides on the plate with", "positive")
     drop_m: float = param(5e-6, "m", "the axis advancing this far below the plate's top means the pin found the "
                           "mouth", "positive")
-    timeout_s: float = param(3.0, "s", "the search fails after this", "positive")
+    timeout_s: float = param(10.0, "s", "the search fails after this (the full 100 um spiral takes ~8 s)", "positive")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,7 +13,8 @@ class PinResult:
     site: str
     success: bool = False
     inserted: bool = False
-    insertion_depth_m: float | None = None  # the pin's end below the plate's top at the end
+    insertion_depth_m: float | None = None  # the pin's end below the plate's top when the insertion ended
+    final_depth_m: float | None = None  # and after the release and retract (a through-hole: it may drop)
     peak_axial_force_n: float | None = None
     peak_lateral_force_n: float | None = None
     chamfer_force_ratio: float | None = None  # median |lateral| / |axial| while the end was within the chamfer

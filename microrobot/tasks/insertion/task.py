@@ -279,11 +279,11 @@ class InsertionTask(Task):
         phase("retract")
         sim.set_mode(self.z_axis, "motion")
         yield from skills.move_axes(ctx, {self.z_axis: self.z_for_height(sim, p.travel_height_m)})
-        r.insertion_depth_m = self.pin_depth(sim)
+        r.final_depth_m = self.pin_depth(sim)  # released in a through-hole, the pin may drop to the wafer
         self._forces(sim, r)
-        if r.insertion_depth_m < p.insert.depth_m - INSERTED_TOLERANCE_M:
+        if r.final_depth_m < p.insert.depth_m - INSERTED_TOLERANCE_M:
             r.inserted = False
-            r.failure_reason = (f"retract: the pin came out with the gripper (its end {r.insertion_depth_m * 1e6:.3g} "
+            r.failure_reason = (f"retract: the pin came out with the gripper (its end {r.final_depth_m * 1e6:.3g} "
                                 f"um into the hole, wanted {p.insert.depth_m * 1e6:.3g} um)")
         else:
             r.inserted = True

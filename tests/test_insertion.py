@@ -1,0 +1,97 @@
+"""The insertion task on the robot (gantry, real sensors): the chamfer's wedge relation from the true
+pin-hole force, lateral compliance deciding success, the search, and bad input.
+
+Runs (one per configuration, pins on the tray exactly in their slots, each pin sent off its hole by a
+deliberate offset along x, the chamfer 30 um wide):
+  wedge45  gamma = pi/4, mu = 0.3, lateral admittance: 15 um (on the chamfer), 60 um (outside it: the
+           search), 150 um (beyond the 100 um search area: fails)
+  wedge60  gamma = pi/3, mu = 0.2: 15 um
+  rigid    gamma = pi/4, mu = 0.3, the lateral axes held in position: 15 um
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from conftest import cli_in_process
+from microrobot import scenario as scenario_mod
+from microrobot.runner import run
+
+pytestmark = pytest.mark.xdist_group("insertion")
+
+BASE = '''base = "insertion_gantry"
+[layout.parts]
+pocket_tolerance_m = 0.0
+'''
+
+
+def _pins(*offsets: float) -> str:
+    sites = "".join(f'[[task.sites]]\nname = "h{k}"\nx_m = {-0.01 + 0.005 * k}\ny_m = 0.01\n'
+                    for k in range(len(offsets)))
+    pins = "".join(f'[[task.parts]]\nslot = "0_{k}"\nsite = "h{k}"\noffset_x_m = {dx}\n'
+                   for k, dx in enumerate(offsets))
+    return sites + pins
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    cases = {
+        "wedge45": "[task.hole]\nchamfer_angle_rad = 0.7853981633974483\nfriction = 0.3\n" + _pins(15e-6, 60e-6, 150e-6),
+        "wedge60": "[task.hole]\nchamfer_angle_rad = 1.0471975511965976\nfriction = 0.2\n" + _pins(15e-6),
+        "rigid": "[task.insert]\nlateral = \"motion\"\n" + _pins(15e-6),
+    }
+    out = {}
+    d = tmp_path_factory.mktemp("insertion")
+    for name, body in cases.items():
+        path = d / f"{name}.toml"
+        path.write_text(BASE + body)
+        out[name] = run(scenario_mod.load(str(path)), d / name, record=False, progress=False)
+    return out
+
+
+def _parts(result):
+    return json.loads((result.out_dir / "metrics.json").read_text())["parts"]
+
+
+def _wedge(gamma, mu):
+    return math.tan(gamma - math.atan(mu))
+
+
+@pytest.mark.parametrize("case, gamma, mu", [("wedge45", math.pi / 4, 0.3), ("wedge60", math.pi / 3, 0.2)])
+def test_chamfer_force_ratio_is_the_wedge_relation(runs, case, gamma, mu):
+    pin = _parts(runs[case])[0]
+    assert pin["inserted"], pin["failure_reason"]
+    assert pin["chamfer_force_ratio"] == pytest.approx(_wedge(gamma, mu), rel=0.05)
+
+
+def test_lateral_compliance_decides_success(runs):
+    rigid, compliant = _parts(runs["rigid"])[0], _parts(runs["wedge45"])[0]
+    assert not rigid["success"] and rigid["jammed"], rigid
+    assert "blocked" in rigid["failure_reason"]
+    assert compliant["success"] and compliant["insertion_depth_m"] >= 250e-6 - 1e-6
+
+
+def test_search_finds_a_hole_outside_the_chamfer_and_not_beyond_its_area(runs):
+    found, beyond = _parts(runs["wedge45"])[1:]
+    assert found["success"] and found["search_time_s"] > 0
+    assert not beyond["success"] and "search" in beyond["failure_reason"] and "area" in beyond["failure_reason"]
+
+
+@pytest.mark.parametrize("body, key", [
+    ("[task.hole]\nclearance_m = -5e-6\n", "task.hole.clearance_m"),  # a pin wider than its hole
+    ("[task.hole]\nchamfer_width_m = 700e-6\n", "task.hole.chamfer_width_m"),
+    ("[task.insert]\ndepth_m = 350e-6\n", "task.insert.depth_m"),
+    ("[[task.sites]]\nname = \"a\"\nx_m = 0.037\ny_m = 0.0\n", "task.sites[0]"),
+    ("[control.axes.x.gains]\nadmittance_mass_kg = 0.0\n", "control.axes.x.gains.admittance_mass_kg"),
+    ("[control.axes.y.gains]\nadmittance_stiffness_n_per_m = -1.0\n", "control.axes.y.gains.admittance_stiffness_n_per_m"),
+])
+def test_bad_input_is_one_line_naming_file_and_key(tmp_path, body, key):
+    path = tmp_path / "bad.toml"
+    path.write_text('base = "insertion_gantry"\n' + body)
+    r = cli_in_process("run", str(path), "--no-record", cwd=tmp_path)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln]
+    assert len(lines) == 1 and "bad.toml" in lines[0] and key in lines[0], r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]  # nothing created
