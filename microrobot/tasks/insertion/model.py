@@ -29,12 +29,13 @@ def extend_model(spec: mujoco.MjSpec, s) -> None:
     p, h = s.layout.parts, s.task.hole
     plate = spec.body("chuck").add_body(name=PLATE_BODY)  # no joint: it rides the chuck
     plate.mass, plate.inertia, plate.explicitinertial = 1e-12, [2e-15] * 3, True
-    contact = ContactSettings(friction=h.friction, timeconst_s=p.contact_timeconst_s, solimp=MICRO_SOLIMP)
+    solimp = [h.solimp_dmin, *MICRO_SOLIMP[1:]]  # a stiffer impedance: Coulomb friction down to ~3 um/s (params)
+    contact = ContactSettings(friction=h.friction, timeconst_s=p.contact_timeconst_s, solimp=tuple(solimp))
     names = add_hole_plate(spec, plate, geometry(s), [(site.x_m, site.y_m, site.theta_rad) for site in s.task.sites],
                            plate_top(s), contact)
     for n in names:
         pair = spec.add_pair(name=f"part_{n}", geomname1="part", geomname2=n, condim=3)
-        pair.solref, pair.solimp = [p.contact_timeconst_s, 1.0], list(MICRO_SOLIMP)
+        pair.solref, pair.solimp = [p.contact_timeconst_s, 1.0], solimp
         pair.friction = [h.friction, h.friction, 0.005, 0.0001, 0.0001]
     spec.add_sensor(name=f"{MONITOR}_contact", type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_BODY,
                     objname="part", reftype=mujoco.mjtObj.mjOBJ_BODY, refname=PLATE_BODY,

@@ -61,6 +61,11 @@ class HoleParams:
     chamfer_angle_rad: float = param(math.pi / 4, "rad", "angle between the chamfer face's normal and the insertion "
                                      "axis (the face's slope from horizontal), in (0, pi/2)", "positive")
     friction: float = param(0.3, "-", "pin-hole (and pin-plate) friction coefficient", "positive")
+    solimp_dmin: float = param(0.99, "-", "MuJoCo impedance at zero penetration of the pin-plate contacts (solimp[0]; "
+                               "the other micro-contacts: 0.9). MuJoCo's friction is regularised: below a creep speed "
+                               "~ mu*N/m_pin * (1-d)/d / impratio * (time) the friction force falls short of mu*N; at d = "
+                               "0.9 a 56 ug pin sliding a chamfer under 80 uN creeps below ~20 um/s, at 0.99 below "
+                               "~3 um/s (tests/test_chamfer.py)", "fraction")
     plate_size_m: float = param(1.5e-3, "m", "outer side of the square plate piece around each hole", "positive")
 
 
@@ -78,7 +83,7 @@ class InsertParams:
                          choices=LATERAL_MODES)
     approach_speed_m_per_s: float = param(50e-6, "m/s", "guarded descent onto the plate", "positive")
     stall_speed_m_per_s: float = param(5e-6, "m/s", "the pin advances slower than this ...", "positive")
-    stall_s: float = param(0.05, "s", "... for this long: it does not advance (blocked if the axial force is at "
+    stall_s: float = param(0.5, "s", "... for this long (longer than the admittance's 1/omega_n): it does not advance (blocked if the axial force is at "
                            "max_force_n, else stalled)", "positive")
     timeout_s: float = param(10.0, "s", "no insertion to depth_m within this: the pin fails", "positive")
 
@@ -165,6 +170,9 @@ def check(s, origin, grip_depth_m: float | None = None) -> None:
     if not 0 < h.chamfer_angle_rad < math.pi / 2:
         raise ScenarioError(origin("task.hole.chamfer_angle_rad"), "task.hole.chamfer_angle_rad",
                             "an angle in (0, pi/2) rad", h.chamfer_angle_rad)
+    if not 0 < h.solimp_dmin < 0.999:
+        raise ScenarioError(origin("task.hole.solimp_dmin"), "task.hole.solimp_dmin",
+                            "in (0, 0.999) (below the micro-contacts' dmax, solimp[1] = 0.999)", h.solimp_dmin)
     margin = h.plate_size_m / 2 - (width / 2 + h.chamfer_width_m)
     if margin < 50e-6:
         limit = h.plate_size_m / 2 - width / 2 - 50e-6

@@ -117,6 +117,10 @@ class InsertionTask(Task):
         return out
 
     def results(self, t_end_s: float) -> dict:
+        for k, r in enumerate(self.pins):
+            if k >= max(self._job, 0) and not r.success and not r.failure_reason:
+                r.failure_reason = (f"not finished: the run ended at t = {t_end_s:.4g} s (duration_s)"
+                                    + (f" in the {self.ctx.phase} phase" if k == self._job else ""))
         return {"parts": [r.as_dict() for r in self.pins], "summary": summary(self.pins, t_end_s)}
 
     def table(self, results: dict) -> str:
