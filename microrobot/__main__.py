@@ -1,5 +1,5 @@
 import sys
 
-from microrobot.cli import main
+from microrobot.interface.cli import main
 
 sys.exit(main())

@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/bench_recording.py [SCENARIO] [--duration S] [--repeats N] [--set k=v ...]
 
-Both variants go through microrobot.runner.run() in this one process, alternating
+Both variants go through microrobot.results.runner.run() in this one process, alternating
 (no-record, record, no-record, record, ...) after one warm-up of each (numba's
 compiled loop, rerun's import), so both see the same machine state. The time is
 the whole run() call: model build, simulation, timeseries.csv, metrics and, for
@@ -25,9 +25,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from microrobot import scenario as scenario_mod
-from microrobot.recording import Recorder
-from microrobot.runner import run
+from microrobot.schema import scenario as scenario_mod
+from microrobot.recording.recorder import Recorder
+from microrobot.results.runner import run
 
 
 class _RecorderClock:

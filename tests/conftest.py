@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from microrobot import scenario as scenario_mod
-from microrobot.runner import run
+from microrobot.schema import scenario as scenario_mod
+from microrobot.results.runner import run
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -35,14 +35,14 @@ def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 
 def cli_in_process(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    """`microrobot ...` as cli() runs it, but in this process (microrobot.cli.main, which
+    """`microrobot ...` as cli() runs it, but in this process (microrobot.interface.cli.main, which
     `python -m microrobot` exits with): for the many input errors that must end in one line and exit 2,
     where a fresh interpreter per case costs a second and checks nothing more. cli() stays the check
     of the command as a user starts it."""
     import contextlib
     import io
 
-    from microrobot import cli as cli_mod
+    from microrobot.interface import cli as cli_mod
 
     out, err = io.StringIO(), io.StringIO()
     here = os.getcwd()

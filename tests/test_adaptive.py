@@ -12,10 +12,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from microrobot import scenario as scenario_mod
-from microrobot.kernel import _separation
-from microrobot.output import read_timeseries
-from microrobot.sim import Simulation
+from microrobot.schema import scenario as scenario_mod
+from microrobot.kernel.loop import _separation
+from microrobot.results.output import read_timeseries
+from microrobot.kernel.sim import Simulation
 
 ON, OFF = {"stepping.adaptive": True}, {"stepping.adaptive": False}
 
@@ -157,7 +157,7 @@ def test_large_steps_end_before_any_contact_and_wait_for_settling():
 def test_a_large_steps_friction_is_the_mean_of_the_small_steps(v, z):
     """lugre_mean_force_and_update over n steps equals n calls of lugre_force_and_update at the held
     speed: the mean of their forces and the state after them."""
-    from microrobot import records
+    from microrobot.schema import records
     from microrobot.physics.lugre import LuGreParams, lugre_force_and_update, lugre_mean_force_and_update
 
     p = records.array_of(LuGreParams, [LuGreParams()])[0]

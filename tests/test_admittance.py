@@ -8,12 +8,12 @@ import pytest
 import scipy.linalg
 
 from conftest import cli_in_process
-from microrobot import records
-from microrobot import scenario as scenario_mod
+from microrobot.schema import records
+from microrobot.schema import scenario as scenario_mod
 from microrobot.control import admittance, registry
 from microrobot.control.admittance import AdmittanceRecord, admittance_update, discretize
-from microrobot.params import ScenarioError
-from microrobot.sim import Simulation
+from microrobot.schema.params import ScenarioError
+from microrobot.kernel.sim import Simulation
 
 
 def _step_response(M, B, K, F, t):

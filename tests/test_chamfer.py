@@ -28,9 +28,9 @@ import numba
 import numpy as np
 import pytest
 
-from microrobot import records
-from microrobot.model import _contact_dataspec
-from microrobot.monitors import ContactMonitorRecord, configure, ratio_median, update
+from microrobot.schema import records
+from microrobot.plant.model import _contact_dataspec
+from microrobot.physics.monitors import ContactMonitorRecord, configure, ratio_median, update
 from microrobot.plant.hole_plate import ContactSettings, HoleGeometry, add_hole_plate, hole_boxes
 
 PIN_HALF = (100e-6, 100e-6, 300e-6)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO, cli, cli_in_process
-from microrobot.output import read_timeseries
+from microrobot.results.output import read_timeseries
 
 BAD_INPUT = [
     # (arguments, words the one-line message must contain)
@@ -194,7 +194,7 @@ def test_more_bad_input_names_the_source(tmp_path, sets, words):
 
 
 def test_layout_file_next_to_the_scenario_and_unreadable_layouts(tmp_path):
-    from microrobot.resources import scenarios_dir
+    from microrobot.schema.resources import scenarios_dir
 
     folder = tmp_path / "project"
     folder.mkdir()

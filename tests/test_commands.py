@@ -4,8 +4,10 @@ import re
 
 import pytest
 
-from microrobot import cli, model, scenario
-from microrobot.resources import shipped_scenarios
+from microrobot.interface import cli
+from microrobot.plant import model
+from microrobot.schema import scenario
+from microrobot.schema.resources import shipped_scenarios
 
 
 def _help(capsys) -> str:

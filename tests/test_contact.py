@@ -3,7 +3,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from microrobot import model, scenario
+from microrobot.plant import model
+from microrobot.schema import scenario
 from microrobot.physics import contact
 
 

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from conftest import cli, cli_in_process
-from microrobot import scenario as scenario_mod
+from microrobot.schema import scenario as scenario_mod
 from microrobot.control.analysis import analyze
 from microrobot.control.sliding_mode import boundary_layer_bound
-from microrobot.output import read_timeseries
+from microrobot.results.output import read_timeseries
 
 F_D = 50e-6
 PAPER = ["force_presliding_plus5", "force_presliding_minus5", "force_sliding_plus5", "force_sliding_minus5"]

@@ -5,13 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from microrobot import records
-from microrobot import scenario as scenario_mod
+from microrobot.schema import records
+from microrobot.schema import scenario as scenario_mod
 from microrobot.control import registry
 from microrobot.control.config import ControlGains
 from microrobot.control.kind import ControllerKind
-from microrobot.params import iter_keys
-from microrobot.sim import Simulation
+from microrobot.schema.params import iter_keys
+from microrobot.kernel.sim import Simulation
 
 
 def test_modes_and_their_constants_come_from_the_kinds_by_name():

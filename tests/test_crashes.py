@@ -11,7 +11,7 @@ import pyarrow.csv as pa_csv
 import pytest
 
 from conftest import cli
-from microrobot.rundir import read_status
+from microrobot.results.rundir import read_status
 from microrobot.sweeps import driver, spec as spec_mod
 
 

@@ -14,7 +14,7 @@ import psutil
 import pytest
 from distributed import Client, LocalCluster
 
-from microrobot import cli as cli_mod
+from microrobot.interface import cli as cli_mod
 from microrobot.sweeps import driver, execute, spec as spec_mod
 from microrobot.sweeps.store import Store
 
@@ -172,7 +172,7 @@ def test_bad_tls_options_are_one_line_exit_2_nothing_created(tmp_path, monkeypat
 def test_a_spawned_rerun_viewer_listens_on_localhost_only(monkeypatch):
     import rerun_bindings
 
-    from microrobot import recording
+    from microrobot.recording import recorder as recording
 
     calls = []
     monkeypatch.setattr(rerun_bindings, "spawn", lambda **kw: calls.append(kw))

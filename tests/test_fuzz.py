@@ -16,9 +16,9 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from microrobot import cli
-from microrobot import scenario as scenario_mod
-from microrobot.params import ScenarioError
+from microrobot.interface import cli
+from microrobot.schema import scenario as scenario_mod
+from microrobot.schema.params import ScenarioError
 
 BASES = ["openloop_stickslip", "force_servo_10khz", "motion_point_to_point", "robot_touchdown_gantry",
          "pick_and_place_gantry"]

@@ -3,11 +3,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from microrobot import model, scenario
-from microrobot.params import ScenarioError
+from microrobot.plant import model
+from microrobot.schema import scenario
+from microrobot.schema.params import ScenarioError
 from microrobot.physics import geometric_errors
-from microrobot.sim import Simulation
-from microrobot.structure import carriage_offsets
+from microrobot.kernel.sim import Simulation
+from microrobot.plant.structure import carriage_offsets
 from microrobot.tasks.drive import drive
 from microrobot.tasks.registry import make_task
 

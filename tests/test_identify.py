@@ -11,10 +11,10 @@ import pyarrow.csv as pa_csv
 import pytest
 
 from conftest import cli
-from microrobot import scenario as scenario_mod
-from microrobot.cli import main
-from microrobot.output import read_timeseries
-from microrobot.runner import run
+from microrobot.schema import scenario as scenario_mod
+from microrobot.interface.cli import main
+from microrobot.results.output import read_timeseries
+from microrobot.results.runner import run
 
 FRICTION = ("sigma_0", "sigma_1", "sigma_2", "F_c", "F_s", "v_s")
 RIPPLE = ("A_r1", "A_r2", "omega")
@@ -119,7 +119,7 @@ def test_the_toml_sections_are_layout_keys_and_reproduce_the_open_loop_figures(t
     sections = tomllib.loads(identified["toml"])["axes"]["x"]
     assert set(sections["friction"]) == set(FRICTION) and sections["ripple"]["enabled"] is True
     # Dropped into a layout file in place of its own sections, as they are:
-    from microrobot.resources import scenarios_dir
+    from microrobot.schema.resources import scenarios_dir
 
     bench = (scenarios_dir() / "layouts" / "single_stage.toml").read_text()
     start, stop = bench.index("[axes.x.friction]"), bench.index("[axes.x.motor]")
@@ -200,7 +200,7 @@ def test_the_experiments_run_on_any_axis_of_the_robots_within_its_travel():
     """identify.axis picks the stage; a vertical stage moves away from the wafer first, and a stroke beyond
     its free travel is one error naming the key (the gantry's Z has 5.1 mm above home)."""
     from microrobot.identification.experiment import direction, plan
-    from microrobot.params import ScenarioError
+    from microrobot.schema.params import ScenarioError
 
     s = scenario_mod.load("identify_ripple", {"layout.file": "gantry", "identify.axis": "y"})
     phases, end = plan(s.identify, s.layout)

@@ -16,8 +16,8 @@ import math
 import pytest
 
 from conftest import cli_in_process
-from microrobot import scenario as scenario_mod
-from microrobot.runner import run
+from microrobot.schema import scenario as scenario_mod
+from microrobot.results.runner import run
 
 pytestmark = pytest.mark.xdist_group("insertion")
 

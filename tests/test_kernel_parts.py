@@ -9,15 +9,15 @@ import math
 import numpy as np
 import pytest
 
-from microrobot import records
-from microrobot import scenario as scenario_mod
+from microrobot.schema import records
+from microrobot.schema import scenario as scenario_mod
 from microrobot.control import estimator, trajectory
 from microrobot.control.force_pi import ForceLawRecord
 from microrobot.control.observer import observer_update
 from microrobot.control.registry import AxisControlRecord
-from microrobot.kernel import (END, EVENT, STOP_AXIS_NEAR, STOP_CONTACT_ABOVE, STOP_SENSOR_ABOVE, STOP_TIME, AxisRecord)
+from microrobot.kernel.loop import (END, EVENT, STOP_AXIS_NEAR, STOP_CONTACT_ABOVE, STOP_SENSOR_ABOVE, STOP_TIME, AxisRecord)
 from microrobot.physics.lugre import LuGreParams, steady_state_friction
-from microrobot.sim import Simulation
+from microrobot.kernel.sim import Simulation
 from microrobot.tasks.base import Stop
 from microrobot.tasks.schedule import ScheduledTask
 

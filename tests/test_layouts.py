@@ -7,11 +7,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from microrobot import model, scenario
-from microrobot.layout import MAX_PARTS
-from microrobot.params import ScenarioError
-from microrobot.resources import scenarios_dir
-from microrobot.sim import Simulation
+from microrobot.plant import model
+from microrobot.schema import scenario
+from microrobot.plant.layout import MAX_PARTS
+from microrobot.schema.params import ScenarioError
+from microrobot.schema.resources import scenarios_dir
+from microrobot.kernel.sim import Simulation
 from microrobot.tasks.schedule import ScheduledTask
 
 SHIPPED = sorted(p.stem for p in (scenarios_dir() / "layouts").glob("*.toml"))

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from microrobot.physics.lugre import LuGreParams, lugre_force_and_update, steady_state_friction
-from microrobot.records import array_of
+from microrobot.schema.records import array_of
 
 
 @numba.njit

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from microrobot.output import read_timeseries
+from microrobot.results.output import read_timeseries
 
 SHORT = {  # open loop, force, motion: long enough for two drive cycles, contact, a whole move
     "openloop_stickslip": {"duration_s": 1.0},

@@ -4,8 +4,8 @@ import numba
 import numpy as np
 import pytest
 
-from microrobot import records
-from microrobot.monitors import SLOT_SIZE, ContactMonitorRecord, summary, update
+from microrobot.schema import records
+from microrobot.physics.monitors import SLOT_SIZE, ContactMonitorRecord, summary, update
 from microrobot.physics.contact import SENSOR_DIST, SENSOR_FOUND, SENSOR_NORMAL_FORCE
 
 NUM = 2  # slots of the contact sensor

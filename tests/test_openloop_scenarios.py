@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from microrobot import scenario
-from microrobot.output import read_timeseries
+from microrobot.schema import scenario
+from microrobot.results.output import read_timeseries
 
 FINE = {"dt_s": 1e-6, "record.every_n_steps": 100}  # 10x smaller step, same sample times
 

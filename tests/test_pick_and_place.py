@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from conftest import cli, cli_in_process
-from microrobot import model, scenario
+from microrobot.plant import model
+from microrobot.schema import scenario
 
 DEMO = "pick_and_place_gantry"
 IDEAL = {"sensors.ideal": True}
@@ -99,7 +100,7 @@ def test_a_phase_timeout_fails_its_part_with_the_reason(run_scenario):
 
 def test_a_part_leaving_the_workspace_is_detected_with_time_and_position():
     from microrobot.tasks.pick_and_place.task import PickAndPlaceTask
-    from microrobot.sim import Simulation
+    from microrobot.kernel.sim import Simulation
 
     s = scenario.load(DEMO, {**IDEAL, "task.parts": [{"slot": "0_0", "site": "a"}], "duration_s": 2.0})
     sim = Simulation(s)

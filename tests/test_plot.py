@@ -1,10 +1,10 @@
-"""`microrobot plot` (microrobot/plot.py): the phases on every time axis, axis ranges that show the interesting
+"""`microrobot plot` (microrobot/interface/plot.py): the phases on every time axis, axis ranges that show the interesting
 part, and honest names."""
 import json
 
 import pytest
 
-from microrobot import plot
+from microrobot.interface import plot
 
 
 @pytest.fixture(scope="module")

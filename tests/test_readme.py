@@ -6,8 +6,8 @@ import tomllib
 import pytest
 
 from conftest import REPO, cli
-from microrobot.cli import keys_reference
-from microrobot.columns import (AXIS_COLUMNS, CONTACT_COLUMN, CONTROL_COLUMNS, DESIRED_COLUMN, GRIP_COLUMN,
+from microrobot.interface.cli import keys_reference
+from microrobot.kernel.columns import (AXIS_COLUMNS, CONTACT_COLUMN, CONTROL_COLUMNS, DESIRED_COLUMN, GRIP_COLUMN,
                                 MEASURED_COLUMN, PART_COLUMNS, reference_table)
 
 README = (REPO / "README.md").read_text()

@@ -23,11 +23,12 @@ import pyarrow.compute as pc
 import pytest
 import rerun as rr
 
-from microrobot import cli, output
-from microrobot import recording as rec_mod
-from microrobot import scenario as scenario_mod
-from microrobot.model import build, tray_parts
-from microrobot.sim import Simulation
+from microrobot.interface import cli
+from microrobot.results import output
+from microrobot.recording import recorder as rec_mod
+from microrobot.schema import scenario as scenario_mod
+from microrobot.plant.model import build, tray_parts
+from microrobot.kernel.sim import Simulation
 
 F32 = float(np.finfo(np.float32).eps)  # "equal within float32 precision": relative 1.2e-7
 RATE_HZ = rec_mod.DISPLAY_RATE_HZ
@@ -452,7 +453,7 @@ def test_streams_to_a_running_viewer(tmp_path):
 
 def test_only_the_recorder_imports_rerun():
     """Physics, control, model and runner never import rerun (the recorder is imported lazily)."""
-    code = ("import sys, microrobot.runner, microrobot.sim, microrobot.model, microrobot.cli, microrobot.metrics; "
+    code = ("import sys, microrobot.results.runner, microrobot.kernel.sim, microrobot.plant.model, microrobot.interface.cli, microrobot.kernel.metrics; "
             "sys.exit('rerun' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
     package = Path(rec_mod.__file__).parent

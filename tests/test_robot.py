@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from conftest import cli, cli_in_process
-from microrobot import model, scenario
-from microrobot.output import read_timeseries
-from microrobot.sim import Simulation, SimulationError
+from microrobot.plant import model
+from microrobot.schema import scenario
+from microrobot.results.output import read_timeseries
+from microrobot.kernel.sim import Simulation, SimulationError
 from microrobot.tasks.drive import drive
 from microrobot.tasks.schedule import ScheduledTask
 
@@ -265,7 +266,7 @@ BAD_LAYOUTS = [
 
 @pytest.mark.parametrize("patch, words", BAD_LAYOUTS)
 def test_bad_layout_files(tmp_path, patch, words):
-    from microrobot.resources import scenarios_dir
+    from microrobot.schema.resources import scenarios_dir
 
     base = (scenarios_dir() / "layouts" / "gantry.toml").read_text()
     # Replace whole tables the patch names, so that a key is not defined twice.

@@ -14,8 +14,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from conftest import REPO, cli
-from microrobot import cli as cli_mod
-from microrobot import output
+from microrobot.interface import cli as cli_mod
+from microrobot.results import output
 
 RERUN = Path(sys.executable).parent / "rerun"
 SHORT = ["--set", "duration_s=0.2"]

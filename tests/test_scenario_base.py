@@ -7,8 +7,8 @@ import json
 import pytest
 
 from conftest import cli
-from microrobot import scenario
-from microrobot.resources import scenarios_dir
+from microrobot.schema import scenario
+from microrobot.schema.resources import scenarios_dir
 
 
 def test_a_two_line_file_equals_the_shipped_scenario_with_that_set(tmp_path):

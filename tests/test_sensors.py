@@ -7,7 +7,7 @@ import numba
 import numpy as np
 import pytest
 
-from microrobot import records
+from microrobot.schema import records
 from microrobot.physics import sensors
 from microrobot.physics.sensors import CONTACT, FLEXURE, SITE, EncoderRecord, ForceSensorRecord
 
@@ -91,7 +91,7 @@ def test_the_noise_is_gaussian_with_the_set_deviation_and_the_reading_quantized(
 
 
 def test_each_source_reads_its_own_quantity():
-    from microrobot.monitors import ContactMonitorRecord
+    from microrobot.physics.monitors import ContactMonitorRecord
 
     mons = records.array_of(ContactMonitorRecord, [ContactMonitorRecord(), ContactMonitorRecord(force_n=7e-5)])
     data = np.zeros(12)

@@ -8,13 +8,13 @@ import numba
 import numpy as np
 import pytest
 
-from microrobot import scenario as scenario_mod
+from microrobot.schema import scenario as scenario_mod
 from microrobot.control.registry import ControlOutputs
 from microrobot.control.sliding_mode import boundary_layer_bound, servo_sample
 from microrobot.physics.lugre import lugre_force_and_update
 from microrobot.physics.ripple import ripple_force
-from microrobot.records import array_of
-from microrobot.sim import Simulation
+from microrobot.schema.records import array_of
+from microrobot.kernel.sim import Simulation
 
 
 @numba.njit

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from conftest import cli
-from microrobot import model, standalone
+from microrobot.plant import model
+from microrobot.interface import standalone
 
 
 @pytest.mark.parametrize("target", ["gantry", "pick_and_place_wafer_stage"])

@@ -3,8 +3,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from microrobot import model, scenario, structure
-from microrobot.sim import Simulation
+from microrobot.plant import model
+from microrobot.schema import scenario
+from microrobot.plant import structure
+from microrobot.kernel.sim import Simulation
 from microrobot.tasks.drive import drive
 from microrobot.tasks.registry import make_task
 

@@ -16,8 +16,8 @@ import os
 from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
-from microrobot import cli
-from microrobot.params import ScenarioError
+from microrobot.interface import cli
+from microrobot.schema.params import ScenarioError
 from microrobot.sweeps import spec as spec_mod
 
 EXAMPLES = int(os.environ.get("MICROROBOT_FUZZ_EXAMPLES", "0"))

@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from microrobot import scenario
+from microrobot.schema import scenario
 from microrobot.sweeps import driver, report, spec as spec_mod
 from microrobot.sweeps.store import Store
 

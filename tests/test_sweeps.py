@@ -10,8 +10,8 @@ import time
 import pytest
 
 from conftest import cli, cli_in_process
-from microrobot import scenario
-from microrobot.runner import run
+from microrobot.schema import scenario
+from microrobot.results.runner import run
 from microrobot.sweeps import driver, spec as spec_mod
 from microrobot.sweeps.store import Store
 
@@ -165,7 +165,7 @@ def test_a_sweep_refuses_a_foreign_directory_and_a_busy_one(tmp_path):
     r = cli("sweep", str(path), "--out", str(foreign), cwd=tmp_path)
     assert r.returncode == 2 and "holds no earlier sweep" in r.stderr
     assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
-    from microrobot.rundir import claim
+    from microrobot.results.rundir import claim
 
     fd = claim(tmp_path / "busy", driver.MARKER, "sweep")  # another sweep holds it
     try:

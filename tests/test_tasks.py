@@ -8,8 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from microrobot import scenario
-from microrobot.params import ScenarioError
+from microrobot.schema import scenario
+from microrobot.schema.params import ScenarioError
 from microrobot.tasks import skills
 from microrobot.tasks.base import PhaseFailed, Task
 from microrobot.tasks.params import TaskParams
@@ -55,7 +55,7 @@ def test_a_key_of_no_kind_lists_the_kinds_keys():
 def test_validating_a_scenario_imports_neither_mujoco_nor_the_kernel():
     code = ("import sys; from microrobot import scenario; scenario.load('pick_and_place_gantry'); "
             "scenario.load('motion_point_to_point'); "
-            "print(sorted(m for m in ('mujoco', 'microrobot.kernel', 'microrobot.sim', 'microrobot.model') "
+            "print(sorted(m for m in ('mujoco', 'microrobot.kernel.loop', 'microrobot.kernel.sim', 'microrobot.plant.model') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
@@ -105,7 +105,7 @@ def _fd_solve(sim, kin, names, xy, yaw, fixed):
 
 @pytest.mark.parametrize("name", ["pick_and_place_gantry", "pick_and_place_wafer_stage"])
 def test_the_analytic_ik_agrees_with_finite_differences_far_below_a_nanometre(name):
-    from microrobot.sim import Simulation
+    from microrobot.kernel.sim import Simulation
     from microrobot.tasks.kinematics import ChuckKinematics
 
     s = scenario.load(name, {"layout.axes.x.errors.angle_z_rad": [1e-4, 2e-3]} if name.endswith("gantry") else {})
@@ -147,7 +147,7 @@ class _FakeSim:
 
 
 def test_press_sets_the_law_by_sensor_name_and_fails_its_phase_on_the_deadline():
-    from microrobot.kernel import STOP_SENSOR_ABOVE, STOP_TIME
+    from microrobot.kernel.loop import STOP_SENSOR_ABOVE, STOP_TIME
 
     sim = _FakeSim()
     ctx = skills.Context(sim=sim, layout=None, phase="release")

@@ -14,12 +14,12 @@ import numba
 import numpy as np
 import pytest
 
-from microrobot import scenario
-from microrobot.params import ScenarioError
+from microrobot.schema import scenario
+from microrobot.schema.params import ScenarioError
 from microrobot.physics import sensors
 from microrobot.physics.sensors import FLEXURE, LAT_JOINTS, LAT_SITE, SITE, SPRING
 from microrobot.plant import tool_kinds
-from microrobot.sim import Simulation
+from microrobot.kernel.sim import Simulation
 
 F_WORLD = np.array([3e-4, -2e-4, 5e-5])  # N: lateral 0.36 mN, and 50 uN pushing the tip back (+z)
 THETA = 0.3  # rad: the tool turned, so that the sensor frame is not the world's

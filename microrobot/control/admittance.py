@@ -61,9 +61,9 @@ import numpy as np
 from microrobot.control.estimator import expm
 from microrobot.control.kind import AxisSetup, ControllerKind
 from microrobot.control.trajectory import reference
-from microrobot.params import param
-from microrobot.records import array_field
-from microrobot.stage_kinds import LINEAR
+from microrobot.schema.params import param
+from microrobot.schema.records import array_field
+from microrobot.plant.stage_kinds import LINEAR
 
 
 @dataclasses.dataclass(frozen=True)

@@ -42,7 +42,10 @@ import math
 import numpy as np
 
 from microrobot.control.estimator import discretize
-from microrobot.scenario import Scenario
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the analysis reads a scenario; the control layer imports no schema above it
+    from microrobot.schema.scenario import Scenario
 
 # State of the sampled closed loop.
 STATE = ("x", "v", "z", "f_sensor", "zhat", "integral", "y1", "y2", "y3", "x_prev", "u")
@@ -152,7 +155,7 @@ def force_path(s: Scenario) -> tuple[float, float]:
 def _force_axis_plant(s: Scenario):
     """(The force-controlled axis's moving mass as the controller sees it, the mass its force sensor
     carries: none for the bench's spring sensor)."""
-    from microrobot.model import build
+    from microrobot.plant.model import build
 
     built = build(s.layout, s.dt_s)
     return built.axis(s.force_axis).moving_mass, built.force_sensor_mass_kg

@@ -5,7 +5,7 @@ import dataclasses
 
 from microrobot.control import registry
 from microrobot.control.estimator import EstimatorParams
-from microrobot.params import param, section
+from microrobot.schema.params import param, section
 
 
 # The flat gains of every controller kind ([control.gains], [control.axes.A.gains]): control/registry.py KINDS.

@@ -21,7 +21,7 @@ import dataclasses
 import numba
 import numpy as np
 
-from microrobot.params import param
+from microrobot.schema.params import param
 
 
 @dataclasses.dataclass(frozen=True)

@@ -21,8 +21,8 @@ import numpy as np
 
 from microrobot.control.estimator import discretize, estimator_update
 from microrobot.control.kind import AxisSetup, ControllerKind
-from microrobot.params import param
-from microrobot.records import array_field
+from microrobot.schema.params import param
+from microrobot.schema.records import array_field
 
 
 @dataclasses.dataclass(frozen=True)

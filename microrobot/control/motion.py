@@ -12,7 +12,7 @@ import dataclasses
 from microrobot.control.kind import AxisSetup, ControllerKind
 from microrobot.control.sliding_mode import SlidingModeRecord, switching_bounds
 from microrobot.control.trajectory import ReferenceRecord
-from microrobot.params import param
+from microrobot.schema.params import param
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,7 +15,7 @@ import math
 import numba
 
 from microrobot.control.kind import AxisSetup, ControllerKind
-from microrobot.params import param
+from microrobot.schema.params import param
 
 SINE, RAMP = range(2)
 KINDS = ("sine", "ramp")

@@ -27,7 +27,7 @@ import dataclasses
 import math
 
 from microrobot.control.trajectory import SINE, set_hold, set_ramp
-from microrobot.params import ScenarioError, param
+from microrobot.schema.params import ScenarioError, param
 from microrobot.tasks.registry import DEFAULT_KIND
 
 EXPERIMENTS = ("", "stribeck", "presliding", "ripple")

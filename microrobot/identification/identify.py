@@ -86,9 +86,9 @@ class Result:
 
 def axis_model(axis: str, layout_file: str | None, records_dirs: list[Path]):
     """(layout name, StageParams, moving mass, static load) of `axis`; raises DataError on a bad layout."""
-    from microrobot import scenario as scenario_mod
-    from microrobot.model import build
-    from microrobot.params import ScenarioError
+    from microrobot.schema import scenario as scenario_mod
+    from microrobot.plant.model import build
+    from microrobot.schema.params import ScenarioError
 
     if layout_file is not None:
         table, source, name = {"file": layout_file}, "--layout", layout_file

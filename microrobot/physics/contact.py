@@ -39,7 +39,7 @@ import dataclasses
 import numba
 import numpy as np
 
-from microrobot.params import param
+from microrobot.schema.params import param
 
 # Constant solver impedance d, at MuJoCo's lower bound (mjMINIMP), so that the
 # virtual mass m_v = d/((1-d)*A_hat) is 0.01 % of the moving mass.

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from microrobot.params import param
+from microrobot.schema.params import param
 
 MAX_COEFFICIENTS = 5  # MuJoCo's joint-equality polynomial is quartic
 

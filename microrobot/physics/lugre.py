@@ -30,7 +30,7 @@ import math
 import numba
 import numpy as np
 
-from microrobot.params import param
+from microrobot.schema.params import param
 
 
 @dataclasses.dataclass(frozen=True)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from microrobot.params import param
+from microrobot.schema.params import param
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,7 +13,7 @@ import math
 
 import numba
 
-from microrobot.params import param
+from microrobot.schema.params import param
 
 @dataclasses.dataclass(frozen=True)
 class RippleParams:

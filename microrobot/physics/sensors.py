@@ -59,9 +59,9 @@ import math
 import numba
 import numpy as np
 
-from microrobot.params import param
+from microrobot.schema.params import param
 from microrobot.physics.contact import spring_force
-from microrobot.records import ColumnSpec, array_field
+from microrobot.schema.records import ColumnSpec, array_field
 
 SPRING, SITE, CONTACT, FLEXURE = range(4)
 SOURCE_NAMES = {SPRING: "spring", SITE: "site", CONTACT: "contact", FLEXURE: "flexure"}

@@ -43,9 +43,9 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-from microrobot.layout import APPROACH_VECTORS, LayoutParams
+from microrobot.plant.layout import APPROACH_VECTORS, LayoutParams
 from microrobot.physics.sensors import CONTACT, FLEXURE, LAT_JOINTS, LAT_NONE, LAT_SITE, SITE, SPRING
-from microrobot.stage_kinds import DIRECTION_VECTORS, GEOM, box_inertia, set_inertial
+from microrobot.plant.stage_kinds import DIRECTION_VECTORS, GEOM, box_inertia, set_inertial
 
 GRIPPER_BODY_HALF = (0.004, 0.004, 0.0025)  # m
 MICRO_SOLIMP = (0.9, 0.999, 1e-6, 0.5, 2)  # the `micro` default class's solimp (mjcf/robot.xml)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from microrobot.rundir import claim, lock_is_held
+from microrobot.results.rundir import claim, lock_is_held
 from microrobot.sweeps import execute
 from microrobot.sweeps.spec import SweepSpec
 from microrobot.sweeps.store import Store

@@ -35,8 +35,8 @@ import time
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-from microrobot import model as model_mod
-from microrobot import scenario as scenario_mod
+from microrobot.plant import model as model_mod
+from microrobot.schema import scenario as scenario_mod
 from microrobot.physics.lugre import LuGreParams
 from microrobot.physics.ripple import RippleParams
 from microrobot.tasks.registry import task_kind
@@ -72,7 +72,7 @@ def run_case(case, reuse_models: bool = True, keep_dir: str | None = None) -> di
     """Run one case; returns {case_id, status, message, metrics, wall_s}. Never raises for a run that
     fails: a divergence, a bad value found only at run time, a model that does not build are its
     status 'failed' and message. 'interrupted' (Ctrl-C, SIGTERM) means: not done, run it again."""
-    from microrobot.runner import SetupError, run
+    from microrobot.results.runner import SetupError, run
 
     start = time.perf_counter()
     try:

@@ -48,8 +48,8 @@ from typing import Any
 
 import numpy as np
 
-from microrobot import scenario as scenario_mod
-from microrobot.params import ScenarioError
+from microrobot.schema import scenario as scenario_mod
+from microrobot.schema.params import ScenarioError
 
 TOP_KEYS = ("name", "description", "scenarios", "set", "grid", "sample", "pass", "keep_runs")
 MAX_CASES = 100_000
@@ -318,7 +318,7 @@ def _distribution(dist, key: str, src: str) -> dict:
 def metric_names(s) -> set[str]:
     """The metric names a run of scenario s reports (its mode's metrics, a pick-and-place summary,
     analysis_stable for force scenarios), found by running the metric accumulators on two blank rows."""
-    from microrobot.sim import Simulation
+    from microrobot.kernel.sim import Simulation
     from microrobot.tasks.registry import make_task
 
     sim = Simulation(s)

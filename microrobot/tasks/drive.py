@@ -8,7 +8,7 @@ import threading
 
 import numpy as np
 
-from microrobot.kernel import END, EVENT
+from microrobot.kernel.loop import END, EVENT
 
 
 def drive(sim, task, rows: np.ndarray, free_rows: np.ndarray | None = None, on_rows=None,

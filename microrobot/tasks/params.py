@@ -1,11 +1,11 @@
 """The [task] section's common part and the schedule kind's parameters: dataclasses only (they import
-microrobot.params and nothing of the kernel). Each kind's own parameters live beside its task
+microrobot.schema.params and nothing of the kernel). Each kind's own parameters live beside its task
 (pick_and_place/params.py); task.kind selects which dataclass reads the rest of [task] (registry.py)."""
 from __future__ import annotations
 
 import dataclasses
 
-from microrobot.params import ScenarioError, param
+from microrobot.schema.params import ScenarioError, param
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from microrobot.model import PARK_POS_M, PART_PAIRS
+from microrobot.plant.model import PARK_POS_M, PART_PAIRS
 
 
 class HandledPart:

@@ -15,7 +15,7 @@ import dataclasses
 import importlib
 from typing import Callable
 
-from microrobot.params import ScenarioError
+from microrobot.schema.params import ScenarioError
 from microrobot.tasks.params import ScheduleParams, TaskParams
 from microrobot.tasks.pick_and_place.params import PickAndPlaceParams
 from microrobot.tasks.pick_and_place.params import check as check_pick_and_place
@@ -79,7 +79,7 @@ def make_task(scenario, sim):
 def read_params(raw, origin, replaced=None) -> TaskParams:
     """[task] as read from a scenario (a mapping) -> its kind's params; one-line ScenarioErrors for a
     kind that is not registered and a key that belongs to another kind (or to none)."""
-    from microrobot.params import from_mapping, toml_key
+    from microrobot.schema.params import from_mapping, toml_key
 
     if not isinstance(raw, dict):
         raise ScenarioError(origin("task"), "task", "a table with kind = \"KIND\" and that kind's keys", raw)
@@ -101,7 +101,7 @@ def read_params(raw, origin, replaced=None) -> TaskParams:
 def task_keys():
     """(dotted key, type name, unit, default, doc) of [task]: task.kind, then every kind's own keys, each
     doc prefixed by its kind (`microrobot keys`, docs/keys.md)."""
-    from microrobot.params import iter_keys
+    from microrobot.schema.params import iter_keys
 
     yield ("task.kind", "str", "-", DEFAULT_KIND, "what the robot does: " +
            "; ".join(f"{k}: {kind.doc}" for k, kind in TASK_KINDS.items()) + f" ({' / '.join(TASK_KINDS)})")

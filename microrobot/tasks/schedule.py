@@ -14,11 +14,11 @@ import numpy as np
 
 from microrobot.control.trajectory import SINE, plan_move, set_segment
 from microrobot.identification.experiment import plan as plan_experiment
-from microrobot.kernel import MAX_STOPS, STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_TIME
-from microrobot.model import tray_parts
+from microrobot.kernel.loop import MAX_STOPS, STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_TIME
+from microrobot.plant.model import tray_parts
 from microrobot.physics.sensors import SITE
-from microrobot.scenario import Scenario
-from microrobot.sim import Simulation, SimulationError
+from microrobot.schema.scenario import Scenario
+from microrobot.kernel.sim import Simulation, SimulationError
 from microrobot.tasks.base import Stop, Task
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from microrobot.control.registry import FORCE, MOTION
 from microrobot.control.trajectory import plan_move, set_ramp, set_segment
-from microrobot.kernel import STOP_SENSOR_ABOVE, STOP_SENSOR_BELOW, STOP_TIME
+from microrobot.kernel.loop import STOP_SENSOR_ABOVE, STOP_SENSOR_BELOW, STOP_TIME
 from microrobot.tasks.base import PhaseFailed, Stop
 
 SETTLE_S = 0.01  # wait after a move before checking it, or before taring a sensor

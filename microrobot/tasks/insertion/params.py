@@ -18,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from microrobot.params import ScenarioError, param, section
+from microrobot.schema.params import ScenarioError, param, section
 from microrobot.tasks.params import TaskParams, check_part_task
 from microrobot.tasks.pick_and_place.params import ApproachParams, GraspParams, ReleaseParams
 

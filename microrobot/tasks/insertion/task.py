@@ -31,10 +31,10 @@ import numpy as np
 
 from microrobot.control.registry import MOTION
 from microrobot.control.trajectory import set_hold, set_ramp
-from microrobot.kernel import STOP_AXIS_NEAR, STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_SENSOR_ABOVE, STOP_TIME
-from microrobot.model import CHUCK_TOP_Z, finger_reach, part_slot, tip_reach, tray_parts
-from microrobot.monitors import configure, ratio_median, reset_vector
-from microrobot.params import ScenarioError
+from microrobot.kernel.loop import STOP_AXIS_NEAR, STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_SENSOR_ABOVE, STOP_TIME
+from microrobot.plant.model import CHUCK_TOP_Z, finger_reach, part_slot, tip_reach, tray_parts
+from microrobot.physics.monitors import configure, ratio_median, reset_vector
+from microrobot.schema.params import ScenarioError
 from microrobot.tasks import skills
 from microrobot.tasks.base import PhaseFailed, Stop, Task
 from microrobot.tasks.insertion.model import MONITOR, plate_top

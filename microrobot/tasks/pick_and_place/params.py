@@ -1,11 +1,11 @@
 """Pick-and-place's parameters ([task] with kind = "pick_and_place") and their cross-checks against
-the layout: dataclasses only (microrobot.params and tasks/params.py; nothing of the kernel)."""
+the layout: dataclasses only (microrobot.schema.params and tasks/params.py; nothing of the kernel)."""
 from __future__ import annotations
 
 import dataclasses
 import math
 
-from microrobot.params import ScenarioError, param, section
+from microrobot.schema.params import ScenarioError, param, section
 from microrobot.tasks.params import TaskParams, check_part_task
 
 PHASES = ("move", "approach", "grasp", "lift", "rotate", "place", "release", "retract")

@@ -19,9 +19,9 @@ from __future__ import annotations
 import math
 
 from microrobot.control.trajectory import set_hold
-from microrobot.kernel import STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE
-from microrobot.model import CHUCK_TOP_Z, finger_reach, part_slot, tip_reach, tray_parts
-from microrobot.params import ScenarioError
+from microrobot.kernel.loop import STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE
+from microrobot.plant.model import CHUCK_TOP_Z, finger_reach, part_slot, tip_reach, tray_parts
+from microrobot.schema.params import ScenarioError
 from microrobot.tasks import skills
 from microrobot.tasks.base import PhaseFailed, Stop, Task
 from microrobot.tasks.kinematics import ChuckKinematics

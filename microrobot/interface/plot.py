@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from microrobot.output import read_timeseries
+from microrobot.results.output import read_timeseries
 from microrobot.tasks.registry import DEFAULT_KIND, TASK_KINDS
 
 UM, UN, MM = 1e6, 1e6, 1e3  # display scales: m -> µm, N -> µN, m -> mm

@@ -48,8 +48,8 @@ import numpy as np
 from microrobot.physics.contact import SENSOR_DIST as SLOT_DIST
 from microrobot.physics.contact import SENSOR_FOUND as SLOT_FOUND
 from microrobot.physics.contact import SENSOR_NORMAL_FORCE as SLOT_NORMAL_FORCE
-from microrobot.records import ColumnSpec
-from microrobot.records import array_field
+from microrobot.schema.records import ColumnSpec
+from microrobot.schema.records import array_field
 
 SLOT_SIZE = 8  # one slot of the contact sensor: found, force (3, contact frame: normal first), dist, linvel (3)
 # With the contact frame: found, force (3), dist, normal (3), tangent (3), linvel (3) (mjtConDataField order).

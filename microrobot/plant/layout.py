@@ -24,13 +24,13 @@ from __future__ import annotations
 import dataclasses
 import re
 
-from microrobot.params import ScenarioError, param, section
+from microrobot.schema.params import ScenarioError, param, section
 from microrobot.physics.contact import ContactParams
 from microrobot.physics.geometric_errors import MAX_COEFFICIENTS, GeometricErrorParams
 from microrobot.physics.lugre import LuGreParams
 from microrobot.physics.motor import MotorParams
 from microrobot.physics.ripple import RippleParams
-from microrobot.stage_kinds import GRIPPER, KINDS, LINEAR
+from microrobot.plant.stage_kinds import GRIPPER, KINDS, LINEAR
 
 DIRECTIONS = ("x", "y", "z")
 APPROACH_VECTORS = {"-z": (0.0, 0.0, -1.0), "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),

@@ -17,9 +17,9 @@ import signal
 import sys
 from pathlib import Path
 
-from microrobot import scenario as scenario_mod
-from microrobot.params import ScenarioError
-from microrobot.rundir import RunDirError
+from microrobot.schema import scenario as scenario_mod
+from microrobot.schema.params import ScenarioError
+from microrobot.results.rundir import RunDirError
 
 
 def _load_scenario(args):
@@ -69,7 +69,7 @@ def _cmd_run(args) -> int:
             print(f"error: --spawn: no Rerun viewer beside {sys.executable} or on PATH (it comes with rerun-sdk; "
                   f"or write the recording and open it with `rerun FILE.rrd`)", file=sys.stderr)
             return 2
-    from microrobot.runner import SetupError, run  # imports numba/mujoco: input is good
+    from microrobot.results.runner import SetupError, run  # imports numba/mujoco: input is good
     from microrobot.tasks.drive import RunInterrupted, request_stop
 
     # Ctrl-C and SIGTERM only ask the run to stop; it stops at its next kernel-call boundary (< 1 s),
@@ -120,7 +120,7 @@ def _fmt(value, scale: float = 1.0, digits: str = ".6g") -> str:
 
 def _cmd_columns(args) -> int:
     """The time-series column reference as a Markdown table."""
-    from microrobot.columns import reference_table
+    from microrobot.kernel.columns import reference_table
 
     print(reference_table())
     return 0
@@ -139,7 +139,7 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from microrobot.bench import BENCH_SCENARIOS, bench_model
+    from microrobot.interface.bench import BENCH_SCENARIOS, bench_model
 
     if args.steps < 1:
         print(f"error: --steps: expected an integer >= 1, got {args.steps}", file=sys.stderr)
@@ -288,7 +288,7 @@ def _tls_options(args):
 
 
 def _cmd_sweep(args) -> int:
-    from microrobot.sweep import parse_vary, sweep
+    from microrobot.sweeps.grid import parse_vary, sweep
     from microrobot.sweeps.spec import is_sweep_file
 
     if is_sweep_file(args.scenario):
@@ -331,8 +331,8 @@ def _cmd_plot(args) -> int:
     except ImportError:
         print("error: plot needs matplotlib: pip install -e '.[plot]'", file=sys.stderr)
         return 2
-    from microrobot.plot import PlotError, plot_run
-    from microrobot.rundir import read_status
+    from microrobot.interface.plot import PlotError, plot_run
+    from microrobot.results.rundir import read_status
 
     state = read_status(run_dir)  # "crashed": metrics.json says running, yet no process holds the run
     try:
@@ -353,7 +353,7 @@ def _cmd_plot(args) -> int:
 
 def _model_target(args):
     """The scenario a `model`/`view` TARGET names, or None after printing why not."""
-    from microrobot import standalone
+    from microrobot.interface import standalone
 
     try:
         return standalone.target_scenario(args.target, scenario_mod.parse_set(args.set or []))
@@ -363,7 +363,7 @@ def _model_target(args):
 
 
 def _cmd_model(args) -> int:
-    from microrobot import standalone
+    from microrobot.interface import standalone
 
     s = _model_target(args)
     if s is None:
@@ -386,7 +386,7 @@ def _cmd_model(args) -> int:
 
 
 def _cmd_view(args) -> int:
-    from microrobot import standalone
+    from microrobot.interface import standalone
 
     s = _model_target(args)
     if s is None:
@@ -486,7 +486,7 @@ def _cmd_identify(args) -> int:
         return 2
     from microrobot.identification.identify import figure, identify
 
-    from microrobot.rundir import read_status
+    from microrobot.results.rundir import read_status
 
     # Run directories among the data killed outright: "crashed" (metrics.json still says "running").
     states = {d: read_status(Path(d)) for d in args.data if Path(d).is_dir()}

@@ -74,13 +74,13 @@ import mujoco
 import numba
 import numpy as np
 
-from microrobot._mujoco_c import mj_step
+from microrobot.kernel._mujoco_c import mj_step
 from microrobot.control.registry import OPEN_LOOP, AxisControlRecord, control_step
-from microrobot.monitors import update as update_monitor
+from microrobot.physics.monitors import update as update_monitor
 from microrobot.physics.lugre import LuGreParams, lugre_force_and_update, lugre_mean_force_and_update
 from microrobot.physics.ripple import RippleRecord, ripple_force
 from microrobot.physics.sensors import EncoderRecord, encoder_sample, read_force, sample_force
-from microrobot.records import ColumnSpec, array_field
+from microrobot.schema.records import ColumnSpec, array_field
 
 # What run_until returns (RunRecord.status).
 RUNNING, EVENT, ROWS_FULL, BUDGET_SPENT, END, NON_FINITE, JOINT_LIMIT, MUJOCO_WARNING = range(8)

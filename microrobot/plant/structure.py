@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from microrobot.stage_kinds import CARRIAGE_HALF_M as HORIZONTAL_CARRIAGE_HALF
-from microrobot.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, ROTARY
-from microrobot.stage_kinds import VERTICAL_CARRIAGE_HALF_M as VERTICAL_CARRIAGE_HALF
+from microrobot.plant.stage_kinds import CARRIAGE_HALF_M as HORIZONTAL_CARRIAGE_HALF
+from microrobot.plant.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, ROTARY
+from microrobot.plant.stage_kinds import VERTICAL_CARRIAGE_HALF_M as VERTICAL_CARRIAGE_HALF
 
 STRUCTURE_GROUP = 2  # shown by MuJoCo's viewer and the recorder (groups 0-2), apart from the stages (1)
 RAIL_HALF_THICKNESS = 0.002

@@ -25,9 +25,9 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
-from microrobot import scenario as scenario_mod
-from microrobot.kernel import EVENT
-from microrobot.sim import Simulation
+from microrobot.schema import scenario as scenario_mod
+from microrobot.kernel.loop import EVENT
+from microrobot.kernel.sim import Simulation
 from microrobot.tasks.registry import make_task
 
 # Model name -> the shipped scenario whose set-up is benchmarked.

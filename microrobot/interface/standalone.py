@@ -21,9 +21,10 @@ from pathlib import Path
 
 import mujoco
 
-from microrobot import model, scenario
-from microrobot.params import ScenarioError
-from microrobot.resources import scenarios_dir
+from microrobot.plant import model
+from microrobot.schema import scenario
+from microrobot.schema.params import ScenarioError
+from microrobot.schema.resources import scenarios_dir
 
 LAYOUT_TABLES = ("stack", "axes")  # top-level tables that only a layout file has
 

@@ -15,9 +15,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from microrobot import scenario as scenario_mod
-from microrobot.params import ScenarioError
-from microrobot.runner import run
+from microrobot.schema import scenario as scenario_mod
+from microrobot.schema.params import ScenarioError
+from microrobot.results.runner import run
 
 
 def parse_vary(items: list[str]) -> list[tuple[str, list]]:

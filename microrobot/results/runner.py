@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from microrobot import output
-from microrobot.rundir import RunDir, RunDirError
-from microrobot.scenario import Scenario
-from microrobot.sim import MUJOCO_WARNINGS, Simulation, SimulationError
+from microrobot.results import output
+from microrobot.results.rundir import RunDir, RunDirError
+from microrobot.schema.scenario import Scenario
+from microrobot.kernel.sim import MUJOCO_WARNINGS, Simulation, SimulationError
 from microrobot.tasks.drive import RunInterrupted, drive, signals_deferred
 from microrobot.tasks.registry import make_task
 
@@ -116,7 +116,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
         output.write_json(out_dir / "scenario.json", dataclasses.asdict(s))
         writer = output.TimeseriesWriter(out_dir, names, units, parquet=s.record.timeseries, csv=s.record.csv)
         if record or spawn or connect_url:
-            from microrobot.recording import Recorder  # the only place rerun is imported
+            from microrobot.recording.recorder import Recorder  # the only place rerun is imported
 
             recorder = Recorder(sim.column_registry, path=(out_dir / "recording.rrd") if record else None,
                                 spawn=spawn, connect_url=connect_url, recording_name=s.name, built=sim.built,

@@ -14,17 +14,17 @@ import math
 import mujoco
 import numpy as np
 
-from microrobot import columns as columns_mod
-from microrobot import records
+from microrobot.kernel import columns as columns_mod
+from microrobot.schema import records
 from microrobot.control import registry as controllers
 from microrobot.control.kind import AxisSetup
-from microrobot.kernel import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNING, NON_FINITE, ROWS_FULL, WHAT,
+from microrobot.kernel.loop import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNING, NON_FINITE, ROWS_FULL, WHAT,
                                AxisRecord, RunRecord, StopRecord, run_until)
-from microrobot.metrics import RunMetrics
-from microrobot.model import BuiltModel, build, satisfy_joint_equalities
-from microrobot.monitors import ContactMonitorRecord, summary
+from microrobot.kernel.metrics import RunMetrics
+from microrobot.plant.model import BuiltModel, build, satisfy_joint_equalities
+from microrobot.physics.monitors import ContactMonitorRecord, summary
 from microrobot.physics.sensors import CONTACT, SITE, SPRING, ForceSensorRecord, lateral_seed_state, seed_state
-from microrobot.scenario import Scenario
+from microrobot.schema.scenario import Scenario
 from microrobot.tasks.registry import task_kind
 
 # How far a free body may go before it counts as having left the workspace [m], around the base.

@@ -75,10 +75,10 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from microrobot.columns import group_of
+from microrobot.kernel.columns import group_of
 
 if TYPE_CHECKING:
-    from microrobot.model import BuiltModel
+    from microrobot.plant.model import BuiltModel
 
 _log = logging.getLogger(__name__)
 

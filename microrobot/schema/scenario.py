@@ -25,13 +25,13 @@ from microrobot.control.config import ControlParams, ForceParams, UncertaintyPar
 from microrobot.control.open_loop import DriveParams
 from microrobot.identification.experiment import IdentifyParams
 from microrobot.identification.experiment import check as check_identify
-from microrobot.layout import LayoutParams
-from microrobot.layout import check as check_layout
-from microrobot.params import ScenarioError, from_mapping, iter_keys, param, section
+from microrobot.plant.layout import LayoutParams
+from microrobot.plant.layout import check as check_layout
+from microrobot.schema.params import ScenarioError, from_mapping, iter_keys, param, section
 from microrobot.physics.sensors import SensorParams
 from microrobot.tasks.params import ScheduleParams, TaskParams
 from microrobot.tasks.registry import read_params, task_keys, task_kind
-from microrobot.resources import scenarios_dir, shipped_scenarios
+from microrobot.schema.resources import scenarios_dir, shipped_scenarios
 
 DEFAULT_SCENARIO = "pick_and_place_gantry"
 DEFAULT_LAYOUT = "single_stage"

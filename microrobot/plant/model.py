@@ -33,15 +33,15 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from microrobot.layout import APPROACH_VECTORS, LayoutParams
-from microrobot import structure
+from microrobot.plant.layout import APPROACH_VECTORS, LayoutParams
+from microrobot.plant import structure
 from microrobot.physics import contact, geometric_errors
-from microrobot.resources import mjcf_dir
+from microrobot.schema.resources import mjcf_dir
 from microrobot.plant import tool_kinds
 from microrobot.plant.tool_kinds import (FINGER_SLOTS, GRIPPER_BODY_HALF, MICRO_SOLIMP, ToolHandles, finger_reach,
                                          tip_reach)
 from microrobot.plant.tool_kinds import micro_contact as _micro_contact
-from microrobot.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, StageKind, box_inertia, set_inertial
+from microrobot.plant.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, StageKind, box_inertia, set_inertial
 
 CHUCK_TOP_Z = 0.01  # m, chuck surface above the base
 PARK_POS_M = (0.0, 0.0, -0.1)  # where the handled part waits, under the base, while no part is in play

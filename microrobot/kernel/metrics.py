@@ -38,7 +38,7 @@ import math
 import numba
 import numpy as np
 
-from microrobot.scenario import Scenario
+from microrobot.schema.scenario import Scenario
 
 # No np.dot here: it calls BLAS, whose threads on a loaded machine made a 32768-row chunk take ~250 ns
 # per row instead of ~2 (elementwise products and sums stay in numpy's own loops).

@@ -29,10 +29,10 @@ import dataclasses
 
 import numpy as np
 
-from microrobot.kernel import AXIS_COLUMNS, AxisRecord
-from microrobot.monitors import CONTACT_COLUMN, GAP_COLUMN, PART_COLUMNS, ContactMonitorRecord
+from microrobot.kernel.loop import AXIS_COLUMNS, AxisRecord
+from microrobot.physics.monitors import CONTACT_COLUMN, GAP_COLUMN, PART_COLUMNS, ContactMonitorRecord
 from microrobot.physics.sensors import FLEXURE, GRIP_COLUMN, MEASURED_COLUMN, SITE, VECTOR_COLUMNS, ForceSensorRecord
-from microrobot.records import ColumnSpec, dtype_of, flat_offset
+from microrobot.schema.records import ColumnSpec, dtype_of, flat_offset
 
 # The flat record arrays a column may read, by name: kernel.run_until's `flats` is built in this order
 # (sim.py: tuple(flats[name] for name in FLATS)), a column's `flat` is its index here.
