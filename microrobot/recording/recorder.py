@@ -802,7 +802,9 @@ class Recorder:
     def log_part(self, time_s: float, name: str, pose, half_size_m: float, carrier: str = "chuck") -> None:
         """A micro-part that is not simulated (resting in the tray, or placed): drawn as a box under
         its carrier body's entity at pose (x, y, z, yaw) in the carrier's frame [m, rad] from time_s
-        on; pose None: the part is in play (the simulated handled part shows it) and this one is cleared."""
+        on; pose None: the part is in play (the simulated handled part shows it) and this one is cleared.
+        The box is the handled part's geom ("part": a pin is longer than it is wide), else a cube of
+        half side half_size_m."""
         if self._closed:
             raise RuntimeError("Recorder is closed")
         if self.scene is None:
@@ -818,8 +820,11 @@ class Recorder:
         else:
             x, y, z, yaw = pose
             q = [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]  # xyzw
+            g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "part")
+            half = ([float(v) for v in m.geom_size[g]] if g >= 0 and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+                    else [half_size_m] * 3)
             rr.log(path, rr.Transform3D(translation=[x, y, z], quaternion=q),
-                   rr.Boxes3D(half_sizes=[[half_size_m] * 3], colors=[PART_RGB], fill_mode="solid"),
+                   rr.Boxes3D(half_sizes=[half], colors=[PART_RGB], fill_mode="solid"),
                    recording=self.stream)
         rr.reset_time(recording=self.stream)
 
