@@ -10,6 +10,7 @@ with the spread it is quoted to (`value` +- `tolerance`, or a bound `max` / `min
     .venv/bin/python scripts/readme_numbers.py --fast     # only the claims marked fast (seconds)
     .venv/bin/python scripts/readme_numbers.py --out DIR  # keep the runs in DIR
     .venv/bin/python scripts/readme_numbers.py --sweeps-in DIR  # sweeps already run: DIR/sweep_NAME
+    .venv/bin/python scripts/readme_numbers.py --only insertion_gantry  # only the claims on these scenarios
 
 Prints one line per claim (ok / FAIL, the quoted text, what the run gave) and exits 1 if any claim
 is not reproduced. tests/test_readme_numbers.py checks the fast ones and that every claim's text
@@ -36,7 +37,8 @@ STATS = ("mean", "std", "min", "max", "passed", "cases")
 @dataclasses.dataclass(frozen=True)
 class Claim:
     text: str  # as it stands in README.md
-    metric: str  # metrics.json: "metrics.<name>", "summary.<name>", "contacts.<monitor>.<name>"; a sweep: a metric
+    metric: str  # metrics.json: "metrics.<name>", "summary.<name>", "contacts.<monitor>.<name>", "parts.<k>.<name>"
+    # (k: the part's number in the printed table, from 1); a sweep: a metric
     scenario: str = ""  # a shipped scenario (or a sweep file's variant, with `sweep`)
     set: tuple[tuple[str, object], ...] = ()  # --set overrides of the run
     sweep: str = ""  # a shipped sweep name (scenarios/sweeps/NAME.toml)
@@ -108,9 +110,12 @@ def _toml_value(v) -> str:
 
 def _lookup(record: dict, dotted: str):
     """metrics.json value at "section.rest": the rest is one key (metric names contain dots) or, under
-    contacts, "monitor.key"."""
+    contacts, "monitor.key"; under parts, "k.key" (k from 1)."""
     section, _, rest = dotted.partition(".")
     table = record.get(section) or {}
+    if section == "parts":
+        k, _, key = rest.partition(".")
+        return table[int(k) - 1].get(key) if 0 < int(k) <= len(table) else None
     if section == "contacts":
         monitor, _, key = rest.partition(".")
         return (table.get(monitor) or {}).get(key)
@@ -185,8 +190,10 @@ def main(argv=None) -> int:
     p.add_argument("--fast", action="store_true", help="only the claims marked fast")
     p.add_argument("--out", help="keep the runs here (default: a temporary directory)")
     p.add_argument("--sweeps-in", metavar="DIR", help="read the sweeps from DIR/sweep_NAME/ where they exist")
+    p.add_argument("--only", nargs="+", metavar="SCENARIO", help="only the claims on these scenarios (or sweeps)")
     args = p.parse_args(argv)
-    claims = [c for c in load_claims() if c.fast or not args.fast]
+    claims = [c for c in load_claims() if (c.fast or not args.fast)
+              and (not args.only or c.scenario in args.only or c.sweep in args.only)]
     readme = (REPO / "README.md").read_text()
     missing = [c.text for c in claims if c.text not in readme]
     for text in missing:
