@@ -100,3 +100,38 @@ def test_no_contact_leaves_no_first_contact_and_no_peak():
     assert summary(mon[0]) == {"first_contact_s": None, "peak_force_n": None, "contact_losses": 0.0,
                                "max_force_n": 0.0, "max_penetration_m": 0.0}
     assert mon[0]["gap_m"] == 5e-6
+
+
+def test_simulation_configures_monitors_from_the_model_and_reset_keeps_the_configuration():
+    """Simulation sets each monitor's slot layout from its contact sensor (the insertion kind's pin_hole
+    reports the contact frame, the tip-wafer pair does not); reset_monitor zeroes the statistics only."""
+    from microrobot.kernel.sim import Simulation
+    from microrobot.physics.monitors import CONFIG_FIELDS, SLOT_SIZE_FRAME
+    from microrobot.schema import scenario as scenario_mod
+
+    sim = Simulation(scenario_mod.load("scenarios/insertion_gantry.toml"))
+    m = sim.model
+    for i, name in enumerate(sim.monitor_names):  # independent of configure(): the sensor's own data size
+        sid = m.sensor(f"{name}_contact").id
+        assert sim.contacts[i]["slot"] * sim.contacts[i]["num"] == m.sensor_dim[sid], name
+    pin = sim.contacts[sim.monitor_names.index("pin_hole")]
+    tip = sim.contacts[sim.monitor_names.index("tip_wafer")]
+    assert (pin["slot"], pin["frame"], tip["slot"], tip["frame"]) == (SLOT_SIZE_FRAME, 1, SLOT_SIZE, 0)
+    assert tip["gap_adr"] >= 0
+    pin["ratio_on"] = 1
+    for c in (pin, tip):  # made-up statistics
+        c["force_n"], c["first_contact_s"], c["max_force_n"], c["losses"], c["max_axial_n"] = 1.0, 0.2, 2.0, 3.0, 4.0
+        c["force_world"][:] = 5.0
+        c["ratio_hist"][7] = 6.0
+    before = {n: {k: sim.contacts[i][k].copy() for k in CONFIG_FIELDS} for i, n in enumerate(sim.monitor_names)}
+    for name in ("pin_hole", "tip_wafer"):
+        sim.reset_monitor(name)
+    fresh = ContactMonitorRecord()
+    for name in ("pin_hole", "tip_wafer"):
+        c = sim.contacts[sim.monitor_names.index(name)]
+        for k in CONFIG_FIELDS:
+            assert c[k] == before[name][k], (name, k)
+        assert (c["force_n"], c["first_contact_s"], c["max_force_n"], c["losses"], c["max_axial_n"]) == \
+            (0.0, fresh.first_contact_s, 0.0, 0.0, 0.0)
+        assert not c["force_world"].any() and not c["ratio_hist"].any()
+    assert pin["ratio_on"] == 1 and pin["frame"] == 1

@@ -22,6 +22,7 @@ from microrobot.kernel.loop import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_W
                                AxisRecord, RunRecord, StopRecord, run_until)
 from microrobot.kernel.metrics import RunMetrics
 from microrobot.plant.model import BuiltModel, build, satisfy_joint_equalities
+from microrobot.physics import monitors
 from microrobot.physics.monitors import ContactMonitorRecord, summary
 from microrobot.physics.sensors import CONTACT, SITE, SPRING, ForceSensorRecord, lateral_seed_state, seed_state
 from microrobot.schema.scenario import Scenario
@@ -76,6 +77,7 @@ class Simulation:
         self.contacts = records.array_of(ContactMonitorRecord, [
             ContactMonitorRecord(adr=adr, num=num, gap_adr=self.built.tip_gap_adr if name == "tip_wafer" else -1)
             for name, adr, num in self.built.monitors])
+        monitors.configure(self.contacts, self.model, self.monitor_names)  # slot size, frame: from each sensor
         # The tool kind's force sensors, in declaration order ("tool", then "grip": plant/tool_kinds.py).
         self.sensor_names = list(self.built.tool.sensors)
         sensors = [self._force_sensor(i, h) for i, h in enumerate(self.built.tool.sensors.values())]
@@ -287,10 +289,9 @@ class Simulation:
         return float(self.data.qpos[self.built.axis(axis).qpos_adr])
 
     def reset_monitor(self, name: str) -> None:
-        """Restart contact monitor `name`'s statistics (per-phase peaks)."""
-        i = self.monitor_names.index(name)
-        keep = {k: self.contacts[i][k] for k in ("adr", "num", "peak_window_s", "gap_adr")}
-        records.fill(self.contacts[i], ContactMonitorRecord(**{k: v.item() for k, v in keep.items()}))
+        """Restart contact monitor `name`'s statistics (per-phase peaks), keeping its configuration
+        (monitors.CONFIG_FIELDS: addresses, slot layout, frame, the ratio histogram's arming)."""
+        monitors.reset(self.contacts[self.monitor_names.index(name)])
 
     def request_tare(self, sensor: int) -> None:
         """Zero force sensor `sensor` at the next control sample."""

@@ -175,10 +175,25 @@ def slot_layout(dataspec: int) -> tuple[int, int]:
 
 
 def configure(contacts, model, names) -> None:
-    """Set each monitor record's slot size and frame flag from its contact sensor (NAME_contact) in model."""
+    """Set each monitor record's slot size and frame flag from its contact sensor (NAME_contact) in model
+    (Simulation does it for its monitors when it builds them)."""
     for i, name in enumerate(names):
         slot, frame = slot_layout(int(model.sensor_intprm[model.sensor(f"{name}_contact").id, 0]))
         contacts[i]["slot"], contacts[i]["frame"] = slot, frame
+
+
+# A monitor's configuration (what Simulation sets from the model, and the task's arming of the ratio
+# histogram): reset() keeps these; every other field is a statistic or the latest reading.
+CONFIG_FIELDS = ("adr", "num", "peak_window_s", "gap_adr", "slot", "frame", "ratio_on")
+
+
+def reset(c) -> None:
+    """Restart monitor c's statistics (numpy record c): every field back to ContactMonitorRecord's default
+    but its configuration (CONFIG_FIELDS)."""
+    fresh = ContactMonitorRecord()
+    for f in dataclasses.fields(ContactMonitorRecord):
+        if f.name not in CONFIG_FIELDS:
+            c[f.name] = getattr(fresh, f.name)
 
 
 def reset_vector(c) -> None:

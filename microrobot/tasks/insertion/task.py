@@ -33,7 +33,7 @@ from microrobot.control.registry import MOTION
 from microrobot.control.trajectory import set_hold, set_ramp
 from microrobot.kernel.loop import STOP_AXIS_NEAR, STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_SENSOR_ABOVE, STOP_TIME
 from microrobot.plant.model import CHUCK_TOP_Z, finger_reach, part_slot, tip_reach, tray_parts
-from microrobot.physics.monitors import configure, ratio_median, reset_vector
+from microrobot.physics.monitors import ratio_median, reset_vector
 from microrobot.schema.params import ScenarioError
 from microrobot.tasks import skills
 from microrobot.tasks.base import PhaseFailed, Stop, Task
@@ -73,7 +73,6 @@ class InsertionTask(Task):
         self.chamfer_depth = chamfer_depth(p.hole)
         self.finger_depth = max(0.0, finger_reach(lay) - tip_reach(lay) - lay.tool.tip_radius_m)
         self.monitor = sim.monitor_names.index(MONITOR)
-        configure(sim.contacts, sim.model, sim.monitor_names)  # the pin-hole monitor's frame layout
         self.sites = {site.name: site for site in p.sites}
         self.pins = [PinResult(slot=j.slot, site=j.site) for j in p.parts]
         rng = np.random.default_rng([int(scenario.sensors.seed), 16])
