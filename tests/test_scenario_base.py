@@ -91,3 +91,34 @@ def test_base_is_a_file_key_not_a_set_override(tmp_path):
             cwd=tmp_path)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "--set: base:" in r.stderr and "scenario file" in r.stderr and not any(tmp_path.iterdir())
+
+
+
+@pytest.mark.parametrize("top, key", [
+    # insertion_gantry's file has [control.axes.z.gains] and [control.axes.grip.gains]: the common value
+    # is merged into each before validation, and must still be reported as what the user wrote
+    ('[control.gains]\nadmittance_stiffness_n_per_m = -1\n', "control.gains.admittance_stiffness_n_per_m"),
+    ('[control.gains]\nadmittance_mass_kg = "heavy"\n', "control.gains.admittance_mass_kg"),
+    ('[control.gains]\neta = 0.5\n[control.axes.x.gains]\nphi = 1e-6\n', "control.gains.eta"),
+    ('[control.axes.z.gains]\nadmittance_stiffness_n_per_m = 0\n', "control.axes.z.gains.admittance_stiffness_n_per_m"),
+])
+def test_a_bad_common_gain_names_the_file_and_key_that_wrote_it(tmp_path, top, key):
+    (tmp_path / "t.toml").write_text('base = "insertion_gantry"\n' + top)
+    with pytest.raises(scenario.ScenarioError) as exc:
+        scenario.load(str(tmp_path / "t.toml"))
+    assert (exc.value.source, exc.value.key) == (str(tmp_path / "t.toml"), key), str(exc.value)
+    r = cli("run", str(tmp_path / "t.toml"), "--no-record", cwd=tmp_path) if "stiffness" in key and "axes" not in key \
+        else None
+    if r is not None:  # as the user sees it: one line, exit 2
+        assert r.returncode == 2 and r.stderr.strip() == f"error: {tmp_path / 't.toml'}: {key}: expected a finite " \
+            "number > 0, got -1.0", r.stderr
+
+
+def test_a_bad_per_axis_gain_of_the_base_stays_the_bases(tmp_path):
+    text = (scenarios_dir() / "insertion_gantry.toml").read_text()
+    (tmp_path / "b.toml").write_text(text.replace("[control.axes.z.gains]", "[control.axes.z.gains]\n"
+                                                  "admittance_mass_kg = -3.0", 1))
+    (tmp_path / "t.toml").write_text('base = "b.toml"\n[control.gains]\nadmittance_mass_kg = 1.0\n')
+    with pytest.raises(scenario.ScenarioError) as exc:
+        scenario.load(str(tmp_path / "t.toml"))
+    assert (exc.value.source, exc.value.key) == (str(tmp_path / "b.toml"), "control.axes.z.gains.admittance_mass_kg")

@@ -21,7 +21,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from microrobot.control.config import ControlParams, ForceParams, UncertaintyParams
+from microrobot.control.config import ControlGains, ControlParams, ForceParams, UncertaintyParams
 from microrobot.control.open_loop import DriveParams
 from microrobot.identification.experiment import IdentifyParams
 from microrobot.identification.experiment import check as check_identify
@@ -353,11 +353,12 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
         raise ScenarioError("--set" if key in set_keys else source, key, str(exc), name) from None
     layout_source = str(layout_path)
     raw = {**raw, "layout": _deep_merge(read_toml(layout_path), table)}
+    axis_gains = _axis_gains_keys(raw)
     raw = _merge_axis_gains(raw, origin)
 
     task = read_params(raw.get("task", {}), origin, replaced_key)  # by its kind
     scenario = from_mapping(Scenario, {k: v for k, v in raw.items() if k != "task"}, origin, replaced=replaced_key)
-    return _check_consistency(dataclasses.replace(scenario, task=task), origin)
+    return _check_consistency(dataclasses.replace(scenario, task=task), origin, axis_gains)
 
 
 def schema_keys():
@@ -370,12 +371,32 @@ def schema_keys():
             yield row
 
 
+def _axis_gains_keys(raw: dict) -> dict[str, set[str]]:
+    """The gains each [control.axes.A.gains] table names itself (before _merge_axis_gains): a gain not
+    among them came from [control.gains], and an error in it is reported there."""
+    axes = raw.get("control", {}).get("axes") if isinstance(raw.get("control"), dict) else None
+    if not isinstance(axes, dict):
+        return {}
+    return {axis: set(t["gains"]) for axis, t in axes.items()
+            if isinstance(t, dict) and isinstance(t.get("gains"), dict)}
+
+
+def gains_key(axis: str, name: str, axis_gains: dict[str, set[str]]) -> str:
+    """The key a user wrote for gain `name` of `axis`: control.axes.A.gains.NAME if that axis's table
+    names it, else control.gains.NAME (the value every other axis shares)."""
+    return f"control.axes.{axis}.gains.{name}" if name in axis_gains.get(axis, ()) else f"control.gains.{name}"
+
+
 def _merge_axis_gains(raw: dict, origin) -> dict:
-    """[control.axes.A.gains] on top of [control.gains], so a per-axis table overrides only what it names."""
+    """[control.axes.A.gains] on top of [control.gains], so a per-axis table overrides only what it names.
+    [control.gains] is validated on its own first, so that a bad value there is reported as the
+    control.gains key of the file that wrote it, not as every axis's merged copy (which a base file's
+    [control.axes.A.gains] table would attribute to the base)."""
     control = raw.get("control")
     if not isinstance(control, dict) or not isinstance(control.get("axes"), dict):
         return raw
     base = control.get("gains", {})
+    from_mapping(ControlGains, base, origin, "control.gains.", replaced_key)
     axes = {}
     for axis, table in control["axes"].items():
         if isinstance(table, dict) and isinstance(table.get("gains", {}), dict) and isinstance(base, dict):
@@ -384,7 +405,7 @@ def _merge_axis_gains(raw: dict, origin) -> dict:
     return {**raw, "control": {**control, "axes": axes}}
 
 
-def _check_consistency(s: Scenario, origin) -> Scenario:
+def _check_consistency(s: Scenario, origin, axis_gains: dict[str, set[str]] | None = None) -> Scenario:
     """Checks that involve more than one value."""
     layout = check_layout(s.layout, origin)
     names = tuple(layout.axes)
@@ -461,7 +482,7 @@ def _check_consistency(s: Scenario, origin) -> Scenario:
                                 s.control.estimator.tau)
         for axis in names:
             if s.control.gains_of(axis).eta <= 1.0:
-                key = "control.gains.eta" if axis not in s.control.axes else f"control.axes.{axis}.gains.eta"
+                key = gains_key(axis, "eta", axis_gains or {})
                 raise ScenarioError(origin(key), key, "eta > 1 (the boundary-layer bound needs eta^2 - 1 > 0)",
                                     s.control.gains_of(axis).eta)
     return s
