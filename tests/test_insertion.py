@@ -95,3 +95,47 @@ def test_bad_input_is_one_line_naming_file_and_key(tmp_path, body, key):
     lines = [ln for ln in r.stderr.strip().splitlines() if ln]
     assert len(lines) == 1 and "bad.toml" in lines[0] and key in lines[0], r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]  # nothing created
+
+
+
+def test_pin_hole_force_columns_are_the_monitors_world_vector(tmp_path):
+    """f_pin_hole_x, _y, _z (monitors.PIN_HOLE_COLUMNS) in a one-pin run that lands on the chamfer, a row every
+    step: after every kernel call, the last row's three columns are the pin_hole monitor's force_world as the
+    call left it; every step is a row, so the rows' largest |z| and |(x, y)| reach the monitor's full-rate
+    peaks (the pin's peak_axial_force_n, peak_lateral_force_n); a run without the monitor has no such columns."""
+    import numpy as np
+
+    from microrobot.kernel.sim import Simulation
+    from microrobot.tasks.drive import drive
+    from microrobot.tasks.registry import make_task
+
+    path = tmp_path / "one.toml"
+    path.write_text(BASE.replace("[layout.parts]", "[record]\nevery_n_steps = 1\n[layout.parts]") + _pins(15e-6))
+    s = scenario_mod.load(str(path))
+    sim = Simulation(s)
+    task = make_task(s, sim)
+    names = [f"f_pin_hole_{a}" for a in "xyz"]
+    cols = [sim.columns.index(n) for n in names]
+    t_col = sim.columns.index("t")
+    monitor = sim.contacts[sim.monitor_names.index("pin_hole")]
+    group = {c.name: c.group for c in sim.column_registry}
+    assert {group[n] for n in names} == {"grip"} and group["f_grip"] == "grip"  # the grip/part forces' panel
+    compared, loaded, axial, lateral = [0], [0], [0.0], [0.0]
+
+    def check(done):
+        if not len(done):
+            return
+        assert done[-1, t_col] == pytest.approx(sim.time_s - s.dt_s, abs=1e-3 * s.dt_s)  # the last step's row
+        assert list(done[-1, cols]) == list(monitor["force_world"]), (sim.time_s, done[-1, cols])
+        compared[0] += 1
+        loaded[0] += abs(done[-1, cols[2]]) > 1e-6
+        axial[0] = max(axial[0], float(np.abs(done[:, cols[2]]).max()))
+        lateral[0] = max(lateral[0], float(np.hypot(done[:, cols[0]], done[:, cols[1]]).max()))
+
+    drive(sim, task, np.empty((1024, len(sim.columns))), on_rows=check)
+    pin = task.results(sim.time_s)["parts"][0]
+    assert pin["inserted"] and pin["peak_axial_force_n"] > 20e-6, pin
+    assert compared[0] > 300 and loaded[0] > 10, (compared, loaded)
+    assert axial[0] >= pin["peak_axial_force_n"] * (1 - 1e-12) and lateral[0] >= pin["peak_lateral_force_n"] * (1 - 1e-12)
+    plain = Simulation(scenario_mod.load("robot_touchdown_gantry"))
+    assert not any(n in plain.columns for n in names)

@@ -19,6 +19,7 @@ of the time-series files, the recorder's panels (by group) and the README's colu
   f_measured_x, _y, _z           N      closed loop with a site or flexure force sensor: its
                                         measured force vector, world frame
   f_grip, f_part_wafer, f_part_finger   N   pick-and-place
+  f_pin_hole_x, _y, _z           N      insertion: the true pin-hole contact force on the pin, world frame
 
 Adding a column: a ColumnSpec beside its record's dataclass, and its line in for_run below
 (when a run has it).
@@ -30,7 +31,8 @@ import dataclasses
 import numpy as np
 
 from microrobot.kernel.loop import AXIS_COLUMNS, AxisRecord
-from microrobot.physics.monitors import CONTACT_COLUMN, GAP_COLUMN, PART_COLUMNS, ContactMonitorRecord
+from microrobot.physics.monitors import (CONTACT_COLUMN, GAP_COLUMN, PART_COLUMNS, PIN_HOLE_COLUMNS,
+                                        ContactMonitorRecord)
 from microrobot.physics.sensors import FLEXURE, GRIP_COLUMN, MEASURED_COLUMN, SITE, VECTOR_COLUMNS, ForceSensorRecord
 from microrobot.schema.records import ColumnSpec, dtype_of, flat_offset
 
@@ -58,7 +60,7 @@ CONTROL_COLUMNS = (
 DESIRED_COLUMN = ColumnSpec("f_desired", "N", "control.force.desired_n", "desired contact force (0 while force "
                             "control is off)", "force", "", "force control")
 PLAIN_COLUMNS = (CONTACT_COLUMN, GAP_COLUMN, MEASURED_COLUMN, DESIRED_COLUMN, GRIP_COLUMN, *PART_COLUMNS,
-                 *VECTOR_COLUMNS)  # every column that is no axis's, in a run's order
+                 *VECTOR_COLUMNS, *PIN_HOLE_COLUMNS)  # every column that is no axis's, in a run's order
 TIME_DOC = "time of the row (the state at the start of the physics step)"
 
 
@@ -111,6 +113,7 @@ def for_run(axes, closed_loop: bool, force_axis: int | None, sensors: list[tuple
             cols.append(_column(c, "contacts", monitors.index(c.of)))
     if closed_loop and tool_source in (SITE, FLEXURE):  # last: the columns before keep their places
         cols += [_column(c, "sensors", names.index(c.of)) for c in VECTOR_COLUMNS]
+    cols += [_column(c, "contacts", monitors.index(c.of)) for c in PIN_HOLE_COLUMNS if c.of in monitors]
     return cols
 
 

@@ -68,6 +68,11 @@ PART_COLUMNS = (ColumnSpec("f_part_wafer", "N", "force_n", "part-wafer contact f
                            "part_wafer", "pick-and-place runs only"),
                 ColumnSpec("f_part_finger", "N", "force_n", "part-left finger contact force (true)", "grip",
                            "part_finger_left", "pick-and-place runs only"))
+# The insertion kind's pin-hole monitor (tasks/insertion/model.py: a frame monitor): its world force vector.
+PIN_HOLE_COLUMNS = tuple(ColumnSpec(f"f_pin_hole_{a}", "N", f"force_world.{i}", f"pin-hole contact force on the pin "
+                                    f"from the hole plate, world {a} (MuJoCo's contact forces, true: the pin_hole "
+                                    "monitor's force_world)", "grip", "pin_hole", "insertion runs")
+                         for i, a in enumerate("xyz"))
 
 
 @dataclasses.dataclass
