@@ -63,7 +63,6 @@ from microrobot.control.kind import AxisSetup, ControllerKind
 from microrobot.control.trajectory import reference
 from microrobot.schema.params import param
 from microrobot.schema.records import array_field
-from microrobot.plant.stage_kinds import LINEAR
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,7 +139,7 @@ def admittance_reference(t: float, c, sensors) -> tuple[float, float, float]:
 def direction_of(axis, in_tool_chain: bool) -> np.ndarray:
     """u of f_ext = u . F_on_tool for a built axis (model.AxisInfo): its direction, minus it on the work
     chain; zero for a rotary stage or the gripper (module doc)."""
-    if axis.kind.name != LINEAR:
+    if not axis.kind.linear:
         return np.zeros(3)
     return (1.0 if in_tool_chain else -1.0) * np.asarray(axis.direction, dtype=np.float64)
 

@@ -138,9 +138,9 @@ def check(s, layout, origin) -> None:
     if not p.experiment:
         return
     names = tuple(layout.axes)
-    if p.axis not in names or layout.axes[p.axis].kind == "gripper":
+    if p.axis not in names or layout.kind(p.axis).fingers:
         raise ScenarioError(origin("identify.axis"), "identify.axis", "a linear or rotary stage of the layout ("
-                            f"{', '.join(n for n in names if layout.axes[n].kind != 'gripper')})", p.axis)
+                            f"{', '.join(n for n in names if not layout.kind(n).fingers)})", p.axis)
     if s.control.mode != "motion":
         raise ScenarioError(origin("control.mode"), "control.mode", '"motion" for an identification experiment '
                             "(the stage's own servo runs it)", s.control.mode)

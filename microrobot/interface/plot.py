@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from microrobot.plant.stage_kinds import KINDS
 from microrobot.results.output import read_timeseries
 from microrobot.tasks.registry import DEFAULT_KIND, TASK_KINDS
 
@@ -258,7 +259,7 @@ class _Figures:
         return handles
 
     def rotary(self, axis: str) -> bool:
-        return self.s["layout"]["axes"][axis]["kind"] == "rotary"
+        return KINDS[self.s["layout"]["axes"][axis]["kind"]].rotary
 
     def scaled(self, axis: str, values: np.ndarray) -> tuple[np.ndarray, str]:
         """An axis's position-like values for display: degrees on a rotary stage; on a linear one mm,
@@ -316,7 +317,7 @@ class _Figures:
         if self.s["force"].get("axis"):
             return self.s["force"]["axis"]
         lay = self.s["layout"]
-        along = [n for n in lay["stack"]["tool"] if lay["axes"][n]["kind"] == "linear"
+        along = [n for n in lay["stack"]["tool"] if KINDS[lay["axes"][n]["kind"]].linear
                  and lay["axes"][n]["direction"] == lay["tool"]["approach"][-1]]
         return along[0] if along else self.axes_named()[0]
 

@@ -30,7 +30,7 @@ from microrobot.physics.geometric_errors import MAX_COEFFICIENTS, GeometricError
 from microrobot.physics.lugre import LuGreParams
 from microrobot.physics.motor import MotorParams
 from microrobot.physics.ripple import RippleParams
-from microrobot.plant.stage_kinds import GRIPPER, KINDS, LINEAR
+from microrobot.plant.stage_kinds import KINDS
 
 DIRECTIONS = ("x", "y", "z")
 APPROACH_VECTORS = {"-z": (0.0, 0.0, -1.0), "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),
@@ -197,13 +197,13 @@ class LayoutParams:
     @property
     def gripper_axis(self) -> str | None:
         """The name of the gripper stage, if the layout has one."""
-        return next((n for n, st in self.axes.items() if st.kind == GRIPPER), None)
+        return next((n for n, st in self.axes.items() if KINDS[st.kind].fingers), None)
 
     def pressing_direction(self, axis: str) -> float:
         """+1 if moving stage `axis` towards + presses the tip onto the wafer, -1 if towards -, 0 if it
         cannot (a rotary stage, the gripper, or a linear stage across the approach)."""
         st = self.axes[axis]
-        if st.kind != LINEAR:
+        if not KINDS[st.kind].linear:
             return 0.0
         along = APPROACH_VECTORS[self.tool.approach]["xyz".index(st.direction)]
         sign = 1.0 if axis in self.stack.tool else -1.0  # a work-chain stage moves the wafer instead
@@ -240,7 +240,7 @@ def check(layout: LayoutParams, origin) -> LayoutParams:
             raise ScenarioError(origin("layout.stack"), "layout.stack",
                                 f"each stage exactly once in tool + work ({n!r} appears {stacked.count(n)} times)",
                                 stacked)
-    grippers = [n for n in stacked if layout.axes[n].kind == GRIPPER]
+    grippers = [n for n in stacked if KINDS[layout.axes[n].kind].fingers]
     if len(grippers) > 1:
         raise ScenarioError(origin("layout.stack"), "layout.stack", "at most one gripper stage", grippers)
     if grippers and (grippers[0] not in tool or tool[-1] != grippers[0]):
@@ -298,7 +298,7 @@ def _check_errors(st: StageParams, key: str, origin) -> None:
         k = f"{key}.{f.name}"
         if not c:
             continue
-        if st.kind != LINEAR:
+        if not KINDS[st.kind].linear:
             raise ScenarioError(origin(k), k, f"geometric errors on linear stages only (this one is {st.kind})", c)
         if len(c) > MAX_COEFFICIENTS:
             raise ScenarioError(origin(k), k, f"at most {MAX_COEFFICIENTS} coefficients c0..c4", c)

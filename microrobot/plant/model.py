@@ -41,7 +41,7 @@ from microrobot.plant import tool_kinds
 from microrobot.plant.tool_kinds import (FINGER_SLOTS, GRIPPER_BODY_HALF, MICRO_SOLIMP, ToolHandles, finger_reach,
                                          tip_reach)
 from microrobot.plant.tool_kinds import micro_contact as _micro_contact
-from microrobot.plant.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, StageKind, box_inertia, set_inertial
+from microrobot.plant.stage_kinds import DIRECTION_VECTORS, GEOM, KINDS, StageKind, box_inertia, set_inertial
 
 CHUCK_TOP_Z = 0.01  # m, chuck surface above the base
 PARK_POS_M = (0.0, 0.0, -0.1)  # where the handled part waits, under the base, while no part is in play
@@ -248,7 +248,7 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     spec.option.timestep = dt
     n_parts = layout.parts.rows * layout.parts.cols
     approach = np.array(APPROACH_VECTORS[layout.tool.approach])
-    tool_chain = [n for n in layout.stack.tool if layout.axes[n].kind != GRIPPER]
+    tool_chain = [n for n in layout.stack.tool if not KINDS[layout.axes[n].kind].fingers]
     work_chain = list(layout.stack.work)
     reach, r, clearance = tip_reach(layout), layout.tool.tip_radius_m, layout.tool.clearance_m
     z_wafer = CHUCK_TOP_Z + layout.wafer.thickness_m

@@ -13,7 +13,9 @@ from the kind, never from the stage's name:
                                                                first (a joint equality); last in the tool chain
 
 Adding a kind: a StageKind with its `add_body` (how its bodies and joint are
-built with MjSpec), registered in KINDS below.
+built with MjSpec) and its joint, registered in KINDS below. Code elsewhere asks a kind's
+attributes (`linear`, `rotary`, `fingers`, `unit`), never its name, so a new slide or hinge
+kind is its entry here only.
 """
 from __future__ import annotations
 
@@ -58,6 +60,18 @@ class StageKind:
     encoder_key: str | None  # the SensorParams field with this kind's encoder resolution; None: ideal
     fingers: bool  # the stage drives a follower joint that mirrors it (the gripper's second finger)
     add_body: Callable  # (parent MjsBody, name, StageParams, visual offset) -> the stage's body
+    joint: str = "slide"  # its MuJoCo joint: "slide" or "hinge"
+
+    @property
+    def rotary(self) -> bool:
+        """A hinge: it turns the tool or the wafer about its direction (angles, torques)."""
+        return self.joint == "hinge"
+
+    @property
+    def linear(self) -> bool:
+        """A positioning slide: it moves the tool or the wafer along its direction (a slide that drives no
+        fingers): it can press the tip onto the wafer, carry geometric errors, yield in admittance."""
+        return self.joint == "slide" and not self.fingers
 
 
 def _add_linear(parent, name: str, st, visual_offset):
@@ -98,6 +112,6 @@ def _add_gripper(parent, name: str, st, visual_offset):
 
 KINDS: dict[str, StageKind] = {
     LINEAR: StageKind(LINEAR, "m", "N", "encoder_resolution_m", False, _add_linear),
-    ROTARY: StageKind(ROTARY, "rad", "N*m", "encoder_resolution_rad", False, _add_rotary),
+    ROTARY: StageKind(ROTARY, "rad", "N*m", "encoder_resolution_rad", False, _add_rotary, joint="hinge"),
     GRIPPER: StageKind(GRIPPER, "m", "N", None, True, _add_gripper),
 }

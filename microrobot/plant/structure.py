@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from microrobot.plant.stage_kinds import CARRIAGE_HALF_M as HORIZONTAL_CARRIAGE_HALF
-from microrobot.plant.stage_kinds import DIRECTION_VECTORS, GEOM, GRIPPER, ROTARY
+from microrobot.plant.stage_kinds import DIRECTION_VECTORS, GEOM, KINDS
 from microrobot.plant.stage_kinds import VERTICAL_CARRIAGE_HALF_M as VERTICAL_CARRIAGE_HALF
 
 STRUCTURE_GROUP = 2  # shown by MuJoCo's viewer and the recorder (groups 0-2), apart from the stages (1)
@@ -47,13 +47,13 @@ SENSOR_RGBA = (0.85, 0.2, 0.2, 1)
 
 
 def _vertical(st) -> bool:
-    return st.kind != ROTARY and st.direction == "z"
+    return not KINDS[st.kind].rotary and st.direction == "z"
 
 
 def carriage_offsets(layout) -> dict[str, tuple[float, float, float]]:
     """Where each stage's carriage (or rotor) is drawn, in its body's frame [m] (see module doc)."""
     offsets: dict[str, tuple[float, float, float]] = {}
-    tool = [n for n in layout.stack.tool if layout.axes[n].kind != GRIPPER]
+    tool = [n for n in layout.stack.tool if not KINDS[layout.axes[n].kind].fingers]
     if layout.tool.approach != "-z":  # the bench: carriages stacked under the tool arm, each on its rail
         for k, name in enumerate(tool + list(layout.stack.work)):
             offsets[name] = (0.0, 0.0, -BENCH_ARM_CLEARANCE - HORIZONTAL_CARRIAGE_HALF[2] - 0.016 * k)
@@ -71,7 +71,7 @@ def _tool_stack(layout, tool: list[str]) -> list[tuple[str, float]]:
     out = []
     for name in reversed(tool):
         st = layout.axes[name]
-        if st.kind == ROTARY:
+        if KINDS[st.kind].rotary:
             out.append((name, h + ROTOR_HALF[1]))
             h += 2 * ROTOR_HALF[1] + 2 * STATOR_HALF[1]
         elif _vertical(st):
@@ -89,7 +89,7 @@ def _work_stack(layout) -> list[tuple[str, float]]:
     out = []
     for name in reversed(list(layout.stack.work)):
         st = layout.axes[name]
-        if st.kind == ROTARY:
+        if KINDS[st.kind].rotary:
             out.append((name, h - ROTOR_HALF[1]))
             h -= 2 * ROTOR_HALF[1] + 2 * STATOR_HALF[1]
         elif _vertical(st):
@@ -144,14 +144,14 @@ def add(spec, layout, offsets: dict[str, tuple[float, float, float]], tool_body_
     for chain, first in ((layout.stack.tool, "tool_mount"), (layout.stack.work, "work_mount")):
         parent = first
         for name in chain:
-            if layout.axes[name].kind != GRIPPER:
+            if not KINDS[layout.axes[name].kind].fingers:
                 parents[name] = parent
                 parent = f"{name}_stage"
     if layout.tool.approach != "-z":  # the bench: a rail under each linear carriage, a riser under the rails
         bottom = 0.0
         for name, parent in parents.items():
             st = layout.axes[name]
-            if st.kind != ROTARY:
+            if not KINDS[st.kind].rotary:
                 face, _ = _rail(spec.body(parent), name, st, np.array(offsets[name]), below=True)
                 bottom = min(bottom, face)
         base_top = -layout.wafer.diameter_m / 2 - 1e-3  # the wafer stands on the base
@@ -165,7 +165,7 @@ def add(spec, layout, offsets: dict[str, tuple[float, float, float]], tool_body_
     for name in reversed(list(layout.stack.work)):
         st, parent = layout.axes[name], spec.body(parents[name])
         carriage = np.array(offsets[name])
-        if st.kind == ROTARY:
+        if KINDS[st.kind].rotary:
             z = carriage[2] - ROTOR_HALF[1] - STATOR_HALF[1]
             _cylinder(parent, f"{name}_stator", [0, 0, z], STATOR_HALF[0], STATOR_HALF[1], DARK)
             bottom = z - STATOR_HALF[1]
@@ -187,7 +187,7 @@ def add(spec, layout, offsets: dict[str, tuple[float, float, float]], tool_body_
         return
     lowest = tool[-1]
     st = layout.axes[lowest]
-    low = offsets[lowest][2] - (ROTOR_HALF[1] if st.kind == ROTARY else
+    low = offsets[lowest][2] - (ROTOR_HALF[1] if KINDS[st.kind].rotary else
                                 VERTICAL_CARRIAGE_HALF[2] if _vertical(st) else HORIZONTAL_CARRIAGE_HALF[2])
     top = 2 * SENSOR_HALF[1]
     _box(spec.body(f"{lowest}_stage"), "hanger", [0, 0, (low + top) / 2],
@@ -196,7 +196,7 @@ def add(spec, layout, offsets: dict[str, tuple[float, float, float]], tool_body_
     for name in tool:
         st, parent = layout.axes[name], spec.body(parents[name])
         carriage = np.array(offsets[name])
-        if st.kind == ROTARY:
+        if KINDS[st.kind].rotary:
             z = carriage[2] + ROTOR_HALF[1] + STATOR_HALF[1]
             _cylinder(parent, f"{name}_stator", [0, 0, z], STATOR_HALF[0], STATOR_HALF[1], DARK)
             face = z + STATOR_HALF[1]
@@ -214,7 +214,7 @@ def _carrier(spec, layout, first: str, offsets, top_face: float, reach: float, f
     to the first stage (a wafer stage's Z). floor: the base top in this frame."""
     mount = spec.body("tool_mount")
     st = layout.axes[first]
-    if st.kind != ROTARY and not _vertical(st):
+    if not KINDS[st.kind].rotary and not _vertical(st):
         d = np.array(DIRECTION_VECTORS[st.direction])
         span = reach + 0.02
         beam_z = top_face + BEAM_HALF[1]

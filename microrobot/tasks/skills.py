@@ -63,7 +63,7 @@ def move_axes(ctx: Context, targets: dict, check: bool = True):
     t_end = t0 + segments[0].T
     limit = t0 + max(ctx.move_timeout_s, segments[0].T + SETTLE_S)
     yield [Stop(STOP_TIME, value=t_end + SETTLE_S, reason="move done")]
-    tol = {n: ctx.move_tolerance_rad if lay.axes[n].kind == "rotary" else ctx.move_tolerance_m for n in names}
+    tol = {n: ctx.move_tolerance_rad if lay.kind(n).rotary else ctx.move_tolerance_m for n in names}
     while check:
         off = {n: abs(sim.position(n) - targets[n]) for n in names}
         if all(off[n] <= tol[n] for n in names):

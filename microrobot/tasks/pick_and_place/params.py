@@ -162,7 +162,7 @@ def check(s, origin) -> None:
     mu_g = lay.parts.friction * 9.81
     for name in lay.stack.work:
         st = lay.axes[name]
-        if st.kind == "linear" and st.max_acc >= mu_g:
+        if lay.kind(name).linear and st.max_acc >= mu_g:
             key = f"layout.axes.{name}.max_acc"
             raise ScenarioError(origin(key), key, f"< parts.friction * g = {mu_g:.3g} m/s^2, so that parts resting "
                                 "on the moving chuck do not slide", st.max_acc)
