@@ -456,11 +456,11 @@ def test_only_the_recorder_imports_rerun():
     code = ("import sys, microrobot.results.runner, microrobot.kernel.sim, microrobot.plant.model, microrobot.interface.cli, microrobot.kernel.metrics; "
             "sys.exit('rerun' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
-    package = Path(rec_mod.__file__).parent
+    package = Path(rec_mod.__file__).parent.parent  # the whole microrobot package
     # The SDK (rerun, rerun.blueprint), not rerun_cli: the package that only holds the viewer binary.
     sdk = re.compile(r"^\s*(import rerun(\s|\.|$)|from rerun(\s|\.))", re.M)
     importers = sorted(p.relative_to(package).as_posix() for p in package.rglob("*.py") if sdk.search(p.read_text()))
-    assert importers == ["recording.py"]
+    assert importers == ["recording/recorder.py"]
 
 
 def test_robot_recording_poses_stages_and_the_coupled_finger(tmp_path):

@@ -53,7 +53,7 @@ def test_a_key_of_no_kind_lists_the_kinds_keys():
 
 
 def test_validating_a_scenario_imports_neither_mujoco_nor_the_kernel():
-    code = ("import sys; from microrobot import scenario; scenario.load('pick_and_place_gantry'); "
+    code = ("import sys; from microrobot.schema import scenario; scenario.load('pick_and_place_gantry'); "
             "scenario.load('motion_point_to_point'); "
             "print(sorted(m for m in ('mujoco', 'microrobot.kernel.loop', 'microrobot.kernel.sim', 'microrobot.plant.model') "
             "if m in sys.modules))")
