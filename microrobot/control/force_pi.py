@@ -86,7 +86,7 @@ def fill(c, setup: AxisSetup) -> None:
     """The force law: the tool's sensor, pressing direction, gains and the estimator's matrices."""
     s, g = setup.scenario, setup.gains
     f = c.force
-    # desired_n stays 0 until force control starts (task.py sets it): f_desired is what was asked.
+    # desired_n stays 0 until force control starts (the task sets it): f_desired is what was asked.
     f.sensor, f.direction, f.desired_n = setup.tool_sensor, s.layout.pressing_direction(setup.axis.name), 0.0
     f.K_p, f.K_i, f.feedforward = g.K_p, g.K_i, int(s.control.estimator.feedforward)
     f.Ad, f.Bd = discretize(s.control.estimator, s.control.sample_period_s)

@@ -20,7 +20,7 @@ kind, so that switching modes keeps the servo's observer state, and the outputs
 every mode writes, ControlOutputs: the columns `A.pos_des`, `A.vel_des`,
 `A.acc_des`, `A.s`, `A.f_friction_est`), ControlGains (control/config.py: the
 flat keys of [control.gains] and [control.axes.A.gains]), the choices of
-`control.mode`, how sim.py fills an axis (fill_axis), switches its mode
+`control.mode`, how kernel/sim.py fills an axis (fill_axis), switches its mode
 (set_mode) and changes its gains (set_gains).
 
 Adding a controller: a module with its record dataclass, its gains dataclass
@@ -30,7 +30,7 @@ entry in KINDS, its mode constant (`NAME = MODES.index("name")`) and one
 branch in `control_step` (numba compiles branches, not a table of functions).
 Its scenario keys appear in `microrobot keys` (regenerate docs/keys.md); a
 mode that a whole run can be in (a run_doc) also needs its run metrics
-(metrics.py), since `control.mode` offers it.
+(kernel/metrics.py), since `control.mode` offers it.
 """
 from __future__ import annotations
 

@@ -2,8 +2,8 @@
 
 Each record declares its own columns beside its dataclass (records.ColumnSpec: the field it
 reads, its unit, the panel group the recorder draws it in, the sensor or monitor it belongs
-to by name): the axis outputs in kernel.py, the force sensors' in physics/sensors.py, the
-contact monitors' in monitors.py; the controller outputs below (control/ is the controllers'
+to by name): the axis outputs in loop.py, the force sensors' in physics/sensors.py, the
+contact monitors' in physics/monitors.py; the controller outputs below (control/ is the controllers'
 own). This module gathers them for a run: the same registry gives the kernel's row writes
 (each column is gathered from a field of a kernel record, viewed as flat float64), the header
 of the time-series files, the recorder's panels (by group) and the README's column table

@@ -17,7 +17,7 @@ Each physics step k (time t = k*dt), in this fixed order:
      the bristle state z advanced by dt;
   3. mj_step; MuJoCo's instability warnings checked;
   4. sensors: every force sensor's register from the step just taken;
-  5. contact monitors: forces and full-rate statistics (monitors.py);
+  5. contact monitors: forces and full-rate statistics (physics/monitors.py);
   6. every `every_n` steps, one row: each column gathered from the records
      (columns.py), into a preallocated buffer;
   7. every step, one metrics row (t, the step's length h, then the few columns

@@ -1,7 +1,7 @@
 """One scenario's plant, sensors, monitors and controllers as kernel records, advanced by the kernel.
 
 `Simulation` turns a validated scenario and its compiled model into the
-records kernel.run_until works on (records.py generates their layouts from the
+records kernel.run_until works on (schema/records.py generates their layouts from the
 dataclasses), and offers the task layer (tasks/) what it may change between
 events: an axis's mode and reference, a sensor's tare, the stop conditions.
 It never imports Rerun and writes no files: the runner does that.
@@ -33,7 +33,7 @@ WORKSPACE_MARGIN_M = 0.05
 # Metrics rows (one per physics step) the kernel writes before they go to the metrics: ~1 ms of
 # Python per call against the steps' ~0.1 s.
 METRIC_ROWS = 32768
-# Adaptive stepping (kernel.py): the largest omega*H of a spring joint that is not at least critically
+# Adaptive stepping (loop.py): the largest omega*H of a spring joint that is not at least critically
 # damped, and of each axis's friction presliding mode, that a large step H may have.
 STIFF_OMEGA_H = 0.2
 
@@ -221,7 +221,7 @@ class Simulation:
 
     def _large_step(self) -> int:
         """Physics steps in a large step: stepping.dt_max_s / dt_s, reduced (to a divisor) until every
-        stiff element is integrated accurately at it (kernel.py); 1 with adaptive stepping off, in open
+        stiff element is integrated accurately at it (loop.py); 1 with adaptive stepping off, in open
         loop (whose drive is evaluated every step), and where rows come more often than large steps
         could end (record.every_n_steps not a multiple of it: the run then steps exactly as with
         stepping.adaptive = false, which self.stepping_note says)."""

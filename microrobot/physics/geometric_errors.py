@@ -14,7 +14,7 @@ Each error is a polynomial in the normalized position u = (q - home) / H, H = ha
 
 Named by the world axis they act along or about: `straightness_<a>_m` for a cross axis a (not the
 stage's own: a positioning error along the travel is what the encoder measures), `angle_<a>_rad`
-about axis a (about its own axis it is the roll). The model (model.py) builds them as MuJoCo joints
+about axis a (about its own axis it is the roll). The model (plant/model.py) builds them as MuJoCo joints
 on a body between the stage and what it carries, each held to its polynomial of the stage's joint by
 a joint equality (MuJoCo's polycoef is exactly this quartic; a periodic term would have to be
 fitted by it). The rotations pivot at the carriage's guide, so the Abbe arm is the model's own

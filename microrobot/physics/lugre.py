@@ -60,7 +60,7 @@ def stribeck_level(v: float, F_c: float, F_s: float, v_s: float) -> float:
 def lugre_force_and_update(z: float, v: float, dt: float, p) -> tuple[float, float]:
     """Friction force at state (z, v) and the bristle state one step dt later.
 
-    p is a LuGreParams record (records.py). The force is
+    p is a LuGreParams record (schema/records.py). The force is
     computed from the state at the start of the step, so the force MuJoCo is
     given and the state it is computed from belong together.
     """
@@ -85,7 +85,7 @@ def steady_state_friction(v, p: LuGreParams):
 
 @numba.njit(cache=True, inline="always")
 def lugre_mean_force_and_update(z: float, v: float, dt: float, n: int, p) -> tuple[float, float]:
-    """One large step of n steps dt at speed v (adaptive stepping, kernel.py): the mean of the forces
+    """One large step of n steps dt at speed v (adaptive stepping, kernel/loop.py): the mean of the forces
     that n calls of lugre_force_and_update would give, and the bristle state after them.
 
     With v held, the n steps' states are z_i = z_ss + (z - z_ss) * r^i (r = exp(-a*dt)), so their

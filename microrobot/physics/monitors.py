@@ -58,7 +58,7 @@ SLOT_NORMAL, SLOT_TANGENT = 5, 8
 RATIO_BINS, RATIO_MAX = 2048, 4.0  # the |lateral| / |axial| histogram: 2e-3 wide bins
 PEAK_WINDOW_S = 0.05  # peak_force_n: the largest force within this time after first contact
 
-# The columns contact monitors give a run (columns.py): the tip-wafer pair's in every run, the handled
+# The columns contact monitors give a run (kernel/columns.py): the tip-wafer pair's in every run, the handled
 # part's (its monitors exist in pick-and-place layouts) while a part is in play.
 CONTACT_COLUMN = ColumnSpec("f_contact", "N", "force_n", "tip-wafer contact force (MuJoCo's solved normal force)",
                             "force", "tip_wafer")

@@ -32,7 +32,7 @@ class RippleParams:
 
 @dataclasses.dataclass
 class RippleRecord:
-    """Kernel record of the ripple in effect (records.py)."""
+    """Kernel record of the ripple in effect (schema/records.py)."""
 
     A_r1: float = 0.0  # N (N*m on a rotary stage)
     A_r2: float = 0.0  # N (N*m)

@@ -144,7 +144,7 @@ class ForceSensorRecord:
     rng_lateral: np.uint64 = 0  # the lateral components' noise generator state (splitmix64)
 
 
-# The columns force sensors give a run (columns.py): the tool's pressing component under force control,
+# The columns force sensors give a run (kernel/columns.py): the tool's pressing component under force control,
 # its world vector in closed loop (a site or flexure sensor), the grip force in pick-and-place.
 MEASURED_COLUMN = ColumnSpec("f_measured", "N", "measured", "force-sensor reading the controller used (tared "
                              "once force control starts)", "force", "tool", "force control")

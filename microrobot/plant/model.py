@@ -83,7 +83,7 @@ class BuiltModel:
     handled_part_qpos_adr: int = -1  # its free joint's qpos address (position, then quaternion wxyz)
     # The geometric errors' joints (qpos addresses): what a planner's nominal kinematics sets to 0.
     error_qpos_adr: list[int] = dataclasses.field(default_factory=list)
-    # Contact monitors (monitors.py): (name, sensordata address, slots), the tip-wafer pair first.
+    # Contact monitors (physics/monitors.py): (name, sensordata address, slots), the tip-wafer pair first.
     monitors: list[tuple[str, int, int]] = dataclasses.field(default_factory=list)
 
     def axis(self, name: str) -> AxisInfo:
@@ -140,7 +140,7 @@ def _add_chuck(spec, parent, layout: LayoutParams, parts_as_geoms: bool) -> None
 
     The wafer is drawn (and touched by the tip) as a disc; parts and fingers touch a box of the same
     top surface (box-box contacts are MuJoCo primitives, exact at the nanometre). Parts that are not
-    in play are not simulated (the task keeps their poses: pick_and_place.py); the one in play is the
+    in play are not simulated (the task keeps their poses: tasks/part.py); the one in play is the
     handled part, a free body (_add_handled_part)."""
     w, p = layout.wafer, layout.parts
     chuck = parent.add_body(name="chuck")
@@ -364,7 +364,7 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
 
 def _contact_dataspec(frame: bool = False) -> int:
     """Bit field of the contact sensor's data="found force dist linvel" (frame: "found force dist normal
-    tangent linvel", for a monitor that sums its force vectors in the world frame: monitors.py)."""
+    tangent linvel", for a monitor that sums its force vectors in the world frame: physics/monitors.py)."""
     c = mujoco.mjtConDataField
     bits = (1 << int(c.mjCONDATA_FOUND)) | (1 << int(c.mjCONDATA_FORCE)) | (1 << int(c.mjCONDATA_DIST)) | \
         (1 << int(c.mjCONDATA_LINVEL))

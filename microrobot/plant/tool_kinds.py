@@ -78,7 +78,7 @@ class MonitorDecl:
 
 @dataclasses.dataclass(frozen=True)
 class ForceSensorHandle:
-    """What sim.py needs of one force sensor in the compiled model (ForceSensorRecord's fields)."""
+    """What kernel/sim.py needs of one force sensor in the compiled model (ForceSensorRecord's fields)."""
 
     name: str
     source: int

@@ -17,7 +17,7 @@ nanoseconds: Rerun's resolution):
   <tip entity>/closeup               the close-up view's frame: the tip, in millimetres
 
 Signals (one scalar series per column, SeriesLines name carries the unit), by the
-column's declared group (columns.py; records.ColumnSpec.group):
+column's declared group (kernel/columns.py; records.ColumnSpec.group):
   axes/<axis>/<quantity>             group "motion": per-axis columns (`x.pos` -> axes/x/pos), SI
   force/<name>                       groups "force" (f_contact, f_measured, f_desired),
                                      "grip" (f_grip, the part's forces) and "force_vector"
@@ -503,7 +503,7 @@ class Recorder:
         if units is None:  # the run's column registry (columns.Column): names, units, groups from it
             groups = [c.group for c in columns]
             columns, units = [c.name for c in columns], [c.unit for c in columns]
-        else:  # names and units: the groups the columns declare (columns.py)
+        else:  # names and units: the groups the columns declare (kernel/columns.py)
             groups = [group_of(c) for c in columns]
         if columns[0] != "t":
             raise ValueError(f"column 0 must be t, got {columns[0]!r}")

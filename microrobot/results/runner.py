@@ -122,7 +122,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
                                 spawn=spawn, connect_url=connect_url, recording_name=s.name, built=sim.built,
                                 free_qpos_adr=sim.free_qpos_adr, viewer=viewer,
                                 focus_axis=sim.axis_names[sim.force_axis] if sim.force_axis is not None else None)
-        metrics = sim.metrics  # fed by the simulation at the physics rate (metrics.py), not from the rows
+        metrics = sim.metrics  # fed by the simulation at the physics rate (kernel/metrics.py), not from the rows
         rows = np.empty((CHUNK_ROWS, len(names)))
         # The micro-parts' poses with each row, for the recording only (not in the time series).
         free_rows = np.empty((CHUNK_ROWS, len(sim.free_qpos_adr))) if recorder is not None else None
@@ -194,7 +194,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
             "ending": ending,
             "t_end_s": sim.time_s,
             "steps": sim.step_index,
-            "large_steps": sim.large_steps,  # adaptive stepping: how many of the steps were large (kernel.py)
+            "large_steps": sim.large_steps,  # adaptive stepping: how many of the steps were large (kernel/loop.py)
             "stepping": sim.stepping_note,  # adaptive (its large step) or fixed, and why
             "setup_s": start - setup_start,
             "wall_time_s": wall,

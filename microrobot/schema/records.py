@@ -1,6 +1,6 @@
 """Kernel records: numpy structured dtypes generated from plain dataclasses.
 
-The compiled step loop (kernel.py) reads and writes every component's parameters
+The compiled step loop (kernel/loop.py) reads and writes every component's parameters
 and state by field name (`axis.friction.sigma_0`, `sensor.tare`), on numpy
 structured arrays that numba compiles to plain loads and stores. The dtype of
 each record is generated here from the component's dataclass, so the packing
@@ -11,7 +11,7 @@ Field types: float -> float64, int and bool -> int64, np.uint64 -> uint64 (a
 generator state), a nested dataclass -> a
 nested record, and `array_field(shape)` -> a float64 sub-array. Every field is
 8 bytes wide, so a record array can also be viewed as flat float64 (the column
-registry reads outputs that way: columns.py).
+registry reads outputs that way: kernel/columns.py).
 """
 from __future__ import annotations
 
@@ -92,11 +92,11 @@ def flat(array: np.ndarray) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True)
 class ColumnSpec:
-    """An output column a record declares beside its dataclass (columns.py gathers them for a run).
+    """An output column a record declares beside its dataclass (kernel/columns.py gathers them for a run).
 
     key: the column name (an axis column: A.key); quantity: a key of columns.UNITS (per stage kind),
     or a plain unit; field: the dotted path of the record's float64 field; group: the panel the
-    recorder draws it in ("motion", "force", "force_vector", "grip", "gap"; recording.py); of: the
+    recorder draws it in ("motion", "force", "force_vector", "grip", "gap"; recording/recorder.py); of: the
     named sensor or monitor whose record it reads ("" for an axis); scope: when a run has it (the
     reference table's note)."""
 

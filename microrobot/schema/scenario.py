@@ -74,7 +74,7 @@ class RecordParams:
 
 @dataclasses.dataclass(frozen=True)
 class SteppingParams:
-    """Adaptive time stepping (kernel.py): the large step dt_max_s where nothing can touch, dt_s elsewhere."""
+    """Adaptive time stepping (kernel/loop.py): the large step dt_max_s where nothing can touch, dt_s elsewhere."""
 
     adaptive: bool = param(False, "-", "take the large step dt_max_s while no contact can occur within it (and "
                            "within settle_s after it), every axis is under a sampled controller and no free body "

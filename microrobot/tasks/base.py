@@ -42,7 +42,7 @@ class Event:
 
 
 class Task:
-    """The interface the runner drives (runner.py, drive.py); every hook has a neutral default.
+    """The interface the runner drives (results/runner.py, drive.py); every hook has a neutral default.
 
     start(sim)      arm the first phase's stops (sim.set_stops) at t = 0
     on_event(sim)   the kernel stopped on one of the task's conditions (sim.fired_stop)

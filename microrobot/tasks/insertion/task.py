@@ -1,5 +1,5 @@
 """Peg-in-hole insertion (task.kind = "insertion"): pins from the tray into the holes of a plate on the
-process wafer (params.py: keys and the geometry; model.py: the plate and the pin-hole monitor).
+process wafer (params.py: keys and the geometry; plant/model.py: the plate and the pin-hole monitor).
 
 Each pin's cycle, every step ending on a condition the kernel detects at the exact step:
 
