@@ -20,6 +20,7 @@ from pathlib import Path
 from microrobot.schema import scenario as scenario_mod
 from microrobot.schema.params import ScenarioError
 from microrobot.results.rundir import RunDirError
+from microrobot.tasks.table import fmt as _fmt
 
 
 def _load_scenario(args):
@@ -105,17 +106,6 @@ def _cmd_run(args) -> int:
     for key, value in result.metrics.items():
         print(f"  {key} = {_fmt(value)}")
     return 0
-
-
-def _fmt(value, scale: float = 1.0, digits: str = ".6g") -> str:
-    """A metric for the terminal: `never` where there is no value."""
-    if value is None:
-        return "never"
-    if isinstance(value, bool):
-        return str(value).lower()
-    if isinstance(value, float):
-        return format(value * scale, digits)
-    return str(value)
 
 
 def _cmd_columns(args) -> int:

@@ -19,7 +19,7 @@ import dataclasses
 import math
 
 from microrobot.schema.params import ScenarioError, param, section
-from microrobot.tasks.params import TaskParams, check_part_task
+from microrobot.tasks.params import PartParams, SiteParams, TaskParams, check_part_task, check_sites_and_parts
 from microrobot.tasks.pick_and_place.params import ApproachParams, GraspParams, ReleaseParams
 
 SEARCH_STRATEGIES = ("spiral", "none")
@@ -27,22 +27,9 @@ LATERAL_MODES = ("admittance", "motion")
 
 
 @dataclasses.dataclass(frozen=True)
-class HoleSiteParams:
-    """A hole on the process wafer ([[task.sites]]), in the chuck frame (wafer centre at 0)."""
+class PinJobParams(PartParams):
+    """One pin to insert ([[task.parts]]): where it is taken from and which hole (site) it goes into."""
 
-    name: str = param("", "-", "hole name, referred to by [[task.parts]]")
-    x_m: float = param(0.0, "m", "hole centre x on the wafer")
-    y_m: float = param(0.0, "m", "hole centre y on the wafer")
-    theta_rad: float = param(0.0, "rad", "orientation of the square hole (and of the pin in it)")
-
-
-@dataclasses.dataclass(frozen=True)
-class PinJobParams:
-    """One pin to insert ([[task.parts]]): where it is taken from and which hole it goes into."""
-
-    slot: str = param("0_0", "-", "tray slot ROW_COL the pin is taken from")
-    site: str = param("", "-", "the hole it goes into")
-    grip_force_n: float = param(0.0, "N", "this pin's grip force (0: task.grasp.grip_force_n)", "nonnegative")
     offset_x_m: float = param(0.0, "m", "a deliberate error of where the robot believes the hole is, x (tests "
                               "of the chamfer and the search: the pin arrives this far off the hole)")
     offset_y_m: float = param(0.0, "m", "the same, y")
@@ -115,7 +102,7 @@ class InsertionParams(TaskParams):
     """task.kind = "insertion": the holes, the pins and their cycle (module doc)."""
 
     kind: str = param("insertion", "-", "what the robot does (registry.TASK_KINDS)")
-    sites: list[HoleSiteParams] = param([], "-", "the holes on the process wafer ([[task.sites]])")
+    sites: list[SiteParams] = param([], "-", "the holes on the process wafer ([[task.sites]])")
     parts: list[PinJobParams] = param([], "-", "the pins, in order ([[task.parts]])")
     travel_height_m: float = param(1e-3, "m", "lateral moves: the held pin's lowest point this far above the "
                                    "plate", "positive")
@@ -200,26 +187,6 @@ def check(s, origin, grip_depth_m: float | None = None) -> None:
         raise ScenarioError(origin("task.search.pitch_m"), "task.search.pitch_m",
                             f"< chamfer_width_m + clearance_m = {h.chamfer_width_m + h.clearance_m:g} m (a coarser "
                             "spiral can step over the hole)", t.search.pitch_m)
-    names = [site.name for site in t.sites]
     r_ok = lay.wafer.diameter_m / 2 - h.plate_size_m / 2 * math.sqrt(2)
-    for i, site in enumerate(t.sites):
-        if not site.name or names.count(site.name) > 1:
-            key = f"task.sites[{i}].name"
-            raise ScenarioError(origin(key), key, "a unique, non-empty hole name", site.name)
-        if math.hypot(site.x_m, site.y_m) > r_ok:
-            key = f"task.sites[{i}]"
-            raise ScenarioError(origin(key), key, f"a hole on the wafer (its plate piece within {r_ok:g} m of the "
-                                "wafer's centre)", (site.x_m, site.y_m))
-    if not t.parts:
-        raise ScenarioError(origin("task.parts"), "task.parts", "at least one pin ([[task.parts]])")
-    for i, job in enumerate(t.parts):
-        key = f"task.parts[{i}].site"
-        if job.site not in names:
-            raise ScenarioError(origin(key), key, f"one of the holes ({', '.join(names) or 'none defined'})", job.site)
-        key = f"task.parts[{i}].slot"
-        try:
-            r, c = (int(v) for v in job.slot.split("_"))
-        except ValueError:
-            raise ScenarioError(origin(key), key, "a tray slot ROW_COL, e.g. \"0_1\"", job.slot) from None
-        if not (0 <= r < p.rows and 0 <= c < p.cols):
-            raise ScenarioError(origin(key), key, f"a slot of the {p.rows} x {p.cols} tray", job.slot)
+    check_sites_and_parts(t, lay, origin, "hole", "pin", lambda site: f"a hole on the wafer (its plate piece within "
+                          f"{r_ok:g} m of the wafer's centre)" if math.hypot(site.x_m, site.y_m) > r_ok else None)

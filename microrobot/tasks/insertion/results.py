@@ -3,6 +3,9 @@ from __future__ import annotations
 
 import dataclasses
 
+from microrobot.tasks.table import fmt
+from microrobot.tasks.table import parts_table as table
+
 
 @dataclasses.dataclass
 class PinResult:
@@ -38,11 +41,7 @@ def summary(pins: list[PinResult], t_end_s: float) -> dict:
 
 
 def _fmt(value, scale: float = 1.0, digits: str = ".6g") -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return str(value).lower()
-    return format(value * scale, digits)
+    return fmt(value, scale, digits, none="-")
 
 
 def pins_table(parts: list[dict], sm: dict) -> str:
@@ -54,12 +53,6 @@ def pins_table(parts: list[dict], sm: dict) -> str:
              _fmt(p["peak_lateral_force_n"], 1e6, ".1f"), _fmt(p["chamfer_force_ratio"], 1.0, ".4f"),
              _fmt(p["search_time_s"], 1.0, ".3f"), _fmt(p["cycle_time_s"], 1.0, ".3f"))
             for k, p in enumerate(parts, 1)]
-    widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
-    lines = ["  " + "  ".join(h.rjust(w) for h, w in zip(head, widths))]
-    for k, r in enumerate(rows):
-        lines.append("  " + "  ".join(c.rjust(w) for c, w in zip(r, widths)))
-        if parts[k]["failure_reason"]:
-            lines.append(f"      pin {k + 1}: {parts[k]['failure_reason']}")
-    lines.append(f"  {sm['successes']}/{sm['parts']} inserted ({sm['jammed']} jammed); mean cycle "
+    notes = [f"      pin {k}: {p['failure_reason']}" if p["failure_reason"] else "" for k, p in enumerate(parts, 1)]
+    return table(head, rows, notes, f"  {sm['successes']}/{sm['parts']} inserted ({sm['jammed']} jammed); mean cycle "
                  f"{_fmt(sm['mean_cycle_time_s'], 1.0, '.3f')} s; {sm['total_time_s']:.3f} s in all")
-    return "\n".join(lines)

@@ -6,30 +6,11 @@ import dataclasses
 import math
 
 from microrobot.schema.params import ScenarioError, param, section
-from microrobot.tasks.params import TaskParams, check_part_task
+from microrobot.tasks.params import PartParams, SiteParams, TaskParams, check_part_task, check_sites_and_parts
 
 PHASES = ("move", "approach", "grasp", "lift", "rotate", "place", "release", "retract")
 # The move to the site turns the part as it goes (a cycle with "rotate" after it turns it there instead).
 DEFAULT_CYCLE = ["move", "approach", "grasp", "lift", "move", "place", "release", "retract"]
-
-
-@dataclasses.dataclass(frozen=True)
-class SiteParams:
-    """A target site on the process wafer ([[task.sites]]), in the chuck frame (wafer centre at 0)."""
-
-    name: str = param("", "-", "site name, referred to by [[task.parts]]")
-    x_m: float = param(0.0, "m", "site x on the wafer")
-    y_m: float = param(0.0, "m", "site y on the wafer")
-    theta_rad: float = param(0.0, "rad", "orientation the part must have on the site")
-
-
-@dataclasses.dataclass(frozen=True)
-class PartParams:
-    """One part to place ([[task.parts]]): where it is taken from and where it goes."""
-
-    slot: str = param("0_0", "-", "tray slot ROW_COL the part is taken from")
-    site: str = param("", "-", "the site it goes to")
-    grip_force_n: float = param(0.0, "N", "this part's grip force (0: task.grasp.grip_force_n)", "nonnegative")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,32 +99,9 @@ def check(s, origin) -> None:
             order.index("place") > order.index("release"):
         raise ScenarioError(origin("task.phases"), "task.phases", "approach, grasp, place and release once each, "
                             "in that order", t.phases)
-    names = [site.name for site in t.sites]
-    for i, site in enumerate(t.sites):
-        if not site.name or names.count(site.name) > 1:
-            key = f"task.sites[{i}].name"
-            raise ScenarioError(origin(key), key, "a unique, non-empty site name", site.name)
-        if math.hypot(site.x_m, site.y_m) > lay.wafer.diameter_m / 2 - 1e-3:
-            key = f"task.sites[{i}]"
-            raise ScenarioError(origin(key), key, f"a site on the wafer (within {lay.wafer.diameter_m / 2 - 1e-3:g} m "
-                                "of its centre)", (site.x_m, site.y_m))
-    if not t.parts:
-        raise ScenarioError(origin("task.parts"), "task.parts", "at least one part ([[task.parts]])")
-    for i, job in enumerate(t.parts):
-        key = f"task.parts[{i}].site"
-        if job.site not in names:
-            raise ScenarioError(origin(key), key, f"one of the sites ({', '.join(names) or 'none defined'})", job.site)
-        key = f"task.parts[{i}].slot"
-        try:
-            r, c = (int(v) for v in job.slot.split("_"))
-        except ValueError:
-            raise ScenarioError(origin(key), key, "a tray slot ROW_COL, e.g. \"0_1\"", job.slot) from None
-        if not (0 <= r < lay.parts.rows and 0 <= c < lay.parts.cols):
-            raise ScenarioError(origin(key), key, f"a slot of the {lay.parts.rows} x {lay.parts.cols} tray "
-                                f"(rows 0..{lay.parts.rows - 1}, columns 0..{lay.parts.cols - 1})", job.slot)
-    slots = [j.slot for j in t.parts]
-    if len(set(slots)) != len(slots):
-        raise ScenarioError(origin("task.parts"), "task.parts", "each tray slot at most once", slots)
+    r_ok = lay.wafer.diameter_m / 2 - 1e-3
+    check_sites_and_parts(t, lay, origin, off_wafer=lambda site: f"a site on the wafer (within {r_ok:g} m of its "
+                          "centre)" if math.hypot(site.x_m, site.y_m) > r_ok else None)
     grip = lay.axes[lay.gripper_axis]
     available = grip.motor.K_f * grip.motor.current_limit_a - grip.friction.F_s
     if lay.tool.finger_stiffness_n_per_m > 0:

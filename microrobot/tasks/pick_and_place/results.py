@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 
+from microrobot.tasks.table import fmt
+from microrobot.tasks.table import parts_table as table
+
 
 @dataclasses.dataclass
 class PartResult:
@@ -48,37 +51,19 @@ def summary(results: list[PartResult], t_end_s: float) -> dict:
             "parts_per_hour": len(ok) / t_end_s * 3600.0 if t_end_s > 0 else None}
 
 
-def _fmt(value, scale: float = 1.0, digits: str = ".6g") -> str:
-    """A metric for the terminal: `never` where there is no value."""
-    if value is None:
-        return "never"
-    if isinstance(value, bool):
-        return str(value).lower()
-    if isinstance(value, float):
-        return format(value * scale, digits)
-    return str(value)
-
-
 def parts_table(parts: list[dict], summary: dict) -> str:
     """The per-part result table of a pick-and-place run (display units: um, mrad, uN)."""
     head = ("part", "slot", "site", "result", "dx um", "dy um", "dtheta mrad", "peak uN", "dwell-end uN",
             "grip uN", "cycle s")
-    rows = []
-    for k, p in enumerate(parts, 1):
-        rows.append((str(k), p["slot"], p["site"], "placed" if p["success"] else "FAILED",
-                     _fmt(p["placement_error_x_m"], 1e6, ".3f"), _fmt(p["placement_error_y_m"], 1e6, ".3f"),
-                     _fmt(p["placement_error_theta_rad"], 1e3, ".4f"), _fmt(p["peak_place_force_n"], 1e6, ".1f"),
-                     _fmt(p["force_at_dwell_end_n"], 1e6, ".1f"), _fmt(p["max_grip_force_n"], 1e6, ".1f"),
-                     _fmt(p["cycle_time_s"], 1.0, ".3f")))
-    widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
-    lines = ["  " + "  ".join(h.rjust(w) for h, w in zip(head, widths))]
-    for k, r in enumerate(rows):
-        lines.append("  " + "  ".join(c.rjust(w) for c, w in zip(r, widths)))
-        if parts[k]["failure_reason"]:
-            lines.append(f"      part {k + 1}: {parts[k]['failure_reason']}")
+    rows = [(str(k), p["slot"], p["site"], "placed" if p["success"] else "FAILED",
+             fmt(p["placement_error_x_m"], 1e6, ".3f"), fmt(p["placement_error_y_m"], 1e6, ".3f"),
+             fmt(p["placement_error_theta_rad"], 1e3, ".4f"), fmt(p["peak_place_force_n"], 1e6, ".1f"),
+             fmt(p["force_at_dwell_end_n"], 1e6, ".1f"), fmt(p["max_grip_force_n"], 1e6, ".1f"),
+             fmt(p["cycle_time_s"], 1.0, ".3f")) for k, p in enumerate(parts, 1)]
+    notes = [f"      part {k}: {p['failure_reason']}" if p["failure_reason"] else "" for k, p in enumerate(parts, 1)]
     sm = summary
-    lines.append(f"  {sm['successes']}/{sm['parts']} placed; worst |dx| {_fmt(sm['worst_placement_error_x_m'], 1e6, '.3f')} um, "
-                 f"|dy| {_fmt(sm['worst_placement_error_y_m'], 1e6, '.3f')} um, "
-                 f"|dtheta| {_fmt(sm['worst_placement_error_theta_rad'], 1e3, '.4f')} mrad; "
-                 f"{sm['total_time_s']:.3f} s, {_fmt(sm['parts_per_hour'], 1.0, '.0f')} parts/hour")
-    return "\n".join(lines)
+    return table(head, rows, notes,
+                 f"  {sm['successes']}/{sm['parts']} placed; worst |dx| {fmt(sm['worst_placement_error_x_m'], 1e6, '.3f')} um, "
+                 f"|dy| {fmt(sm['worst_placement_error_y_m'], 1e6, '.3f')} um, "
+                 f"|dtheta| {fmt(sm['worst_placement_error_theta_rad'], 1e3, '.4f')} mrad; "
+                 f"{sm['total_time_s']:.3f} s, {fmt(sm['parts_per_hour'], 1.0, '.0f')} parts/hour")
