@@ -90,9 +90,11 @@ class Phase:
 
     run(ctx) is a generator: it yields lists of stops and receives the one that fired, and raises
     PhaseFailed when it cannot finish. guards: the contact monitors watched for collisions (above
-    the task's collision limit) while it runs. params: the [task] section it reads (for docs)."""
+    the task's collision limit) while it runs. params: the [task] section it reads (for docs).
+    when(ctx): whether the cycle runs it this time (None: always); a phase skipped is not logged."""
 
     name: str
     run: object  # (ctx) -> generator of lists of Stop
     guards: tuple[str, ...] = ()
     params: str = ""
+    when: object = None  # (ctx) -> bool

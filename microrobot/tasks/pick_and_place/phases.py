@@ -16,44 +16,15 @@ from __future__ import annotations
 
 import dataclasses
 
-from microrobot.tasks import skills
+from microrobot.tasks import cycle, skills
 from microrobot.tasks.base import Phase, PhaseFailed
+from microrobot.tasks.cycle import GRIP, TOOL, TRAVEL_GUARDS, PartContext
 from microrobot.tasks.pick_and_place.params import PHASES as PHASE_NAMES
-
-TOOL, GRIP = "tool", "grip"  # force sensors (sim.sensor_names)
-TRAVEL_GUARDS = ("tip_wafer", "finger_left", "finger_right")  # no contact above the limit while travelling
 
 
 @dataclasses.dataclass
-class PickContext(skills.Context):
-    """One part's cycle: the task's parameters and geometry, the part, its job and result."""
-
-    p: object = None  # PickAndPlaceParams
-    part: object = None  # HandledPart
-    z_axis: str = ""
-    grip: str = ""
-    lateral: list = dataclasses.field(default_factory=list)
-    direction: float = 1.0  # the Z axis moves the tip along the approach by this sign
-    z_wafer: float = 0.0  # wafer and tray top, chuck frame
-    size: float = 0.0  # the part's edge
-    finger_depth: float = 0.0  # the finger ends below the tip's lowest point
-    holding: bool = False
-    grasped: bool = False
-    job: object = None  # PartParams
-    index: int = 0
-    result: object = None  # PartResult
-    site: object = None  # SiteParams
-    slot_xy: tuple = (0.0, 0.0)
-    task: object = None  # the PickAndPlaceTask (its part log and measurement)
-
-    def z_for_height(self, height: float, below_tip: bool = True) -> float:
-        """The Z axis position that puts the tool's lowest point `height` above the wafer top.
-        below_tip: the finger ends and a held part count as the lowest point (lateral moves)."""
-        depth = (max(self.finger_depth, self.size) if self.holding else self.finger_depth) if below_tip else 0.0
-        lowest_now = self.kin.tip_height(self.sim.data) - depth
-        dz = (self.z_wafer + height) - lowest_now
-        # A linear stage along the approach moves the tip by its own displacement (times the sign).
-        return self.sim.position(self.z_axis) - self.direction * dz
+class PickContext(PartContext):
+    """One part's cycle (tasks/cycle.py PartContext) and the descent onto a surface."""
 
     def descend(self, surface_z: float, carried: bool = False, monitor: str | None = None):
         """Fast to the stand-off above `surface_z` (chuck frame), tare, guarded descent to contact."""
@@ -63,22 +34,17 @@ class PickContext(skills.Context):
         yield from skills.descend_to_contact(self, self.z_axis, standoff, self.direction, TOOL,
                                              ap.descent_speed_m_per_s, ap.contact_threshold_n, ap.timeout_s, monitor)
 
-    def up_to_travel(self):
-        self.sim.set_mode(self.z_axis, "motion")
-        yield from skills.move_axes(self, {self.z_axis: self.z_for_height(self.p.travel_height_m)})
-
 
 def move(ctx: PickContext):
     site = ctx.site
     target = (site.x_m, site.y_m) if ctx.grasped else ctx.slot_xy
     yaw = None if (ctx.grasped and "rotate" in ctx.p.phases) else (site.theta_rad if ctx.grasped else 0.0)
-    yield from skills.move_over(ctx, ctx.z_axis, ctx.z_for_height(ctx.p.travel_height_m), ctx.lateral, target, yaw)
+    yield from ctx.move_over(target, yaw)
 
 
 def rotate(ctx: PickContext):
     site = ctx.site
-    yield from skills.move_over(ctx, ctx.z_axis, ctx.z_for_height(ctx.p.travel_height_m), ctx.lateral,
-                                (site.x_m, site.y_m), site.theta_rad)
+    yield from ctx.move_over((site.x_m, site.y_m), site.theta_rad)
 
 
 def approach(ctx: PickContext):
@@ -91,16 +57,9 @@ def approach(ctx: PickContext):
 
 
 def grasp(ctx: PickContext):
-    g = ctx.p.grasp
-    force = ctx.job.grip_force_n or g.grip_force_n
-    # Fast to a small gap, close at constant speed until the fingertips feel the part, then force
-    # control of the grip (closing presses the part) to the grip force.
-    yield from skills.grasp(ctx, ctx.grip, GRIP, ctx.size / 2 + g.gap_m, g.close_speed_m_per_s, force,
-                            min(0.5 * force, ctx.p.approach.contact_threshold_n), g.settle_s, g.timeout_s)
-    ctx.holding = True
+    yield from cycle.grasp(ctx)
     if ctx.p.backstop == "pick":
         ctx.sim.set_pair_enabled("part_tip", False)
-    ctx.grasped = True
 
 
 def lift(ctx: PickContext):

@@ -1,0 +1,263 @@
+"""The per-part cycle driver every part-handling kind shares (pick_and_place, insertion).
+
+A PartCycleTask runs, for every [[task.parts]] job in order, one generator: the kind's registered
+phases (tasks/base.py Phase) named by its cycle, each logged as "NOUN k (SLOT -> SITE): PHASE" as it
+begins. Stops the phases yield reach the kernel together with the guards watched in every phase: the
+part in play leaving the workspace, and the contact monitors the phase names (its guards) above the
+task's collision limit. A phase that raises PhaseFailed, or a guard that fires, fails the part with
+the reason; the gripper is then cleared (recover: the part taken away, the fingers open, Z up to the
+travel height) and the next part begins. A cycle that ends is judged by the kind (judge).
+
+What a kind adds: its context class (the phases' blackboard, a PartContext), its phases, the cycle,
+its result class, and the hooks begin_cycle, end_cycle, judge, on_fail, clear_axes.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from microrobot.control.trajectory import set_hold
+from microrobot.kernel.loop import STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE
+from microrobot.plant.model import CHUCK_TOP_Z, finger_reach, part_slot, tip_reach
+from microrobot.schema.params import ScenarioError
+from microrobot.tasks import skills
+from microrobot.tasks.base import PhaseFailed, Stop, Task
+from microrobot.tasks.kinematics import ChuckKinematics
+from microrobot.tasks.part import HandledPart
+
+TOOL, GRIP = "tool", "grip"  # force sensors (sim.sensor_names)
+TRAVEL_GUARDS = ("tip_wafer", "finger_left", "finger_right")  # no contact above the limit while travelling
+
+
+@dataclasses.dataclass
+class PartContext(skills.Context):
+    """One part's cycle: the task's parameters and geometry, the part, its job and result."""
+
+    p: object = None  # the kind's [task] params
+    part: object = None  # HandledPart
+    z_axis: str = ""
+    grip: str = ""
+    lateral: list = dataclasses.field(default_factory=list)
+    direction: float = 1.0  # the Z axis moves the tip along the approach by this sign
+    z_wafer: float = 0.0  # wafer and tray top, chuck frame
+    size: float = 0.0  # the part's edge (its width across the fingers)
+    height: float = 0.0  # how far a held part hangs below the tip (pick-and-place: its edge)
+    finger_depth: float = 0.0  # the finger ends below the tip's lowest point
+    holding: bool = False
+    grasped: bool = False
+    job: object = None  # PartParams
+    index: int = 0
+    result: object = None  # the kind's per-part result
+    site: object = None  # SiteParams
+    slot_xy: tuple = (0.0, 0.0)
+    task: object = None  # the PartCycleTask (its part log and measurement)
+
+    def z_for_height(self, height: float, below_tip: bool = True) -> float:
+        """The Z axis position that puts the tool's lowest point `height` above the wafer top.
+        below_tip: the finger ends and a held part count as the lowest point (lateral moves)."""
+        depth = (max(self.finger_depth, self.height) if self.holding else self.finger_depth) if below_tip else 0.0
+        lowest_now = self.kin.tip_height(self.sim.data) - depth
+        dz = (self.z_wafer + height) - lowest_now
+        # A linear stage along the approach moves the tip by its own displacement (times the sign).
+        return self.sim.position(self.z_axis) - self.direction * dz
+
+    def move_over(self, xy, yaw):
+        """Up to the travel height, then over chuck point xy at tool yaw `yaw` (None: keep it)."""
+        yield from skills.move_over(self, self.z_axis, self.z_for_height(self.p.travel_height_m), self.lateral, xy, yaw)
+
+    def up_to_travel(self):
+        self.sim.set_mode(self.z_axis, "motion")
+        yield from skills.move_axes(self, {self.z_axis: self.z_for_height(self.p.travel_height_m)})
+
+
+def grasp(ctx: PartContext):
+    """The fingers close fast to a small gap, at constant speed until the fingertips feel the part, then
+    under force control (closing presses the part) to the job's grip force (else task.grasp's)."""
+    g = ctx.p.grasp
+    force = ctx.job.grip_force_n or g.grip_force_n
+    yield from skills.grasp(ctx, ctx.grip, GRIP, ctx.size / 2 + g.gap_m, g.close_speed_m_per_s, force,
+                            min(0.5 * force, ctx.p.approach.contact_threshold_n), g.settle_s, g.timeout_s)
+    ctx.holding = True
+    ctx.grasped = True
+
+
+class PartCycleTask(Task):
+    """Runs the cycle of phases for every part (module doc). Subclasses set the class attributes and
+    override the hooks; __init__ takes the context's kind-specific fields."""
+
+    context: type = PartContext
+    phases: dict = {}  # name -> Phase: the kind's registered phases
+    cycle: tuple = ()  # the phase names every part goes through (an instance may set its own)
+    result: type = None  # (slot=, site=) -> the kind's per-part result
+    noun: str = "part"  # the event log's word for a part
+    done_word: str = "placed"  # and for a part whose cycle succeeded
+    left: str = "the part left the workspace at t = {t:.4g} s, at {pos}"
+
+    def __init__(self, scenario, sim, height: float | None = None, **fields):
+        super().__init__(scenario, sim)
+        p, lay = scenario.task, scenario.layout
+        self.p = p
+        z_axis = lay.force_axis()
+        if z_axis is None:
+            raise ScenarioError("<task>", "force.axis", "one linear stage along the tool's approach")
+        grip = lay.gripper_axis
+        kin = ChuckKinematics(sim)
+        self.part = HandledPart(sim, kin)
+        self.ctx = self.context(
+            sim=sim, layout=lay, kin=kin, move_tolerance_m=p.move_tolerance_m, move_tolerance_rad=p.move_tolerance_rad,
+            move_timeout_s=p.move_timeout_s, p=p, part=self.part, z_axis=z_axis, grip=grip,
+            lateral=[n for n in sim.axis_names if n not in (grip, z_axis)], direction=lay.pressing_direction(z_axis),
+            z_wafer=CHUCK_TOP_Z + lay.wafer.thickness_m, size=lay.parts.size_m,
+            height=lay.parts.size_m if height is None else height,
+            # The tool below its tip's lowest point: the finger ends (a backstop tip is above them).
+            finger_depth=max(0.0, finger_reach(lay) - tip_reach(lay) - lay.tool.tip_radius_m), task=self, **fields)
+        self.parts = [self.result(slot=j.slot, site=j.site) for j in p.parts]
+        self.sites = {site.name: site for site in p.sites}
+        self._job = -1
+        self._gen = None
+        self._recovering = False
+        self._cycle_start = 0.0
+        self.done = False
+
+    # --- the interface the runner drives ---------------------------------------------------
+
+    @property
+    def parts_total(self) -> int:
+        return len(self.parts)
+
+    @property
+    def parts_done(self) -> int:
+        """Parts finished (done or failed): the run's progress."""
+        return min(self._job, len(self.parts))
+
+    def start(self, sim) -> None:
+        for name in sim.axis_names:
+            set_hold(sim.axis(name)["control"]["reference"], sim.position(name))
+        self._next_job(sim, "start")
+
+    def on_event(self, sim) -> None:
+        stop = sim.fired_stop
+        if stop.guard:
+            self._fail(sim, stop.reason.format(t=sim.time_s, pos=self.part.world_text(sim.data)))
+            return
+        self._resume(sim, stop)
+
+    # --- the kind's hooks ------------------------------------------------------------------
+
+    def begin_cycle(self, ctx) -> None:
+        """Before the first phase of ctx.index's cycle (ctx.job, result, site, slot_xy are set)."""
+
+    def end_cycle(self, ctx) -> None:
+        """After its last phase."""
+
+    def judge(self, sim, r) -> None:
+        """The cycle ended: set r.success (and r.failure_reason where it did not succeed)."""
+        r.success = True
+
+    def on_fail(self, sim, r) -> None:
+        """The part failed (r.failure_reason set): what the kind records of it."""
+
+    def clear_axes(self, sim) -> None:
+        """Recovery: the Z axis and the gripper to motion control."""
+        sim.set_mode(self.ctx.z_axis, "motion")
+        sim.set_mode(self.ctx.grip, "motion")
+
+    # --- driving the phase generators -------------------------------------------------------
+
+    def _label(self, k: int) -> str:
+        job = self.p.parts[k]
+        return f"{self.noun} {k + 1} ({job.slot} -> {job.site})"
+
+    def _next_job(self, sim, reason: str) -> None:
+        self._job += 1
+        if self._job >= len(self.parts):
+            self.log(sim.time_s, "task done", reason)
+            self.done = True
+            sim.run[0]["end_step"] = sim.step_index  # nothing left to do: end the run here
+            sim.set_stops([])
+            return
+        self._cycle_start = sim.time_s
+        self._recovering = False
+        self._gen = self._cycle(sim, self._job)
+        self._resume(sim, None)
+
+    def _resume(self, sim, stop) -> None:
+        try:
+            stops = self._gen.send(stop) if stop is not None else next(self._gen)
+        except StopIteration:
+            if self._recovering:
+                self._next_job(sim, "gripper cleared")
+            else:
+                self._finish(sim)
+            return
+        except PhaseFailed as exc:
+            if self._recovering:  # clearing the gripper failed too: go on regardless
+                self._next_job(sim, f"gripper not cleared: {exc}")
+            else:
+                self._fail(sim, str(exc))
+            return
+        sim.set_stops(list(stops) + self._guards(sim))
+
+    def _guards(self, sim) -> list:
+        """Conditions watched in every phase: the part leaving the workspace, and the phase's crashes."""
+        out = []
+        if self.part.active:
+            out.append(Stop(STOP_BODY_OUTSIDE, index=self.part.qpos_adr, guard=True, reason=self.left))
+        phase = self.ctx.phase
+        limit = self.p.collision_limit_n
+        for name in (self.phases[phase].guards if phase in self.phases else ()):
+            out.append(Stop(STOP_CONTACT_ABOVE, index=sim.monitor_names.index(name), value=limit, guard=True,
+                            reason=f"collision: {name} contact above {limit:g} N in the {phase} phase at "
+                                   f"t = {{t:.4g}} s"))
+        return out
+
+    def _finish(self, sim) -> None:
+        r = self.parts[self._job]
+        r.cycle_time_s = sim.time_s - self._cycle_start
+        self.judge(sim, r)
+        self.log(sim.time_s, f"{self._label(self._job)}: " + (self.done_word if r.success else "failed"),
+                 "retract done" if r.success else r.failure_reason)
+        self._next_job(sim, f"{self.noun} done")
+
+    def _fail(self, sim, reason: str) -> None:
+        r = self.parts[self._job]
+        r.success, r.failure_reason = False, reason
+        r.cycle_time_s = sim.time_s - self._cycle_start
+        self.on_fail(sim, r)
+        self.log(sim.time_s, f"{self._label(self._job)}: failed", reason)
+        self._recovering = True
+        self._gen = self._recover()
+        self._resume(sim, None)
+
+    def _recover(self):
+        """Clear the gripper: the part (if any) is taken away, the fingers open, Z goes up."""
+        ctx, sim = self.ctx, self.ctx.sim
+        ctx.phase = "recover"
+        if self.part.active:
+            self.park(ctx)
+        ctx.holding = False
+        self.clear_axes(sim)
+        yield from skills.move_axes(ctx, {ctx.grip: ctx.layout.axes[ctx.grip].home,
+                                          ctx.z_axis: ctx.z_for_height(self.p.travel_height_m)}, check=False)
+
+    # --- one part's cycle -----------------------------------------------------------------
+
+    def _cycle(self, sim, k: int):
+        ctx, job = self.ctx, self.p.parts[k]
+        i, j = (int(v) for v in job.slot.split("_"))
+        ctx.job, ctx.index, ctx.result, ctx.site = job, k, self.parts[k], self.sites[job.site]
+        ctx.slot_xy = part_slot(ctx.layout, i, j)
+        ctx.grasped = False
+        self.begin_cycle(ctx)
+        for name in self.cycle:
+            phase = self.phases[name]
+            if phase.when is not None and not phase.when(ctx):
+                continue
+            ctx.phase = name
+            self.log(sim.time_s, f"{self._label(k)}: {name}", "")
+            yield from phase.run(ctx)
+        self.end_cycle(ctx)
+
+    def park(self, ctx) -> None:
+        """The part in play taken out of the simulation (it rests where it is, in the task's bookkeeping)."""
+        self.part.park(ctx.sim)
+        ctx.holding = False
