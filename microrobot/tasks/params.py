@@ -24,6 +24,15 @@ class ScheduleParams(TaskParams):
                                      "force.start_s)", "positive")
 
 
+@dataclasses.dataclass(frozen=True)
+class MoveParams:
+    """The move tolerances every part-handling kind's [task] has (its params class derives from this)."""
+
+    move_tolerance_m: float = param(1e-6, "m", "a move has arrived when every linear axis is this close", "positive")
+    move_tolerance_rad: float = param(5e-6, "rad", "and every rotary axis this close", "positive")
+    move_timeout_s: float = param(2.0, "s", "a move fails after this", "positive")
+
+
 def check_part_task(s, origin) -> None:
     """What a task that handles micro-parts with the gripper asks of the rest of the scenario: motion
     control (its phases switch axes to force control), no [[moves]] (it plans its own) and a time step

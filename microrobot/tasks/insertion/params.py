@@ -19,7 +19,7 @@ import dataclasses
 import math
 
 from microrobot.schema.params import ScenarioError, param, section
-from microrobot.tasks.params import PartParams, SiteParams, TaskParams, check_part_task, check_sites_and_parts
+from microrobot.tasks.params import MoveParams, PartParams, SiteParams, TaskParams, check_part_task, check_sites_and_parts
 from microrobot.tasks.pick_and_place.params import ApproachParams, GraspParams, ReleaseParams
 
 SEARCH_STRATEGIES = ("spiral", "none")
@@ -98,7 +98,7 @@ class SearchParams:
 
 
 @dataclasses.dataclass(frozen=True)
-class InsertionParams(TaskParams):
+class InsertionParams(MoveParams, TaskParams):
     """task.kind = "insertion": the holes, the pins and their cycle (module doc)."""
 
     kind: str = param("insertion", "-", "what the robot does (registry.TASK_KINDS)")
@@ -106,9 +106,6 @@ class InsertionParams(TaskParams):
     parts: list[PinJobParams] = param([], "-", "the pins, in order ([[task.parts]])")
     travel_height_m: float = param(1e-3, "m", "lateral moves: the held pin's lowest point this far above the "
                                    "plate", "positive")
-    move_tolerance_m: float = param(1e-6, "m", "a move has arrived when every linear axis is this close", "positive")
-    move_tolerance_rad: float = param(5e-6, "rad", "and every rotary axis this close", "positive")
-    move_timeout_s: float = param(2.0, "s", "a move fails after this", "positive")
     collision_limit_n: float = param(1e-3, "N", "a contact force above this while travelling is a crash: the "
                                      "pin in play fails", "positive")
     hole: HoleParams = section(HoleParams, "the holes and their plate")

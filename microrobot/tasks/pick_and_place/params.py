@@ -6,7 +6,7 @@ import dataclasses
 import math
 
 from microrobot.schema.params import ScenarioError, param, section
-from microrobot.tasks.params import PartParams, SiteParams, TaskParams, check_part_task, check_sites_and_parts
+from microrobot.tasks.params import MoveParams, PartParams, SiteParams, TaskParams, check_part_task, check_sites_and_parts
 
 PHASES = ("move", "approach", "grasp", "lift", "rotate", "place", "release", "retract")
 # The move to the site turns the part as it goes (a cycle with "rotate" after it turns it there instead).
@@ -56,7 +56,7 @@ class ReleaseParams:
 
 
 @dataclasses.dataclass(frozen=True)
-class PickAndPlaceParams(TaskParams):
+class PickAndPlaceParams(MoveParams, TaskParams):
     """task.kind = "pick_and_place": the sites, the parts and the cycle of phases each part goes through."""
 
     kind: str = param("pick_and_place", "-", "what the robot does (registry.TASK_KINDS)")
@@ -66,9 +66,6 @@ class PickAndPlaceParams(TaskParams):
     parts: list[PartParams] = param([], "-", "the parts, in order ([[task.parts]])")
     travel_height_m: float = param(1e-3, "m", "lateral moves: the tool's (or held part's) lowest point this far "
                                    "above the wafer", "positive")
-    move_tolerance_m: float = param(1e-6, "m", "a move has arrived when every linear axis is this close", "positive")
-    move_tolerance_rad: float = param(5e-6, "rad", "and every rotary axis this close", "positive")
-    move_timeout_s: float = param(2.0, "s", "a move fails after this", "positive")
     tolerance_m: float = param(1e-6, "m", "a placed part succeeds within this of its site in x and y",
                                "positive")
     tolerance_rad: float = param(1e-3, "rad", "and within this of its orientation", "positive")
