@@ -12,7 +12,7 @@ LAYERS = [
     ("schema.params", "schema.records", "schema.resources"),  # dataclass and record machinery
     ("physics",),  # friction, ripple, contact, sensors, monitors: models and their parameters
     ("plant", "control"),  # layouts, stage and tool kinds, the model builder; the controllers
-    ("tasks.params", "tasks.pick_and_place.params", "tasks.insertion.params"),  # dataclass-only task parameters
+    ("tasks.params",),  # dataclass-only task parameters (and every kind's tasks/KIND/params.py: layer_of)
     ("tasks.registry", "identification.experiment"),  # task kinds: their parameter classes (the task classes
     # load lazily); the identification experiments' parameters and plans
     ("schema.scenario",),  # one scenario: every layer's parameters composed and cross-checked
@@ -27,6 +27,9 @@ LAYERS = [
 
 
 def layer_of(module: str) -> int:
+    parts = module.split(".")
+    if len(parts) == 3 and parts[0] == "tasks" and parts[2] == "params":
+        module = "tasks.params"  # a task kind's params module sits in the dataclass-only task layer
     best = None
     for rank, prefixes in enumerate(LAYERS):
         for p in prefixes:

@@ -1,1 +1,2 @@
-"""Peg-in-hole insertion: pins from the tray into holes in a plate on the process wafer (params.py: the keys)."""
+"""task.kind = "insertion": params.py (the [task] keys and checks), model.py (the hole plate), phases.py (the
+phases and its cycle), task.py (its hooks on tasks/cycle.py's driver), results.py (per-pin results)."""
