@@ -81,7 +81,8 @@ class SearchParams:
 
     spiral: an Archimedean spiral r = pitch * phi / (2 pi) around the landing point at constant
     path speed, the insertion axis in force control at force_n (the pin slides on the top surface);
-    the pin is over the hole (chamfer included) when it drops: the axis advances by drop_m. A pitch
+    the pin is over the hole (chamfer included) when the plate stops carrying it and it then drops:
+    the tool sensor reads below force_n / 4, the lateral axes hold, the axis advances drop_m. A pitch
     below chamfer width + clearance cannot step over the hole's mouth (the widest window the pin's
     edge can fall into)."""
 
@@ -92,8 +93,8 @@ class SearchParams:
     radius_m: float = param(100e-6, "m", "the search area: the spiral stops at this radius", "positive")
     speed_m_per_s: float = param(200e-6, "m/s", "path speed along the spiral", "positive")
     force_n: float = param(30e-6, "N", "axial force the pin slides on the plate with", "positive")
-    drop_m: float = param(5e-6, "m", "the axis advancing this far below the plate's top means the pin found the "
-                          "mouth", "positive")
+    drop_m: float = param(5e-6, "m", "where the plate stops carrying the pin (the tool sensor below a quarter of "
+                          "force_n), the axis advancing this far from there means the pin found the mouth", "positive")
     timeout_s: float = param(10.0, "s", "the search fails after this (the full 100 um spiral takes ~8 s)", "positive")
 
 

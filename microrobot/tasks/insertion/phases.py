@@ -12,8 +12,10 @@
   lift      Z up to the travel height, the pin in the fingers (checked: it came along)
   search    only where the pin landed on the plate's top (its end not below it): an Archimedean
             spiral around the landing point, pitch task.search.pitch_m, under force control of Z at
-            task.search.force_n, until Z advances task.search.drop_m (the pin dropped into the
-            chamfer) or the spiral reaches task.search.radius_m (fails: "search: ...")
+            task.search.force_n; where the tool sensor stops feeling the plate (the pin is over the
+            mouth) the lateral axes hold and the pin has dropped into the chamfer if Z then advances
+            task.search.drop_m (else the spiral goes on); fails when the spiral reaches
+            task.search.radius_m ("search: ...")
   insert    Z under force control at task.insert.force_n, the lateral axes in admittance (or held in
             position: task.insert.lateral = "motion"), until the pin's end is task.insert.depth_m
             below the plate's top; the pin-hole monitor counts |lateral| / |axial| of the true contact
@@ -32,13 +34,18 @@ import numpy as np
 
 from microrobot.control.registry import MOTION
 from microrobot.control.trajectory import set_hold, set_ramp
-from microrobot.kernel.loop import STOP_AXIS_NEAR, STOP_SENSOR_ABOVE, STOP_TIME
+from microrobot.kernel.loop import STOP_AXIS_NEAR, STOP_SENSOR_ABOVE, STOP_SENSOR_BELOW, STOP_TIME
 from microrobot.physics.monitors import ratio_median
 from microrobot.tasks import cycle, skills
 from microrobot.tasks.base import Phase, PhaseFailed, Stop
 from microrobot.tasks.cycle import GRIP, TOOL, TRAVEL_GUARDS, PartContext
 
 SEARCH_CHORD_RAD = math.pi / 8  # the spiral as straight chords of this angle (16 per turn)
+# Search: a tool-sensor reading below this fraction of task.search.force_n means the plate no longer
+# carries the pin (it is over the mouth); the pin must then advance drop_m at this speed at least (Z's
+# force loop lowers a free pin at ~20 um/s) or the spiral goes on.
+SUPPORT_LOST = 0.25
+DROP_SPEED_MIN_M_PER_S = 5e-6
 INSERTED_TOLERANCE_M = 5e-6  # inserted: the pin's end within this of task.insert.depth_m after the retract
 
 
@@ -161,9 +168,25 @@ def search(ctx: PinContext):
             if int(sim.axis(n)["control"]["mode"]) != MOTION:
                 sim.set_mode(n, "motion")
             set_ramp(sim.axis(n)["control"]["reference"], sim.time_s, sim.position(n), (v - sim.position(n)) / T)
+        tool = sim.sensor_names.index(TOOL)
         fired = yield [Stop(STOP_AXIS_NEAR, index=ctx.axis_index(ctx.z_axis), value=z_drop, tol=0.2e-6,
                             reason="dropped"),
+                       Stop(STOP_SENSOR_BELOW, index=tool, value=SUPPORT_LOST * s.force_n, reason="support lost"),
                        Stop(STOP_TIME, value=sim.time_s + T, reason="chord")]
+        if fired.reason == "support lost":
+            # The plate stopped carrying the pin: hold the lateral axes and let Z press it down. It has
+            # found the mouth if Z advances drop_m from HERE: while the pin slides on the plate it tilts in
+            # the grip, which lets Z creep by micrometres over a spiral, so an advance counted from the
+            # landing can miss a pin passing right over the hole.
+            for n in ctx.lateral:
+                set_hold(sim.axis(n)["control"]["reference"], sim.position(n))
+            z_here = sim.position(ctx.z_axis)
+            fired = yield [Stop(STOP_AXIS_NEAR, index=ctx.axis_index(ctx.z_axis),
+                                value=z_here + ctx.direction * s.drop_m, tol=0.2e-6, reason="dropped"),
+                           Stop(STOP_SENSOR_ABOVE, index=tool, value=s.force_n, reason="carried again"),
+                           Stop(STOP_TIME, value=sim.time_s + s.drop_m / DROP_SPEED_MIN_M_PER_S, reason="no drop")]
+            if fired.reason != "dropped":
+                continue  # an edge caught on the rim, or noise: the spiral goes on from here
         if fired.reason == "dropped":
             for n in ctx.lateral:
                 set_hold(sim.axis(n)["control"]["reference"], sim.position(n))
