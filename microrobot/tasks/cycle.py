@@ -69,6 +69,17 @@ class PartContext(skills.Context):
         yield from skills.move_axes(self, {self.z_axis: self.z_for_height(self.p.travel_height_m)})
 
 
+def lift(ctx: PartContext, height: float, failure):
+    """Z up to the travel height, the part in the fingers: it must have come along, its lowest point
+    within 20 um of where the fingers carry it (`height`: the part's along the approach).
+    failure(bottom, carried): the failure text from the two heights above the chuck [m]."""
+    yield from ctx.up_to_travel()
+    carried = ctx.kin.tip_height(ctx.sim.data) - height
+    bottom = ctx.part.pose(ctx.sim.data)[2] - height / 2
+    if abs(bottom - carried) > 20e-6:
+        raise PhaseFailed(failure(bottom, carried))
+
+
 def grasp(ctx: PartContext):
     """The fingers close fast to a small gap, at constant speed until the fingertips feel the part, then
     under force control (closing presses the part) to the job's grip force (else task.grasp's)."""

@@ -129,12 +129,9 @@ def approach_plate(ctx: PinContext):
 
 
 def lift(ctx: PinContext):
-    yield from ctx.up_to_travel()
-    carried = ctx.kin.tip_height(ctx.sim.data) - ctx.height
-    bottom = ctx.part.pose(ctx.sim.data)[2] - ctx.height / 2
-    if abs(bottom - carried) > 20e-6:
-        raise PhaseFailed(f"lift: the pin was not carried (its end {bottom * 1e3:.4g} mm, expected "
-                          f"{carried * 1e3:.4g} mm above the chuck)")
+    yield from cycle.lift(ctx, ctx.height, lambda bottom, carried: (
+        f"lift: the pin was not carried (its end {bottom * 1e3:.4g} mm, expected {carried * 1e3:.4g} mm above "
+        "the chuck)"))
 
 
 def search(ctx: PinContext):

@@ -63,13 +63,9 @@ def grasp(ctx: PickContext):
 
 
 def lift(ctx: PickContext):
-    yield from ctx.up_to_travel()
-    # The part must have come along: its bottom near where the fingers carry it.
-    carried = ctx.kin.tip_height(ctx.sim.data) - ctx.size
-    bottom = ctx.part.pose(ctx.sim.data)[2] - ctx.size / 2
-    if abs(bottom - carried) > 20e-6:
-        raise PhaseFailed(f"lift: the part was not carried (its bottom {bottom * 1e3:.4g} mm, the fingers' "
-                          f"{carried * 1e3:.4g} mm above the chuck)")
+    yield from cycle.lift(ctx, ctx.size, lambda bottom, carried: (
+        f"lift: the part was not carried (its bottom {bottom * 1e3:.4g} mm, the fingers' {carried * 1e3:.4g} mm "
+        "above the chuck)"))
 
 
 def place(ctx: PickContext):
