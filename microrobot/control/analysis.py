@@ -110,7 +110,8 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
     y = np.array([_unit(Y1), _unit(Y2), _unit(Y3)])
     xd_dot, xd_ddot = ff * _unit(Y2), ff * _unit(Y3)
     e1 = _unit(X) - x_d
-    e2 = v_m - xd_dot
+    lag = 0.5 * T if s.control.tuning_of(axis) == "auto" else 0.0  # sliding_mode.py velocity_lag_s
+    e2 = v_m - xd_dot + lag * xd_ddot
     drive = v_m - g.k * e1
     f_hat = (nominal.sigma_0 * _unit(ZH) + nominal.sigma_1 * drive + nominal.sigma_2 * v_m
              + k_r_nominal * _unit(X))

@@ -17,6 +17,7 @@ class AxisControlParams:
     """Per-axis overrides (`[control.axes.A]`): unset gains take [control.gains]."""
 
     gains: ControlGains = section(ControlGains, "this axis's gains (keys not given here come from [control.gains])")
+    tuning: str = param("", "-", "this axis's tuning (empty: control.tuning)", choices=("", "manual", "auto"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,9 +32,21 @@ class ControlParams:
                                    "assumed by the switching gain (max = nominal*(1+bound))", "nonnegative")
     gravity_feedforward: bool = param(True, "-", "feed the nominal gravity load of each axis forward (a vertical "
                                       "stage has no counterbalance)")
+    tuning: str = param("manual", "-", "manual: the gains are [control.gains] and [control.axes.A.gains] (their "
+                        "defaults: the paper's); auto: the servo, observer and force gains a scenario does not "
+                        "give are computed from the compiled model, the sample period and the force path for "
+                        "control.bandwidth_hz (control/tuning.py; README 'Automatic tuning')",
+                        choices=("manual", "auto"))
+    bandwidth_hz: float = param(50.0, "Hz", "tuning = auto: the servo bandwidth (lambda = phi = 2*pi*bandwidth_hz); "
+                                "the force loop is the fastest the analysis finds stable with margin below it",
+                                "positive")
     gains: ControlGains = section(ControlGains, "controller gains of every axis")
     axes: dict[str, AxisControlParams] = param({}, "-", "per-axis overrides [control.axes.A]")
     estimator: EstimatorParams = section(EstimatorParams, "high-gain trajectory estimator")
+
+    def tuning_of(self, axis: str) -> str:
+        """"manual" or "auto" for this axis."""
+        return (self.axes[axis].tuning if axis in self.axes else "") or self.tuning
 
     def gains_of(self, axis: str) -> ControlGains:
         return self.axes[axis].gains if axis in self.axes else self.gains

@@ -12,7 +12,10 @@ Eq. 21)
 
 where "max" values are the nominal ones times (1 + parameter_bound). With
 eta > 1, |s| <= eps/sqrt(eta^2 - 1) and |e1| <= eps/(lambda*sqrt(eta^2 - 1)).
-`load` is the static load fed forward (gravity on a vertical axis). Units are
+`load` is the static load fed forward (gravity on a vertical axis), `coupling` the inertial
+force sum_j M_ij xddot_d,j of the other stages' reference accelerations through the joint-space
+inertia (a fine stage riding a coarse one along its direction; set only under control.tuning =
+"auto": control/tuning.py, kernel/loop.py). Units are
 the axis's: m, m/s, N on a linear stage; rad, rad/s, N*m on the rotary one.
 """
 from __future__ import annotations
@@ -21,10 +24,14 @@ import dataclasses
 import math
 
 import numba
+import numpy as np
 
 from microrobot.control.observer import observer_update
 from microrobot.physics.lugre import LuGreParams
 from microrobot.physics.ripple import RippleRecord, ripple_force
+from microrobot.schema.records import array_field
+
+MAX_COUPLED = 4  # stages whose reference acceleration one servo feeds forward
 
 
 @dataclasses.dataclass
@@ -46,6 +53,14 @@ class SlidingModeRecord:
     friction: LuGreParams = dataclasses.field(default_factory=LuGreParams)  # nominal
     ripple: RippleRecord = dataclasses.field(default_factory=RippleRecord)  # nominal
     zhat: float = 0.0  # observer bristle state
+    n_coupled: int = 0  # how many entries of coupled_axis/coupled_mass are used
+    coupled_axis: np.ndarray = array_field((MAX_COUPLED,), "index of a coupled axis (as a float)")
+    coupled_mass: np.ndarray = array_field((MAX_COUPLED,), "its joint-space inertia term M_ij [kg, kg*m, kg*m^2]")
+    coupling: float = 0.0  # sum_j M_ij * xddot_d,j at the latest sample, fed forward [N or N*m]
+    # The encoder's backward-difference velocity is the rate half a sample ago; under tuning = "auto" the
+    # reference's rate is taken at the same instant (xdot_d - T/2 xddot_d), else 0: without it the
+    # error lags by xddot_d*T/(2 lambda), 3 um at 2 m/s^2 and 1 kHz.
+    velocity_lag_s: float = 0.0
 
 
 def switching_bounds(friction: LuGreParams, ripple: RippleRecord, mass: float, bound: float) -> tuple[float, float]:
@@ -72,9 +87,9 @@ def servo_sample(sv, out, x_m: float, v_m: float, x_d: float, xd_dot: float, xd_
     Writes the outputs (x_d, v_d, a_d, s, f_hat, u) into `out` and returns u [A].
     """
     e1 = x_m - x_d
-    e2 = v_m - xd_dot
+    e2 = v_m - xd_dot + sv.velocity_lag_s * xd_ddot  # the rate the reference had when v_m was
     f_hat_friction, sv.zhat = observer_update(sv.zhat, v_m, e1, sv.k_obs, sv.period_s, sv.friction)
-    f_hat = f_hat_friction + ripple_force(x_m, sv.ripple) + sv.load
+    f_hat = f_hat_friction + ripple_force(x_m, sv.ripple) + sv.load + sv.coupling
     rho = sv.eta * (sv.delta0 + sv.delta1 * abs(v_m))
     u, s = sliding_mode_current(e1, e2, xd_ddot, f_hat, sv.lam, sv.phi, rho, sv.eps, sv.mass, sv.K_f)
     u = min(max(u, -sv.current_limit_a), sv.current_limit_a)

@@ -57,6 +57,7 @@ def bench_model(name: str, steps: int = 200_000, repeats: int = 7, parts: int | 
     s = scenario_mod.load(BENCH_SCENARIOS[name], {**(parts_grid(parts) if parts is not None else {}),
                                                   "stepping.adaptive": False})
     sim = Simulation(s)
+    s = sim.scenario  # tuned
     sim.run[0]["end_step"] = np.iinfo(np.int64).max  # the bench runs past the scenario's duration
     task = make_task(s, sim)
     task.start(sim)

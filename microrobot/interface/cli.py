@@ -164,8 +164,23 @@ def _cmd_analyze(args) -> int:
               f"search runs from dt_s up to it), got {args.max_period!r}", file=sys.stderr)
         return 2
     from microrobot.control.analysis import report
+    from microrobot.control.tuning import bandwidth_line, resolve, source_of
 
+    given = scenario.control
+    try:
+        scenario, tuning = resolve(scenario)  # control.tuning = "auto": analyze the gains it computes
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(report(scenario, max_period_s=args.max_period))
+    axis = scenario.force_axis
+    g = scenario.control.gains_of(axis)
+    where = source_of(tuning, axis, f"control.axes.{axis}.gains" if axis in given.axes else "control.gains")
+    print(f"  gains of {axis} (from {where}): phi = {g.phi:.6g}, lambda = {g.lambda_:.6g}, eps = {g.eps:.6g}, "
+          f"eta = {g.eta:.6g}, k = {g.k:.6g}, K_p = {g.K_p:.6g}, K_i = {g.K_i:.6g}")
+    line = bandwidth_line(tuning)
+    if line:
+        print("  " + line)
     return 0
 
 
@@ -359,7 +374,11 @@ def _cmd_model(args) -> int:
     if s is None:
         return 2
     if args.xml is None:
-        print(standalone.summary(s, gains=not standalone.is_layout(args.target)))
+        try:
+            print(standalone.summary(s, gains=not standalone.is_layout(args.target)))
+        except ScenarioError as exc:  # control.tuning = "auto" found no gains
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
         return 0
     path = Path(args.xml)
     if path.is_dir() or not path.parent.is_dir():

@@ -126,13 +126,21 @@ def summary(s: scenario.Scenario, gains: bool = False) -> str:
                     [(a.name, a.kind.name, f"{a.moving_mass:.6g}", mass_unit(a.kind), f"{a.load:.6g}",
                       a.kind.force_unit) for a in built.axes])
     if gains:
+        from microrobot.control.tuning import bandwidth_line, resolve, source_of
+
+        given = s.control
+        s, tuning = resolve(s, built)  # control.tuning = "auto": the gains it computes
         c = s.control
         lines.append(f"gains of scenario {s.name} (control.mode = {c.mode}, sample period {c.sample_period_s:g} s; "
                      f"K_p, K_i: the force law, used where an axis is under force control)")
         lines += _table(("axis", *(k for k, _ in GAIN_FIELDS), "from"),
                         [(a.name, *(f"{getattr(c.gains_of(a.name), f):g}" for _, f in GAIN_FIELDS),
-                          f"control.axes.{a.name}.gains" if a.name in c.axes else "control.gains")
+                          source_of(tuning, a.name, f"control.axes.{a.name}.gains" if a.name in given.axes
+                                    else "control.gains"))
                          for a in built.axes])
+        line = bandwidth_line(tuning)
+        if line:
+            lines.append(line)
     return "\n".join(lines)
 
 

@@ -350,6 +350,12 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping):
                 return JOINT_LIMIT
             if sample:
                 encoder_sample(a.encoder, x, a.control.servo.period_s)
+                sv = a.control.servo
+                if sv.n_coupled > 0:  # other stages' reference accelerations through M_ij (tuning = auto)
+                    fc = 0.0
+                    for c in range(sv.n_coupled):
+                        fc += sv.coupled_mass[c] * axes[int(sv.coupled_axis[c])].control.out.a_d
+                    sv.coupling = fc
             u = control_step(t, sample, a, sensors)
             if n == 1:
                 f_fric, z_next = lugre_force_and_update(a.z, v, dt, a.friction)

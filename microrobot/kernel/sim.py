@@ -18,6 +18,8 @@ from microrobot.kernel import columns as columns_mod
 from microrobot.schema import records
 from microrobot.control import registry as controllers
 from microrobot.control.kind import AxisSetup
+from microrobot.control.sliding_mode import MAX_COUPLED
+from microrobot.control.tuning import needs_tuning, tuned
 from microrobot.kernel.loop import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNING, NON_FINITE, ROWS_FULL, WHAT,
                                AxisRecord, RunRecord, StopRecord, run_until)
 from microrobot.kernel.metrics import RunMetrics
@@ -67,6 +69,12 @@ class Simulation:
         self.scenario = s
         kind = task_kind(s.task.kind)
         self.built = built if built is not None else build(s.layout, s.dt_s, extend=kind.model_hook(s))
+        # Gains left to the tuner (control.tuning = "auto") are chosen from the compiled model; the run
+        # and everything it writes use the tuned scenario.
+        self.tuning = None
+        if needs_tuning(s):
+            s, self.tuning = tuned(s, self.built)
+            self.scenario = s
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
         self.axis_names = self.built.axis_names
@@ -146,7 +154,22 @@ class Simulation:
         controllers.fill_axis(rec.control, AxisSetup(
             scenario=s, axis=a, stage=st, gains=c.gains_of(a.name), load=a.load if c.gravity_feedforward else 0.0,
             tool_sensor=list(self.built.tool.sensors).index("tool")))
+        if c.tuning_of(a.name) == "auto":
+            self._couple(rec.control.servo, a)
+            rec.control.servo.velocity_lag_s = 0.5 * c.sample_period_s
         return rec
+
+    def _couple(self, sv, a) -> None:
+        """The stages whose reference acceleration axis `a`'s servo feeds forward through the joint-space
+        inertia M_ij (a fine stage on a coarse one along the same direction; control/tuning.py)."""
+        names = [b.name for b in self.built.axes]
+        i, M = names.index(a.name), self.built.axis_inertia
+        for j, b in enumerate(self.built.axes):
+            if j == i or b.kind.fingers or a.kind.fingers:
+                continue
+            if abs(M[i, j]) > 1e-9 * math.sqrt(abs(M[i, i] * M[j, j])) and sv.n_coupled < MAX_COUPLED:
+                sv.coupled_axis[sv.n_coupled], sv.coupled_mass[sv.n_coupled] = j, M[i, j]
+                sv.n_coupled += 1
 
     def _force_sensor(self, index: int, h) -> ForceSensorRecord:
         """Force sensor `index`'s kernel record from its handle (plant/tool_kinds.py ForceSensorHandle)."""

@@ -83,6 +83,10 @@ class BuiltModel:
     handled_part_qpos_adr: int = -1  # its free joint's qpos address (position, then quaternion wxyz)
     # The geometric errors' joints (qpos addresses): what a planner's nominal kinematics sets to 0.
     error_qpos_adr: list[int] = dataclasses.field(default_factory=list)
+    # The joint-space inertia among the stages at home, in axes order ([kg], [kg*m], [kg*m^2]): its
+    # diagonal is each axis's moving_mass, its off-diagonal terms couple stages that move along one
+    # another (a fine Z under a coarse one: control/tuning.py feeds them forward).
+    axis_inertia: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))
     # Contact monitors (physics/monitors.py): (name, sensordata address, slots), the tip-wafer pair first.
     monitors: list[tuple[str, int, int]] = dataclasses.field(default_factory=list)
 
@@ -354,6 +358,8 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
         monitors=[(model.sensor(i).name.removesuffix("_contact"), int(model.sensor_adr[i]),
                    int(model.sensor_intprm[i, 2])) for i in range(model.nsensor)
                   if model.sensor_type[i] == mujoco.mjtSensor.mjSENS_CONTACT])
+    dofs = [a.dof_adr for a in axes]
+    built.axis_inertia = M[np.ix_(dofs, dofs)].copy()
     built.error_qpos_adr = [int(model.jnt_qposadr[j]) for j in range(model.njnt)
                             if model.body(model.jnt_bodyid[j]).name.endswith("_errors")]
     if "part" in [model.body(b).name for b in range(model.nbody)]:

@@ -16,6 +16,7 @@ import numpy as np
 
 from microrobot.results import output
 from microrobot.results.rundir import RunDir, RunDirError
+from microrobot.schema.params import ScenarioError
 from microrobot.schema.scenario import Scenario
 from microrobot.kernel.sim import MUJOCO_WARNINGS, Simulation, SimulationError
 from microrobot.tasks.drive import RunInterrupted, drive, signals_deferred
@@ -88,8 +89,11 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
     setup_start = time.perf_counter()
     try:
         sim = Simulation(s, built)  # built: a model compiled before for this layout and dt (a sweep's reuse)
+    except ScenarioError as exc:  # no gains meet control.tuning = "auto"'s targets
+        raise SetupError(str(exc)) from None
     except ValueError as exc:  # MuJoCo's compiler rejected the model
         raise SetupError(f"{s.name}: the model does not build: {exc}") from None
+    s = sim.scenario  # with the gains control.tuning = "auto" chose
     sim.load_kernel()
     task = make_task(s, sim)
     names, units = sim.columns, sim.units

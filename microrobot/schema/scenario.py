@@ -16,18 +16,20 @@ builds a scenario on another: the file then holds only the keys that differ
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import tomllib
 from pathlib import Path
 from typing import Any
 
-from microrobot.control.config import ControlGains, ControlParams, ForceParams, UncertaintyParams
+from microrobot.control.config import AxisControlParams, ControlGains, ControlParams, ForceParams, UncertaintyParams
+from microrobot.control.tuning import TUNED
 from microrobot.control.open_loop import DriveParams
 from microrobot.identification.experiment import IdentifyParams
 from microrobot.identification.experiment import check as check_identify
 from microrobot.plant.layout import LayoutParams
 from microrobot.plant.layout import check as check_layout
-from microrobot.schema.params import ScenarioError, from_mapping, iter_keys, param, section
+from microrobot.schema.params import ScenarioError, from_mapping, iter_keys, param, section, toml_key
 from microrobot.physics.sensors import SensorParams
 from microrobot.tasks.params import ScheduleParams, TaskParams
 from microrobot.tasks.registry import read_params, task_keys, task_kind
@@ -358,7 +360,29 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
 
     task = read_params(raw.get("task", {}), origin, replaced_key)  # by its kind
     scenario = from_mapping(Scenario, {k: v for k, v in raw.items() if k != "task"}, origin, replaced=replaced_key)
+    control = raw.get("control", {})
+    given = set(control.get("gains", {})) if isinstance(control, dict) and isinstance(control.get("gains"), dict) \
+        else set()
+    scenario = _leave_to_tuner(scenario, given, axis_gains)
     return _check_consistency(dataclasses.replace(scenario, task=task), origin, axis_gains)
+
+
+def _leave_to_tuner(s: Scenario, given: set[str], axis_gains: dict[str, set[str]]) -> Scenario:
+    """Every gain of an axis under tuning = "auto" that the scenario does not give (in [control.gains] or
+    its [control.axes.A.gains]) set to NaN: control/tuning.py chooses it when the model is built."""
+    fields = {f.name: toml_key(f) for f in dataclasses.fields(ControlGains) if f.name in TUNED}
+    axes = dict(s.control.axes)
+    for name in s.layout.axes:
+        if s.control.tuning_of(name) != "auto":
+            continue
+        named = given | axis_gains.get(name, set())
+        nan = {f: math.nan for f, key in fields.items() if key not in named}
+        if nan:
+            tuning = axes[name].tuning if name in axes else ""
+            axes[name] = AxisControlParams(gains=dataclasses.replace(s.control.gains_of(name), **nan), tuning=tuning)
+    if axes == s.control.axes:
+        return s
+    return dataclasses.replace(s, control=dataclasses.replace(s.control, axes=axes))
 
 
 def schema_keys():

@@ -322,6 +322,7 @@ def metric_names(s) -> set[str]:
     from microrobot.tasks.registry import make_task
 
     sim = Simulation(s)
+    s = sim.scenario  # tuned
     m = sim.metrics
     rows = np.zeros((2, len(sim.metric_columns)))  # t, h, then the metrics' columns
     rows[1, 0] = rows[:, 1] = s.dt_s
