@@ -1,5 +1,5 @@
-"""control.tuning = "auto" (control/tuning.py): gains from the model, for every shipped layout and one of
-the tests' own (a fine Z stage under the coarse one), at 10 kHz and 1 kHz.
+"""control.tuning = "auto" (control/tuning.py): gains from the model, for every shipped layout (the
+gantry_fine_z layout: a 0.15 kg fine Z stage with its own friction under the coarse one), at 10 kHz and 1 kHz.
 
 Each check is a run of the plant: a motion tour that must stop within 1 um of every corner it was sent
 to, and a touch-down that must settle at 50 uN within 5 %, with the linear analysis saying stable."""
@@ -16,55 +16,10 @@ from microrobot.control.analysis import analyze
 from microrobot.control.tuning import TuningError, resolve
 from microrobot.results.runner import SetupError, run
 from microrobot.schema import scenario as sm
-from microrobot.schema.resources import scenarios_dir
 
-FINE_Z = """
-[axes.zf]
-kind = "linear"
-direction = "z"
-carriage_mass_kg = 0.15
-min_pos = -1e-3
-max_pos = 1e-3
-[axes.zf.friction]
-sigma_0 = 2e4
-sigma_1 = 90.0
-sigma_2 = 0.2
-F_c = 0.1
-F_s = 0.15
-v_s = 1e-3
-[axes.zf.ripple]
-A_r1 = 0.05
-A_r2 = 0.01
-omega = 314.0
-[axes.zf.motor]
-K_f = 4.0
-current_limit_a = 3.0
-
-[axes.theta]
-"""
-
-
-def fine_z_layout(tmp_path: Path) -> Path:
-    """The gantry with a 0.15 kg fine Z stage (its own friction, ripple and motor) under the rotary stage."""
-    text = (scenarios_dir() / "layouts" / "gantry.toml").read_text()
-    text = text.replace('tool = ["x", "y", "z", "theta", "grip"]', 'tool = ["x", "y", "z", "zf", "theta", "grip"]')
-    text = text.replace("[axes.theta]\n", FINE_Z.lstrip("\n"), 1)
-    path = tmp_path / "fine_z.toml"
-    path.write_text(text)
-    return path
-
-
-def auto(name: str, sets: dict, tmp_path: Path | None = None) -> sm.Scenario:
+def auto(name: str, sets: dict) -> sm.Scenario:
     """Shipped scenario `name` with every gain it gives removed and control.tuning = "auto", plus `sets`."""
-    path = sm.resolve_path(name)
-    raw, _ = sm.read_with_bases(path)
-    control = raw.setdefault("control", {})
-    control.pop("gains", None)
-    control.pop("axes", None)
-    control["tuning"] = "auto"
-    for key, value in sets.items():
-        sm._apply_override(raw, key, value)
-    return sm.from_raw(raw, str(path), base_dir=path.parent if tmp_path is None else tmp_path)
+    return sm.load_auto_tuned(name, sets)
 
 
 # (case, shipped scenario, overrides): a touch-down from 0.5 um on the stiff contact, from 2 um on the
@@ -76,7 +31,7 @@ TOUCHDOWNS = {
                                                     "duration_s": 2.5}),
     "compliant_gantry": ("robot_touchdown_compliant_gantry", {"duration_s": 1.5}),
     "single_stage": ("force_servo_10khz", {"layout.tool.clearance_m": 2e-7, "duration_s": 2.5}),
-    "fine_z": ("robot_touchdown_gantry", {"layout.file": "fine_z.toml", "force.axis": "zf",
+    "fine_z": ("robot_touchdown_gantry", {"layout.file": "gantry_fine_z", "force.axis": "zf",
                                           "moves": [{"to": {"z": -0.0049995}, "dwell_s": 0.2}],
                                           "duration_s": 2.5}),
 }
@@ -84,9 +39,7 @@ TOUCHDOWNS = {
 
 def _touchdown(case: str, period: float, tmp_path: Path, extra: dict | None = None) -> sm.Scenario:
     name, sets = TOUCHDOWNS[case]
-    if case == "fine_z":
-        fine_z_layout(tmp_path)
-    return auto(name, {**sets, "control.sample_period_s": period, **(extra or {})}, tmp_path)
+    return auto(name, {**sets, "control.sample_period_s": period, **(extra or {})})
 
 
 @pytest.mark.parametrize("period", [1e-4, 1e-3])
@@ -120,7 +73,7 @@ def test_auto_touchdown_with_real_sensors_on_the_compliant_gripper(tmp_path):
 TOURS = {  # (shipped motion scenario, layout file or None): two corners and back, synchronized
     "gantry": ("robot_corners_gantry", None),
     "wafer_stage": ("robot_corners_wafer_stage", None),
-    "fine_z": ("robot_corners_gantry", "fine_z.toml"),
+    "fine_z": ("robot_corners_gantry", "gantry_fine_z"),
 }
 
 
@@ -132,12 +85,11 @@ def test_auto_motion_reaches_every_corner(case, period, tmp_path):
     moves = [{"to": {"x": -0.05, "y": -0.05, "z": 0.005}, "dwell_s": 0.15}, {"to": {"z": -0.02}, "dwell_s": 0.15},
              {"to": {"x": 0.05}, "dwell_s": 0.15}]
     if layout:
-        fine_z_layout(tmp_path)
         moves[2]["to"]["zf"] = 5e-4
     sets = {"moves": moves, "duration_s": 2.4, "control.sample_period_s": period, "record.every_n_steps": 10}
     if layout:
         sets["layout.file"] = layout
-    s = auto(name, sets, tmp_path)
+    s = auto(name, sets)
     r = run(s, tmp_path / "run", record=False, progress=False)
     assert r.status == "ok", r.message
     table = pq.read_table(tmp_path / "run" / "timeseries.parquet")

@@ -230,6 +230,24 @@ def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = Non
     return from_raw(raw, str(path), set(overrides), base_dir=path.parent, labels=labels, key_sources=sources)
 
 
+def load_auto_tuned(name_or_path: str, overrides: dict[str, Any] | None = None,
+                    layout_dir: Path | None = None) -> Scenario:
+    """A scenario with the gains it gives dropped ([control.gains], [control.axes]) and control.tuning =
+    "auto", then `overrides`: what the tuner makes of it (tests/test_tuning.py, scripts/tuning_table.py).
+    layout_dir: where a layout file named in the overrides is looked up first (default: the scenario's)."""
+    path = resolve_path(name_or_path)
+    raw, sources = read_with_bases(path)
+    control = raw.setdefault("control", {})
+    control.pop("gains", None)
+    control.pop("axes", None)
+    control["tuning"] = "auto"
+    overrides = overrides or {}
+    for key, value in overrides.items():
+        _apply_override(raw, key, value)
+    raw.setdefault("name", path.stem)
+    return from_raw(raw, str(path), set(overrides), base_dir=layout_dir or path.parent, key_sources=sources)
+
+
 def resolve_base(base: str, here: Path, source: str) -> Path:
     """The file a `base = ...` names: a path (relative ones from `here`, the directory of the file
     that names it) or the name of a shipped scenario; a ScenarioError on `source`'s key `base` if none."""
