@@ -63,8 +63,13 @@ class Analysis:
     spectral_radius: float  # max |z| over the counted poles
 
 
+INPUTS = ("f_d", "f_d_rate", "f_d_acc")  # the force reference (a deviation from force.desired_n) and its rates
+FD, FD1, FD2 = range(N, N + len(INPUTS))
+
+
 def _unit(i: int) -> np.ndarray:
-    e = np.zeros(N)
+    """Row vector over (state, inputs) with a 1 at i."""
+    e = np.zeros(N + len(INPUTS))
     e[i] = 1.0
     return e
 
@@ -74,6 +79,14 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
 
     plant_axis: (the force axis's moving mass [kg], the mass below the force sensor [kg]), from the
     built model when not given."""
+    return _sampled_loop(s, sample_period_s, plant_axis)[0]
+
+
+def _sampled_loop(s: Scenario, sample_period_s: float | None = None, plant_axis=None,
+                  feedforward: bool | None = None):
+    """(M, Bin, c): state[k+1] = M state[k] + Bin (f_d, f_d rate, f_d acceleration)[k] over one sample, and
+    the contact force (the force path K x + B v) = c state. feedforward: the profile's feed-forward of the
+    reference through the force path's stiffness (default: force.profile.feedforward)."""
     T = s.control.sample_period_s if sample_period_s is None else sample_period_s
     dt = s.dt_s
     steps = int(round(T / dt))
@@ -98,17 +111,21 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
     bound = 1.0 + s.control.parameter_bound
     rho = eta * (bound * nominal.F_s + 2 * bound * on * abs(rp.A_r1) + 2 * bound * on * abs(rp.A_r2)) / m
     ff = 1.0 if s.control.estimator.feedforward else 0.0
+    ref_ff = (s.force.profile.feedforward if feedforward is None else feedforward) / K
     Ad, Bd = discretize(s.control.estimator, T)
 
-    # Controller sample: every row expresses a new value as a linear function of the old state.
-    C = np.eye(N)
+    # Controller sample: every row expresses a new value as a linear function of the old state and the
+    # reference at the sample (the force reference's constant part drops out of the linearization).
+    C = np.eye(N, N + len(INPUTS))
     v_m = (_unit(X) - _unit(XP)) / T
     f_m = _unit(FS)
-    ft = -f_m  # f_desired is a constant: it drops out of the linearization
+    ft = _unit(FD) - f_m
     integral = _unit(INT) + T * ft
-    x_d = (g.K_p * ft + g.K_i * integral) / (phi * lam)
+    x_pi = (g.K_p * ft + g.K_i * integral) / (phi * lam)
     y = np.array([_unit(Y1), _unit(Y2), _unit(Y3)])
-    xd_dot, xd_ddot = ff * _unit(Y2), ff * _unit(Y3)
+    # The profile's feed-forward through the compliance adds to the servo's reference, not the estimator's.
+    x_d = x_pi + ref_ff * _unit(FD)
+    xd_dot, xd_ddot = ff * _unit(Y2) + ref_ff * _unit(FD1), ff * _unit(Y3) + ref_ff * _unit(FD2)
     e1 = _unit(X) - x_d
     e2 = v_m - xd_dot
     drive = v_m - g.k * e1
@@ -118,21 +135,62 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
     u = (m / K_f) * (f_hat / m + xd_ddot - lam * e2 - phi * sl - (rho / eps) * sl)
     C[ZH] = _unit(ZH) + T * drive
     C[INT] = integral
-    C[Y1:Y3 + 1] = Ad @ y + np.outer(Bd, x_d)
+    C[Y1:Y3 + 1] = Ad @ y + np.outer(Bd, x_pi)
     C[XP] = _unit(X)
     C[U] = u
 
     # One physics step with the current held.
     P = np.eye(N)
-    acc = (K_f * _unit(U) - plant.sigma_0 * _unit(Z) - (plant.sigma_1 + plant.sigma_2) * _unit(V)
-           - k_r_plant * _unit(X) - K * _unit(X) - B * _unit(V)) / m
-    P[V] = _unit(V) + dt * acc
-    P[X] = _unit(X) + dt * P[V]
-    P[Z] = _unit(Z) + dt * _unit(V)
+    acc = ((K_f * _unit(U) - plant.sigma_0 * _unit(Z) - (plant.sigma_1 + plant.sigma_2) * _unit(V)
+            - k_r_plant * _unit(X) - K * _unit(X) - B * _unit(V)) / m)[:N]
+    P[V] = _unit(V)[:N] + dt * acc
+    P[X] = _unit(X)[:N] + dt * P[V]
+    P[Z] = (_unit(Z) + dt * _unit(V))[:N]
     # The sensor register: force of the step just taken. The robot's site sensor also feels
     # the inertia of the mass below it (f_c + m_sub*a along the pressing direction).
-    P[FS] = K * _unit(X) + B * _unit(V) + sensor_mass * acc
-    return np.linalg.matrix_power(P, steps) @ C
+    P[FS] = (K * _unit(X) + B * _unit(V))[:N] + sensor_mass * acc
+    full = np.linalg.matrix_power(P, steps) @ C
+    out = (K * _unit(X) + B * _unit(V))[:N]
+    return full[:, :N], full[:, N:], out
+
+
+def frequency_response(s: Scenario, f_hz: float, sample_period_s: float | None = None, plant_axis=None,
+                       feedforward: bool | None = None) -> tuple[float, float]:
+    """(gain, phase [rad]) of the linearized sampled loop from the desired force to the contact force
+    (the force path K x + B v) at f_hz: H = c (zI - M)^-1 Bin(w), z = exp(j w T), the reference sampled
+    at the control samples with its rate and acceleration j w, -w^2 (the feed-forward's). Phase
+    negative: the contact force lags. The friction-memory pole at z = 1 is uncontrollable from the
+    reference (no input moves z - x), so it does not appear in H for f_hz > 0."""
+    T = s.control.sample_period_s if sample_period_s is None else sample_period_s
+    M, Bin, c = _sampled_loop(s, T, plant_axis, feedforward)
+    w = 2.0 * math.pi * f_hz
+    z = np.exp(1j * w * T)
+    b = Bin @ np.array([1.0, 1j * w, -w * w])
+    H = complex(c @ np.linalg.solve(z * np.eye(N) - M, b))
+    return abs(H), math.atan2(H.imag, H.real)
+
+
+def bandwidth_hz(s: Scenario, plant_axis=None, f_max_hz: float | None = None) -> float | None:
+    """The lowest frequency [Hz] at which the closed-loop gain from desired to contact force falls below
+    1/sqrt(2) (-3 dB), on a log grid refined by bisection; None if it stays above up to f_max_hz
+    (default: a tenth of the sample rate)."""
+    T = s.control.sample_period_s
+    plant = plant_axis if plant_axis is not None else _force_axis_plant(s)
+    f_max = f_max_hz or 0.1 / T
+    grid = np.geomspace(1e-2, f_max, 200)
+    below = [f for f in grid if frequency_response(s, f, plant_axis=plant)[0] < 1.0 / math.sqrt(2.0)]
+    if not below:
+        return None
+    hi = below[0]
+    i = int(np.searchsorted(grid, hi))
+    lo = grid[i - 1] if i > 0 else 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if frequency_response(s, mid, plant_axis=plant)[0] < 1.0 / math.sqrt(2.0):
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 def force_path_is_flexure(s: Scenario) -> bool:

@@ -5,6 +5,7 @@ import dataclasses
 
 from microrobot.control import registry
 from microrobot.control.estimator import EstimatorParams
+from microrobot.control.force_profile import ForceProfileParams
 from microrobot.schema.params import param, section
 
 
@@ -48,6 +49,7 @@ class ForceParams:
                       "along the tool's approach)")
     start_s: float = param(0.0, "s", "the axis tracks its moves until then, then switches to force control",
                            "nonnegative")
+    profile: ForceProfileParams = section(ForceProfileParams, "the desired force over time (constant: desired_n)")
 
 
 @dataclasses.dataclass(frozen=True)

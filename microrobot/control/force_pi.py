@@ -19,7 +19,9 @@ import dataclasses
 import numba
 import numpy as np
 
+from microrobot.control import force_profile
 from microrobot.control.estimator import discretize, estimator_update
+from microrobot.control.force_profile import ForceProfileRecord, profile_value
 from microrobot.control.kind import AxisSetup, ControllerKind
 from microrobot.schema.params import param
 from microrobot.schema.records import array_field
@@ -39,7 +41,7 @@ class ForceLawRecord:
 
     sensor: int = 0  # index of the force sensor it regulates
     direction: float = 1.0  # +1: pressing moves the axis towards +
-    desired_n: float = 0.0  # f_cd [N]
+    desired_n: float = 0.0  # f_cd [N]: the reference in use (the profile's value at the latest sample)
     K_p: float = 0.0
     K_i: float = 0.0  # 1/s
     feedforward: int = 1  # use the estimates xdot_d, xddot_d
@@ -49,6 +51,7 @@ class ForceLawRecord:
     x0: float = 0.0  # encoder reading at the take-over
     integral: float = 0.0  # of the force error [N*s]
     y: np.ndarray = array_field((3,), "estimator state: x_d, xdot_d, xddot_d estimates")
+    profile: ForceProfileRecord = dataclasses.field(default_factory=ForceProfileRecord)  # [force.profile]
 
 
 @numba.njit(cache=True, inline="always")
@@ -61,9 +64,17 @@ def force_pi(f_desired: float, f_measured: float, integral: float, period_s: flo
 
 
 @numba.njit(cache=True, inline="always")
-def force_reference(fl, x_m: float, f_measured: float, period_s: float, phi: float,
+def force_reference(fl, t: float, x_m: float, f_measured: float, period_s: float, phi: float,
                     lam: float) -> tuple[float, float, float]:
-    """(x_d, xdot_d, xddot_d) from the force law at one sample; updates fl's state."""
+    """(x_d, xdot_d, xddot_d) from the force law at the sample at time t; updates fl's state. A profile
+    (control/force_profile.py; not constant) sets desired_n to its value at t first."""
+    p = fl.profile
+    f_ff, df_ff, ddf_ff = 0.0, 0.0, 0.0
+    if p.kind != force_profile.CONSTANT:
+        f_d, df_d, ddf_d = profile_value(p, t)
+        fl.desired_n = f_d
+        if p.feedforward != 0:
+            f_ff, df_ff, ddf_ff = (f_d - p.base_n) * p.inv_k, df_d * p.inv_k, ddf_d * p.inv_k
     if fl.started == 0:
         # Take-over: x_d is a displacement from here; the estimator starts at rest at the first command.
         fl.started = 1
@@ -79,6 +90,10 @@ def force_reference(fl, x_m: float, f_measured: float, period_s: float, phi: flo
     else:
         xd_dot, xd_ddot = 0.0, 0.0
     estimator_update(fl.y, x_d, fl.Ad, fl.Bd)
+    if p.feedforward != 0:  # the reference through the force path's compliance (not through the estimator)
+        x_d += fl.direction * f_ff
+        xd_dot += fl.direction * df_ff
+        xd_ddot += fl.direction * ddf_ff
     return x_d, xd_dot, xd_ddot
 
 
@@ -90,6 +105,10 @@ def fill(c, setup: AxisSetup) -> None:
     f.sensor, f.direction, f.desired_n = setup.tool_sensor, s.layout.pressing_direction(setup.axis.name), 0.0
     f.K_p, f.K_i, f.feedforward = g.K_p, g.K_i, int(s.control.estimator.feedforward)
     f.Ad, f.Bd = discretize(s.control.estimator, s.control.sample_period_s)
+    if s.control.mode == "force" and setup.axis.name == s.force_axis:  # the force run's reference
+        from microrobot.control.analysis import force_path
+
+        force_profile.fill(f.profile, s.force.profile, s.force.desired_n, s.force.start_s, force_path(s)[0])
 
 
 def on_enter(c, entering: bool) -> None:

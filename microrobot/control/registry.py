@@ -159,8 +159,8 @@ def control_step(t: float, sample: bool, ax, sensors) -> float:
     elif sample:
         e, sv = ax.encoder, c.servo
         if c.mode == FORCE:
-            x_d, xd_dot, xd_ddot = force_reference(c.force, e.x_m, sensors[c.force.sensor].measured, sv.period_s,
-                                                   sv.phi, sv.lam)
+            x_d, xd_dot, xd_ddot = force_reference(c.force, t, e.x_m, sensors[c.force.sensor].measured,
+                                                   sv.period_s, sv.phi, sv.lam)
         elif c.mode == ADMITTANCE:
             x_d, xd_dot, xd_ddot = admittance_reference(t, c, sensors)
         else:

@@ -24,6 +24,14 @@ Force control (tip-wafer contact force from MuJoCo):
   contact_losses, max_current_a (full-rate, from the kernel's monitors);
   settle_time_s (from then on within +-5 % of the desired force; None if never),
   steady_force_mean_n, steady_force_std_n (over the last 0.2 s before the last step).
+  With a [force.profile] other than constant (control/force_profile.py; f_d(t) its reference, t0 its
+  start), over the rows from t0 + profile.settle_s on (time-weighted):
+  force_tracking_rms_error_n  sqrt(mean (f_contact - f_d)^2);
+  for a sine, from the least-squares fit f_contact ~ c + a sin(w (t - t0)) + b cos(w (t - t0)) at the
+  reference's w = 2 pi frequency_hz:
+  force_tracking_gain         sqrt(a^2 + b^2) / amplitude_n;
+  force_tracking_phase_rad    atan2(b, a): the contact force's phase relative to the reference
+                              (negative: it lags).
 Motion control (per axis, e1 = pos - pos_des, at the control samples: the reference
 pos_des is the controller's, held between its samples, so between them e1 would carry
 a sawtooth of up to speed * sample period that is no tracking error; the samples
@@ -38,6 +46,7 @@ import math
 import numba
 import numpy as np
 
+from microrobot.control.force_profile import profile_values, start_time
 from microrobot.schema.scenario import Scenario
 
 # No np.dot here: it calls BLAS, whose threads on a loaded machine made a 32768-row chunk take ~250 ns
@@ -270,11 +279,54 @@ class ForceMetrics:
         self.settle_t = None  # the end of the latest step outside the band
         self.ever_outside = False
         self.last_outside = False
+        p = s.force.profile
+        self.profile = None if p.kind == "constant" else p
+        if self.profile is not None:
+            self.t0 = start_time(p, s.force.start_s)
+            self.track_start = self.t0 + p.settle_s
+            self.force_start = s.force.start_s
+            self.omega = 2.0 * math.pi * p.frequency_hz
+            self.track_w, self.track_sq = 0.0, 0.0  # time in the window [s], integral of error^2 [N^2 s]
+            self.normal = np.zeros((3, 3))  # sine fit: sum h g g^T and sum h g f_contact, g = (1, sin, cos)
+            self.rhs = np.zeros(3)
+
+    def _track(self, t: np.ndarray, h: np.ndarray, fc: np.ndarray) -> None:
+        """The tracking sums over the rows in the window (module doc)."""
+        on = t >= self.track_start
+        if not on.any():
+            return
+        t, h, fc = t[on], h[on], fc[on]
+        e = fc - profile_values(self.profile, self.f_d, self.force_start, t)
+        self.track_w += float(np.sum(h))
+        self.track_sq += float(np.sum(h * e * e))
+        if self.profile.kind == "sine":
+            ph = self.omega * (t - self.t0)
+            g = (np.ones_like(t), np.sin(ph), np.cos(ph))
+            for i in range(3):
+                self.rhs[i] += float(np.sum(h * g[i] * fc))
+                for j in range(3):
+                    self.normal[i, j] += float(np.sum(h * g[i] * g[j]))
+
+    def _tracking_result(self) -> dict[str, float | None]:
+        out: dict[str, float | None] = {"force_tracking_rms_error_n": None}
+        sine = self.profile.kind == "sine"
+        if sine:
+            out["force_tracking_gain"] = out["force_tracking_phase_rad"] = None
+        if self.track_w <= 0:
+            return out
+        out["force_tracking_rms_error_n"] = math.sqrt(self.track_sq / self.track_w)
+        if sine:
+            _, a, b = np.linalg.solve(self.normal, self.rhs)
+            out["force_tracking_gain"] = float(math.hypot(a, b) / self.profile.amplitude_n)
+            out["force_tracking_phase_rad"] = float(math.atan2(b, a))
+        return out
 
     def add(self, rows: np.ndarray) -> None:
         if not len(rows):
             return
         t, h, fc = rows[:, self.t_col], rows[:, self.h_col], rows[:, self.f_col]
+        if self.profile is not None:
+            self._track(t, h, fc)
         if self.first_t is None:
             self.first_t = float(t[0])
         outside = np.flatnonzero(np.abs(fc - self.f_d) > SETTLE_BAND * self.f_d)
@@ -298,6 +350,8 @@ class ForceMetrics:
             out["settle_time_s"] = self.settle_t if self.ever_outside else self.first_t
         out["steady_force_mean_n"] = self.steady.mean if self.steady.w else None
         out["steady_force_std_n"] = self.steady.std if self.steady.w else None
+        if self.profile is not None:
+            out.update(self._tracking_result())
         return out
 
 

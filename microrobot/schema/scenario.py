@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from microrobot.control.config import ControlGains, ControlParams, ForceParams, UncertaintyParams
+from microrobot.control.force_profile import check as check_profile
 from microrobot.control.open_loop import DriveParams
 from microrobot.identification.experiment import IdentifyParams
 from microrobot.identification.experiment import check as check_identify
@@ -358,7 +359,12 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
 
     task = read_params(raw.get("task", {}), origin, replaced_key)  # by its kind
     scenario = from_mapping(Scenario, {k: v for k, v in raw.items() if k != "task"}, origin, replaced=replaced_key)
-    return _check_consistency(dataclasses.replace(scenario, task=task), origin, axis_gains)
+    scenario = _check_consistency(dataclasses.replace(scenario, task=task), origin, axis_gains)
+    force = raw.get("force")
+    profile = force.get("profile") if isinstance(force, dict) else None
+    check_profile(scenario.force.profile, set(profile) if isinstance(profile, dict) else set(),
+                  scenario.force.desired_n, scenario.control.mode, scenario.control.sample_period_s, origin)
+    return scenario
 
 
 def schema_keys():
