@@ -18,7 +18,8 @@ The model is the loop as implemented, linearized about a resting contact:
   K and damping B (the calibrated MuJoCo contact; with a compliant gripper
   whose flexure is the sensor, the flexure in series with it, quasi-static:
   force_path), and the force sensor
-  register f = K x + B v of the step just taken (its one-step latency); the
+  register f = K x + B v of the step just taken (its one-step latency; the
+  flexure sensor reads K x, its deflection times its stiffness); the
   robot's site sensor also feels the mass below it, f = K x + B v + m_sub a;
 - controller, every sample period T = N dt, exactly the sampled update of
   control/controller.py: backward-difference velocity, PI force law, estimator
@@ -147,8 +148,11 @@ def _sampled_loop(s: Scenario, sample_period_s: float | None = None, plant_axis=
     P[X] = _unit(X)[:N] + dt * P[V]
     P[Z] = (_unit(Z) + dt * _unit(V))[:N]
     # The sensor register: force of the step just taken. The robot's site sensor also feels
-    # the inertia of the mass below it (f_c + m_sub*a along the pressing direction).
-    P[FS] = (K * _unit(X) + B * _unit(V))[:N] + sensor_mass * acc
+    # the inertia of the mass below it (f_c + m_sub*a along the pressing direction); a flexure
+    # sensor reads its deflection times its stiffness, not its damping force (which the contact
+    # force, the output, includes).
+    B_sensor = 0.0 if force_path_is_flexure(s) else B
+    P[FS] = (K * _unit(X) + B_sensor * _unit(V))[:N] + sensor_mass * acc
     full = np.linalg.matrix_power(P, steps) @ C
     out = (K * _unit(X) + B * _unit(V))[:N]
     return full[:, :N], full[:, N:], out
@@ -168,6 +172,20 @@ def frequency_response(s: Scenario, f_hz: float, sample_period_s: float | None =
     b = Bin @ np.array([1.0, 1j * w, -w * w])
     H = complex(c @ np.linalg.solve(z * np.eye(N) - M, b))
     return abs(H), math.atan2(H.imag, H.real)
+
+
+def reference_response(s: Scenario, u: np.ndarray, plant_axis=None, feedforward: bool | None = None) -> np.ndarray:
+    """The linear loop's contact force (a deviation from the resting contact [N]) at successive control
+    samples k = 0, 1, ..., starting at rest, for the reference u[k] = (f_d - force.desired_n, its rate,
+    its second derivative) at those samples (u: shape (n, 3)): y[k] = c state[k], state[k+1] = M state[k]
+    + Bin u[k]."""
+    M, Bin, c = _sampled_loop(s, None, plant_axis, feedforward)
+    x = np.zeros(N)
+    y = np.empty(len(u))
+    for k in range(len(u)):
+        y[k] = c @ x
+        x = M @ x + Bin @ u[k]
+    return y
 
 
 def bandwidth_hz(s: Scenario, plant_axis=None, f_max_hz: float | None = None) -> float | None:
@@ -250,8 +268,70 @@ def largest_stable_sample_period(s: Scenario, max_period_s: float = 2e-3, plant_
     return best
 
 
-def report(s: Scenario, max_period_s: float = 2e-3) -> str:
-    """Human-readable analysis: poles, verdict, and the largest stable sample period."""
+def summary(s: Scenario, max_period_s: float = 2e-3, frequencies_hz=(), plant_axis=None) -> dict:
+    """Every number `report` prints, as one JSON-ready dict (`microrobot analyze --json`):
+    stable, spectral_radius, max_stable_period_s (None: unstable at T = dt), sample_period_s, dt_s,
+    force_path_stiffness_n_per_m, force_path ("flexure" or "contact"), force_loop_gain, estimator_tau_s,
+    estimator_feedforward, gains (the force axis's, by scenario key), poles (counted ones, slowest-decaying
+    first: z_abs, z_re, z_im, s_re, s_im [rad/s], zeta), memory_pole (its z, or None); with frequencies:
+    reference_feedforward (force.profile.feedforward), frequency_hz, closed_loop_gain and
+    closed_loop_phase_rad (lists aligned with frequency_hz, one entry per --frequency, in the order
+    given) and bandwidth_hz (the -3 dB frequency, None if above a tenth of the sample rate)."""
+    from microrobot.schema.params import toml_key
+
+    plant = plant_axis if plant_axis is not None else _force_axis_plant(s)
+    a = analyze(s, plant_axis=plant)
+    g = s.control.gains_of(s.force_axis)
+    K, _ = force_path(s)
+    poles = []
+    for z in (p for p in a.poles_z if a.memory_pole is None or p != a.memory_pole):
+        sp = np.log(complex(z)) / a.sample_period_s if z != 0 else complex(-np.inf)
+        wn = abs(sp)
+        zeta = -sp.real / wn if np.isfinite(wn) and wn > 0 else float("nan")
+        poles.append({"z_abs": float(abs(z)), "z_re": float(complex(z).real), "z_im": float(complex(z).imag),
+                      "s_re": _finite(sp.real), "s_im": _finite(sp.imag), "zeta": _finite(zeta)})
+    out = {
+        "scenario": s.name, "stable": bool(a.stable), "spectral_radius": float(a.spectral_radius),
+        "max_stable_period_s": largest_stable_sample_period(s, max_period_s, plant),
+        "max_period_searched_s": max_period_s, "sample_period_s": a.sample_period_s, "dt_s": s.dt_s,
+        "force_path": "flexure" if force_path_is_flexure(s) else "contact", "force_path_stiffness_n_per_m": K,
+        "force_loop_gain": g.K_p * K / (g.phi * g.lambda_), "estimator_tau_s": s.control.estimator.tau,
+        "estimator_feedforward": bool(s.control.estimator.feedforward),
+        "gains": {toml_key(f): getattr(g, f.name) for f in dataclasses.fields(g)},
+        "poles": poles,
+        "memory_pole": None if a.memory_pole is None else float(complex(a.memory_pole).real),
+    }
+    if frequencies_hz:
+        resp = [frequency_response(s, f, plant_axis=plant) for f in frequencies_hz]
+        out.update({"reference_feedforward": bool(s.force.profile.feedforward),
+                    "frequency_hz": [float(f) for f in frequencies_hz],
+                    "closed_loop_gain": [r[0] for r in resp], "closed_loop_phase_rad": [r[1] for r in resp],
+                    "bandwidth_hz": bandwidth_hz(s, plant)})
+    return out
+
+
+def _finite(x: float) -> float | None:
+    """x, or None where JSON has no number (an infinite s of a pole at z = 0)."""
+    return float(x) if math.isfinite(x) else None
+
+
+def frequency_lines(d: dict) -> list[str]:
+    """The text report's lines of the closed-loop frequency response (summary with frequencies)."""
+    ff = "on" if d["reference_feedforward"] else "off"
+    lines = [f"  closed-loop force response, desired -> contact force (feed-forward of the reference "
+             f"through the force path: {ff}):"]
+    for f, gain, phase in zip(d["frequency_hz"], d["closed_loop_gain"], d["closed_loop_phase_rad"]):
+        lines.append(f"    f = {f:g} Hz: gain {gain:.6f}, phase {phase:+.6f} rad")
+    bw = d["bandwidth_hz"]
+    lines.append(f"  closed-loop bandwidth (-3 dB): {bw:.4g} Hz" if bw is not None else
+                 f"  closed-loop bandwidth (-3 dB): above {0.1 / d['sample_period_s']:g} Hz (a tenth of the "
+                 "sample rate)")
+    return lines
+
+
+def report(s: Scenario, max_period_s: float = 2e-3, frequencies_hz=()) -> str:
+    """Human-readable analysis: poles, verdict, and the largest stable sample period; with frequencies,
+    the closed-loop gain and phase from desired to contact force at each and the bandwidth."""
     plant = _force_axis_plant(s)
     a = analyze(s, plant_axis=plant)
     g = s.control.gains_of(s.force_axis)
@@ -280,4 +360,6 @@ def report(s: Scenario, max_period_s: float = 2e-3) -> str:
     else:
         at_limit = " (the search limit)" if largest >= max_period_s * 0.999 else ""
         lines.append(f"  largest stable sample period: {largest:.4g} s{at_limit}")
+    if frequencies_hz:
+        lines += frequency_lines(summary(s, max_period_s, frequencies_hz, plant))
     return "\n".join(lines)

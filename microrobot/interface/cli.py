@@ -163,9 +163,19 @@ def _cmd_analyze(args) -> int:
         print(f"error: --max-period: expected a finite period >= the scenario's dt_s = {scenario.dt_s:g} s (the "
               f"search runs from dt_s up to it), got {args.max_period!r}", file=sys.stderr)
         return 2
-    from microrobot.control.analysis import report
+    freqs = args.frequency or []
+    limit = 0.5 / scenario.control.sample_period_s
+    for f in freqs:
+        if not (math.isfinite(f) and 0 < f < limit):
+            print(f"error: --frequency: expected a frequency in (0, {limit:g}) Hz (below the Nyquist frequency of "
+                  f"the {scenario.control.sample_period_s:g} s control sample), got {f!r}", file=sys.stderr)
+            return 2
+    from microrobot.control.analysis import report, summary
 
-    print(report(scenario, max_period_s=args.max_period))
+    if args.json:
+        print(json.dumps(summary(scenario, max_period_s=args.max_period, frequencies_hz=freqs)))
+    else:
+        print(report(scenario, max_period_s=args.max_period, frequencies_hz=freqs))
     return 0
 
 
@@ -532,6 +542,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
     p.add_argument("--max-period", type=float, default=2e-3,
                    help="largest sample period [s] searched for the stability limit (default 2e-3)")
+    p.add_argument("--frequency", type=float, action="append", metavar="F",
+                   help="add the closed-loop gain and phase from desired to contact force at F [Hz] (repeatable)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object with every number of the report (per-frequency values as lists "
+                        "aligned with frequency_hz)")
     p.set_defaults(func=_cmd_analyze)
 
     p = sub.add_parser("sweep", help="run a sweep file's cases in parallel into a results store (resumable); "
