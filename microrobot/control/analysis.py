@@ -29,7 +29,14 @@ The model is the loop as implemented, linearized about a resting contact:
   for N steps.
 
 The closed-loop map over one sample, M = P^N C, is built numerically from
-these linear pieces; its eigenvalues are the poles (z-plane). One eigenvalue
+these linear pieces; its eigenvalues are the poles (z-plane). The force
+reference enters at the samples (state+ = M state + Bin (f_d, its rate, its
+second derivative), f_d a deviation from force.desired_n): through the PI
+law's error and, with force.profile.feedforward, through the force path's
+compliance into x_d, xdot_d and xddot_d (control/force_profile.py); the
+output is the contact force, the force path K x + B v. frequency_response is
+c (zI - M)^-1 Bin at z = exp(j w T), the closed-loop gain and phase from
+desired to contact force that the sine profile's metrics measure. One eigenvalue
 is 1 up to rounding: the friction memory z - x, which no input moves (a
 resting stage keeps whatever bristle deflection it has). It is reported but
 not counted against stability. The loop is stable when every other pole has
