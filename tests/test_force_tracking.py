@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import REPO, cli_in_process
+from conftest import cli_in_process
 from microrobot.control import analysis
 from microrobot.control import force_profile as fp
 from microrobot.results.output import read_timeseries
