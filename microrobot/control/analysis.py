@@ -18,7 +18,8 @@ The model is the loop as implemented, linearized about a resting contact:
   K and damping B (the calibrated MuJoCo contact; with a compliant gripper
   whose flexure is the sensor, the flexure in series with it, quasi-static:
   force_path), and the force sensor
-  register f = K x + B v of the step just taken (its one-step latency); the
+  register f = K x + B v of the step just taken (its one-step latency; the
+  flexure sensor reads K x, its deflection times its stiffness); the
   robot's site sensor also feels the mass below it, f = K x + B v + m_sub a;
 - controller, every sample period T = N dt, exactly the sampled update of
   control/controller.py: backward-difference velocity, PI force law, estimator
@@ -28,7 +29,14 @@ The model is the loop as implemented, linearized about a resting contact:
   for N steps.
 
 The closed-loop map over one sample, M = P^N C, is built numerically from
-these linear pieces; its eigenvalues are the poles (z-plane). One eigenvalue
+these linear pieces; its eigenvalues are the poles (z-plane). The force
+reference enters at the samples (state+ = M state + Bin (f_d, its rate, its
+second derivative), f_d a deviation from force.desired_n): through the PI
+law's error and, with force.profile.feedforward, through the force path's
+compliance into x_d, xdot_d and xddot_d (control/force_profile.py); the
+output is the contact force, the force path K x + B v. frequency_response is
+c (zI - M)^-1 Bin at z = exp(j w T), the closed-loop gain and phase from
+desired to contact force that the sine profile's metrics measure. One eigenvalue
 is 1 up to rounding: the friction memory z - x, which no input moves (a
 resting stage keeps whatever bristle deflection it has). It is reported but
 not counted against stability. The loop is stable when every other pole has
@@ -63,8 +71,13 @@ class Analysis:
     spectral_radius: float  # max |z| over the counted poles
 
 
+INPUTS = ("f_d", "f_d_rate", "f_d_acc")  # the force reference (a deviation from force.desired_n) and its rates
+FD, FD1, FD2 = range(N, N + len(INPUTS))
+
+
 def _unit(i: int) -> np.ndarray:
-    e = np.zeros(N)
+    """Row vector over (state, inputs) with a 1 at i."""
+    e = np.zeros(N + len(INPUTS))
     e[i] = 1.0
     return e
 
@@ -74,6 +87,14 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
 
     plant_axis: (the force axis's moving mass [kg], the mass below the force sensor [kg]), from the
     built model when not given."""
+    return _sampled_loop(s, sample_period_s, plant_axis)[0]
+
+
+def _sampled_loop(s: Scenario, sample_period_s: float | None = None, plant_axis=None,
+                  feedforward: bool | None = None):
+    """(M, Bin, c): state[k+1] = M state[k] + Bin (f_d, f_d rate, f_d acceleration)[k] over one sample, and
+    the contact force (the force path K x + B v) = c state. feedforward: the profile's feed-forward of the
+    reference through the force path's stiffness (default: force.profile.feedforward)."""
     T = s.control.sample_period_s if sample_period_s is None else sample_period_s
     dt = s.dt_s
     steps = int(round(T / dt))
@@ -98,17 +119,21 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
     bound = 1.0 + s.control.parameter_bound
     rho = eta * (bound * nominal.F_s + 2 * bound * on * abs(rp.A_r1) + 2 * bound * on * abs(rp.A_r2)) / m
     ff = 1.0 if s.control.estimator.feedforward else 0.0
+    ref_ff = (s.force.profile.feedforward if feedforward is None else feedforward) / K
     Ad, Bd = discretize(s.control.estimator, T)
 
-    # Controller sample: every row expresses a new value as a linear function of the old state.
-    C = np.eye(N)
+    # Controller sample: every row expresses a new value as a linear function of the old state and the
+    # reference at the sample (the force reference's constant part drops out of the linearization).
+    C = np.eye(N, N + len(INPUTS))
     v_m = (_unit(X) - _unit(XP)) / T
     f_m = _unit(FS)
-    ft = -f_m  # f_desired is a constant: it drops out of the linearization
+    ft = _unit(FD) - f_m
     integral = _unit(INT) + T * ft
-    x_d = (g.K_p * ft + g.K_i * integral) / (phi * lam)
+    x_pi = (g.K_p * ft + g.K_i * integral) / (phi * lam)
     y = np.array([_unit(Y1), _unit(Y2), _unit(Y3)])
-    xd_dot, xd_ddot = ff * _unit(Y2), ff * _unit(Y3)
+    # The profile's feed-forward through the compliance adds to the servo's reference, not the estimator's.
+    x_d = x_pi + ref_ff * _unit(FD)
+    xd_dot, xd_ddot = ff * _unit(Y2) + ref_ff * _unit(FD1), ff * _unit(Y3) + ref_ff * _unit(FD2)
     e1 = _unit(X) - x_d
     lag = 0.5 * T if s.control.tuning_of(axis) == "auto" else 0.0  # sliding_mode.py velocity_lag_s
     e2 = v_m - xd_dot + lag * xd_ddot
@@ -119,21 +144,79 @@ def closed_loop_map(s: Scenario, sample_period_s: float | None = None, plant_axi
     u = (m / K_f) * (f_hat / m + xd_ddot - lam * e2 - phi * sl - (rho / eps) * sl)
     C[ZH] = _unit(ZH) + T * drive
     C[INT] = integral
-    C[Y1:Y3 + 1] = Ad @ y + np.outer(Bd, x_d)
+    C[Y1:Y3 + 1] = Ad @ y + np.outer(Bd, x_pi)
     C[XP] = _unit(X)
     C[U] = u
 
     # One physics step with the current held.
     P = np.eye(N)
-    acc = (K_f * _unit(U) - plant.sigma_0 * _unit(Z) - (plant.sigma_1 + plant.sigma_2) * _unit(V)
-           - k_r_plant * _unit(X) - K * _unit(X) - B * _unit(V)) / m
-    P[V] = _unit(V) + dt * acc
-    P[X] = _unit(X) + dt * P[V]
-    P[Z] = _unit(Z) + dt * _unit(V)
+    acc = ((K_f * _unit(U) - plant.sigma_0 * _unit(Z) - (plant.sigma_1 + plant.sigma_2) * _unit(V)
+            - k_r_plant * _unit(X) - K * _unit(X) - B * _unit(V)) / m)[:N]
+    P[V] = _unit(V)[:N] + dt * acc
+    P[X] = _unit(X)[:N] + dt * P[V]
+    P[Z] = (_unit(Z) + dt * _unit(V))[:N]
     # The sensor register: force of the step just taken. The robot's site sensor also feels
-    # the inertia of the mass below it (f_c + m_sub*a along the pressing direction).
-    P[FS] = K * _unit(X) + B * _unit(V) + sensor_mass * acc
-    return np.linalg.matrix_power(P, steps) @ C
+    # the inertia of the mass below it (f_c + m_sub*a along the pressing direction); a flexure
+    # sensor reads its deflection times its stiffness, not its damping force (which the contact
+    # force, the output, includes).
+    B_sensor = 0.0 if force_path_is_flexure(s) else B
+    P[FS] = (K * _unit(X) + B_sensor * _unit(V))[:N] + sensor_mass * acc
+    full = np.linalg.matrix_power(P, steps) @ C
+    out = (K * _unit(X) + B * _unit(V))[:N]
+    return full[:, :N], full[:, N:], out
+
+
+def frequency_response(s: Scenario, f_hz: float, sample_period_s: float | None = None, plant_axis=None,
+                       feedforward: bool | None = None) -> tuple[float, float]:
+    """(gain, phase [rad]) of the linearized sampled loop from the desired force to the contact force
+    (the force path K x + B v) at f_hz: H = c (zI - M)^-1 Bin(w), z = exp(j w T), the reference sampled
+    at the control samples with its rate and acceleration j w, -w^2 (the feed-forward's). Phase
+    negative: the contact force lags. The friction-memory pole at z = 1 is uncontrollable from the
+    reference (no input moves z - x), so it does not appear in H for f_hz > 0."""
+    T = s.control.sample_period_s if sample_period_s is None else sample_period_s
+    M, Bin, c = _sampled_loop(s, T, plant_axis, feedforward)
+    w = 2.0 * math.pi * f_hz
+    z = np.exp(1j * w * T)
+    b = Bin @ np.array([1.0, 1j * w, -w * w])
+    H = complex(c @ np.linalg.solve(z * np.eye(N) - M, b))
+    return abs(H), math.atan2(H.imag, H.real)
+
+
+def reference_response(s: Scenario, u: np.ndarray, plant_axis=None, feedforward: bool | None = None) -> np.ndarray:
+    """The linear loop's contact force (a deviation from the resting contact [N]) at successive control
+    samples k = 0, 1, ..., starting at rest, for the reference u[k] = (f_d - force.desired_n, its rate,
+    its second derivative) at those samples (u: shape (n, 3)): y[k] = c state[k], state[k+1] = M state[k]
+    + Bin u[k]."""
+    M, Bin, c = _sampled_loop(s, None, plant_axis, feedforward)
+    x = np.zeros(N)
+    y = np.empty(len(u))
+    for k in range(len(u)):
+        y[k] = c @ x
+        x = M @ x + Bin @ u[k]
+    return y
+
+
+def bandwidth_hz(s: Scenario, plant_axis=None, f_max_hz: float | None = None) -> float | None:
+    """The lowest frequency [Hz] at which the closed-loop gain from desired to contact force falls below
+    1/sqrt(2) (-3 dB), on a log grid refined by bisection; None if it stays above up to f_max_hz
+    (default: a tenth of the sample rate)."""
+    T = s.control.sample_period_s
+    plant = plant_axis if plant_axis is not None else _force_axis_plant(s)
+    f_max = f_max_hz or 0.1 / T
+    grid = np.geomspace(1e-2, f_max, 200)
+    below = [f for f in grid if frequency_response(s, f, plant_axis=plant)[0] < 1.0 / math.sqrt(2.0)]
+    if not below:
+        return None
+    hi = below[0]
+    i = int(np.searchsorted(grid, hi))
+    lo = grid[i - 1] if i > 0 else 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if frequency_response(s, mid, plant_axis=plant)[0] < 1.0 / math.sqrt(2.0):
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 def force_path_is_flexure(s: Scenario) -> bool:
@@ -193,8 +276,70 @@ def largest_stable_sample_period(s: Scenario, max_period_s: float = 2e-3, plant_
     return best
 
 
-def report(s: Scenario, max_period_s: float = 2e-3) -> str:
-    """Human-readable analysis: poles, verdict, and the largest stable sample period."""
+def summary(s: Scenario, max_period_s: float = 2e-3, frequencies_hz=(), plant_axis=None) -> dict:
+    """Every number `report` prints, as one JSON-ready dict (`microrobot analyze --json`):
+    stable, spectral_radius, max_stable_period_s (None: unstable at T = dt), sample_period_s, dt_s,
+    force_path_stiffness_n_per_m, force_path ("flexure" or "contact"), force_loop_gain, estimator_tau_s,
+    estimator_feedforward, gains (the force axis's, by scenario key), poles (counted ones, slowest-decaying
+    first: z_abs, z_re, z_im, s_re, s_im [rad/s], zeta), memory_pole (its z, or None); with frequencies:
+    reference_feedforward (force.profile.feedforward), frequency_hz, closed_loop_gain and
+    closed_loop_phase_rad (lists aligned with frequency_hz, one entry per --frequency, in the order
+    given) and bandwidth_hz (the -3 dB frequency, None if above a tenth of the sample rate)."""
+    from microrobot.schema.params import toml_key
+
+    plant = plant_axis if plant_axis is not None else _force_axis_plant(s)
+    a = analyze(s, plant_axis=plant)
+    g = s.control.gains_of(s.force_axis)
+    K, _ = force_path(s)
+    poles = []
+    for z in (p for p in a.poles_z if a.memory_pole is None or p != a.memory_pole):
+        sp = np.log(complex(z)) / a.sample_period_s if z != 0 else complex(-np.inf)
+        wn = abs(sp)
+        zeta = -sp.real / wn if np.isfinite(wn) and wn > 0 else float("nan")
+        poles.append({"z_abs": float(abs(z)), "z_re": float(complex(z).real), "z_im": float(complex(z).imag),
+                      "s_re": _finite(sp.real), "s_im": _finite(sp.imag), "zeta": _finite(zeta)})
+    out = {
+        "scenario": s.name, "stable": bool(a.stable), "spectral_radius": float(a.spectral_radius),
+        "max_stable_period_s": largest_stable_sample_period(s, max_period_s, plant),
+        "max_period_searched_s": max_period_s, "sample_period_s": a.sample_period_s, "dt_s": s.dt_s,
+        "force_path": "flexure" if force_path_is_flexure(s) else "contact", "force_path_stiffness_n_per_m": K,
+        "force_loop_gain": g.K_p * K / (g.phi * g.lambda_), "estimator_tau_s": s.control.estimator.tau,
+        "estimator_feedforward": bool(s.control.estimator.feedforward),
+        "gains": {toml_key(f): getattr(g, f.name) for f in dataclasses.fields(g)},
+        "poles": poles,
+        "memory_pole": None if a.memory_pole is None else float(complex(a.memory_pole).real),
+    }
+    if frequencies_hz:
+        resp = [frequency_response(s, f, plant_axis=plant) for f in frequencies_hz]
+        out.update({"reference_feedforward": bool(s.force.profile.feedforward),
+                    "frequency_hz": [float(f) for f in frequencies_hz],
+                    "closed_loop_gain": [r[0] for r in resp], "closed_loop_phase_rad": [r[1] for r in resp],
+                    "bandwidth_hz": bandwidth_hz(s, plant)})
+    return out
+
+
+def _finite(x: float) -> float | None:
+    """x, or None where JSON has no number (an infinite s of a pole at z = 0)."""
+    return float(x) if math.isfinite(x) else None
+
+
+def frequency_lines(d: dict) -> list[str]:
+    """The text report's lines of the closed-loop frequency response (summary with frequencies)."""
+    ff = "on" if d["reference_feedforward"] else "off"
+    lines = [f"  closed-loop force response, desired -> contact force (feed-forward of the reference "
+             f"through the force path: {ff}):"]
+    for f, gain, phase in zip(d["frequency_hz"], d["closed_loop_gain"], d["closed_loop_phase_rad"]):
+        lines.append(f"    f = {f:g} Hz: gain {gain:.6f}, phase {phase:+.6f} rad")
+    bw = d["bandwidth_hz"]
+    lines.append(f"  closed-loop bandwidth (-3 dB): {bw:.4g} Hz" if bw is not None else
+                 f"  closed-loop bandwidth (-3 dB): above {0.1 / d['sample_period_s']:g} Hz (a tenth of the "
+                 "sample rate)")
+    return lines
+
+
+def report(s: Scenario, max_period_s: float = 2e-3, frequencies_hz=()) -> str:
+    """Human-readable analysis: poles, verdict, and the largest stable sample period; with frequencies,
+    the closed-loop gain and phase from desired to contact force at each and the bandwidth."""
     plant = _force_axis_plant(s)
     a = analyze(s, plant_axis=plant)
     g = s.control.gains_of(s.force_axis)
@@ -223,4 +368,6 @@ def report(s: Scenario, max_period_s: float = 2e-3) -> str:
     else:
         at_limit = " (the search limit)" if largest >= max_period_s * 0.999 else ""
         lines.append(f"  largest stable sample period: {largest:.4g} s{at_limit}")
+    if frequencies_hz:
+        lines += frequency_lines(summary(s, max_period_s, frequencies_hz, plant))
     return "\n".join(lines)

@@ -163,7 +163,14 @@ def _cmd_analyze(args) -> int:
         print(f"error: --max-period: expected a finite period >= the scenario's dt_s = {scenario.dt_s:g} s (the "
               f"search runs from dt_s up to it), got {args.max_period!r}", file=sys.stderr)
         return 2
-    from microrobot.control.analysis import report
+    freqs = args.frequency or []
+    limit = 0.5 / scenario.control.sample_period_s
+    for f in freqs:
+        if not (math.isfinite(f) and 0 < f < limit):
+            print(f"error: --frequency: expected a frequency in (0, {limit:g}) Hz (below the Nyquist frequency of "
+                  f"the {scenario.control.sample_period_s:g} s control sample), got {f!r}", file=sys.stderr)
+            return 2
+    from microrobot.control.analysis import report, summary
     from microrobot.control.tuning import bandwidth_line, resolve, source_of
 
     given = scenario.control
@@ -172,10 +179,16 @@ def _cmd_analyze(args) -> int:
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(report(scenario, max_period_s=args.max_period))
     axis = scenario.force_axis
-    g = scenario.control.gains_of(axis)
     where = source_of(tuning, axis, f"control.axes.{axis}.gains" if axis in given.axes else "control.gains")
+    if args.json:
+        out = summary(scenario, max_period_s=args.max_period, frequencies_hz=freqs)
+        out["gains_source"] = where
+        out["tuned_force_bandwidth_rad_s"] = tuning.force_bandwidth_rad_s if tuning is not None else None
+        print(json.dumps(out))
+        return 0
+    print(report(scenario, max_period_s=args.max_period, frequencies_hz=freqs))
+    g = scenario.control.gains_of(axis)
     print(f"  gains of {axis} (from {where}): phi = {g.phi:.6g}, lambda = {g.lambda_:.6g}, eps = {g.eps:.6g}, "
           f"eta = {g.eta:.6g}, k = {g.k:.6g}, K_p = {g.K_p:.6g}, K_i = {g.K_i:.6g}")
     line = bandwidth_line(tuning)
@@ -551,6 +564,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
     p.add_argument("--max-period", type=float, default=2e-3,
                    help="largest sample period [s] searched for the stability limit (default 2e-3)")
+    p.add_argument("--frequency", type=float, action="append", metavar="F",
+                   help="add the closed-loop gain and phase from desired to contact force at F [Hz] (repeatable)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object with every number of the report (per-frequency values as lists "
+                        "aligned with frequency_hz)")
     p.set_defaults(func=_cmd_analyze)
 
     p = sub.add_parser("sweep", help="run a sweep file's cases in parallel into a results store (resumable); "

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from microrobot.control.config import AxisControlParams, ControlGains, ControlParams, ForceParams, UncertaintyParams
+from microrobot.control.force_profile import check as check_profile
 from microrobot.control.tuning import TUNED
 from microrobot.control.open_loop import DriveParams
 from microrobot.identification.experiment import IdentifyParams
@@ -382,7 +383,12 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
     given = set(control.get("gains", {})) if isinstance(control, dict) and isinstance(control.get("gains"), dict) \
         else set()
     scenario = _leave_to_tuner(scenario, given, axis_gains)
-    return _check_consistency(dataclasses.replace(scenario, task=task), origin, axis_gains)
+    scenario = _check_consistency(dataclasses.replace(scenario, task=task), origin, axis_gains)
+    force = raw.get("force")
+    profile = force.get("profile") if isinstance(force, dict) else None
+    check_profile(scenario.force.profile, set(profile) if isinstance(profile, dict) else set(),
+                  scenario.force.desired_n, scenario.control.mode, scenario.control.sample_period_s, origin)
+    return scenario
 
 
 def _leave_to_tuner(s: Scenario, given: set[str], axis_gains: dict[str, set[str]]) -> Scenario:
