@@ -62,33 +62,30 @@ def poles(s, plant) -> tuple[float, float]:
 
 
 def gains_tables() -> list[str]:
-    out = []
-    for period in (1e-4, 1e-3):
-        out += [f"Sample period {period:g} s ({1 / period / 1e3:g} kHz), control.bandwidth_hz = 50:", "",
-                "| layout | axis | phi = lambda [1/s] | eps | k [1/s] | K_p | K_i [1/s] | w_f [rad/s] | gain margin | "
-                "slowest pole [1/s] | least damping | largest stable T [s] |",
-                "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for layout, name, sets in CASES:
+    """The force axis's gains and margins per layout and period (README), then every axis's gains."""
+    compact = ["| layout | T [s] | force axis | eps [m/s] | k [1/s] | K_p | K_i [1/s] | w_f [rad/s] | gain margin | "
+               "slowest pole [1/s] | least damping | largest stable T [s] |",
+               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    full = ["Every axis (phi = lambda = 2 pi 50 Hz on all):", "", "| layout | T [s] | axis | eps | k [1/s] |",
+            "|---|---|---|---|---|"]
+    for layout, name, sets in CASES:
+        for period in (1e-4, 1e-3):
             s = sm.load_auto_tuned(name, {**sets, "control.sample_period_s": period})
             built = build(s.layout, s.dt_s)
             t, report = tuning.tuned(s, built)
             axis = t.force_axis
-            plant = (built.axis(axis).moving_mass,
-                     0.0 if tuning_flexure(t) else built.force_sensor_mass_kg)
+            plant = (built.axis(axis).moving_mass, 0.0 if tuning_flexure(t) else built.force_sensor_mass_kg)
             rate, zeta = poles(t, plant)
             largest = largest_stable_sample_period(t, 2e-3, plant)
             shown = f"{largest:.3g}" if largest is not None else "none"
+            g = t.control.gains_of(axis)
+            compact.append(f"| {layout} | {period:g} | {axis} | {g.eps:.3g} | {g.k:.3g} | {g.K_p:.3g} | {g.K_i:.4g} | "
+                           f"{report.force_bandwidth_rad_s:.3g} | {gain_margin(t, plant):.2f} | {rate:.3g} | "
+                           f"{zeta:.2f} | {shown} |")
             for a in t.layout.axes:
-                g = t.control.gains_of(a)
-                force = a == axis
-                out.append(
-                    f"| {layout if a == list(t.layout.axes)[0] else ''} | {a}{' (force)' if force else ''} | "
-                    f"{g.lambda_:.4g} | {g.eps:.3g} | {g.k:.3g} | "
-                    + (f"{g.K_p:.3g} | {g.K_i:.4g} | {report.force_bandwidth_rad_s:.3g} | "
-                       f"{gain_margin(t, plant):.2f} | {rate:.3g} | {zeta:.2f} | "
-                       f"{shown} |" if force else "| | | | | | |"))
-        out.append("")
-    return out
+                ga = t.control.gains_of(a)
+                full.append(f"| {layout} | {period:g} | {a} | {ga.eps:.3g} | {ga.k:.3g} |")
+    return compact + [""] + full + [""]
 
 
 def tuning_flexure(s) -> bool:
@@ -108,8 +105,11 @@ def touchdown_table() -> list[str]:
             for label, s in variants:
                 r = run(s, Path(tmp) / f"{name}_{label}", record=False, progress=False)
                 m = r.metrics
-                if r.status != "ok" or m.get("first_contact_s") is None:
+                if r.status != "ok":
                     out.append(f"| {layout} | {label} | {r.status}: {r.message[:60]} | | | | |")
+                    continue
+                if m.get("first_contact_s") is None:
+                    out.append(f"| {layout} | {label} | no contact within {LONG_S:g} s | | | | |")
                     continue
                 start = s.force.start_s
                 settle = m["settle_time_s"]

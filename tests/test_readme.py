@@ -80,7 +80,8 @@ def _toml(table: dict, prefix: str = "") -> str:
 
 def test_the_worked_example_runs_as_written(tmp_path):
     """README's scenario block touches down at 50 uN as written; its layout block builds, and what README
-    says of a scenario on it holds (force.axis is required; the shipped gains run the tip into the wafer)."""
+    says of a scenario on it holds (force.axis is required; the paper's gains run the tip into the wafer;
+    its third block, the same layout under control.tuning = "auto", settles at 10 kHz and 1 kHz)."""
     import json
 
     blocks = re.findall(r"```toml\n(.*?)```", README, re.S)
@@ -100,3 +101,16 @@ def test_the_worked_example_runs_as_written(tmp_path):
     assert r.returncode == 2 and "force.axis" in r.stderr  # two stages along the approach
     r = cli("run", "my_touchdown.toml", "--no-record", *own, "--set", 'force.axis="zf"', cwd=tmp_path)
     assert r.returncode == 1 and "collision" in r.stderr and "tip_wafer" in r.stderr, r.stderr
+
+    # ... and under control.tuning = "auto" the fine stage touches down first try, at 10 kHz and 1 kHz.
+    fine = blocks[2]
+    assert 'tuning = "auto"' in fine and 'file = "my_gantry.toml"' in fine
+    (tmp_path / "my_fine_touchdown.toml").write_text(fine)
+    for period in ("1e-4", "1e-3"):
+        r = cli("run", "my_fine_touchdown.toml", "--no-record", "--set", f"control.sample_period_s={period}",
+                cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        m = json.loads((tmp_path / "runs" / "my_fine_touchdown" / "metrics.json").read_text())["metrics"]
+        assert m["settle_time_s"] is not None and abs(m["steady_force_mean_n"] - 50e-6) < 2.5e-6, (period, m)
+    r = cli("analyze", "my_fine_touchdown.toml", cwd=tmp_path)
+    assert r.returncode == 0 and "STABLE" in r.stdout and "gains of zf (from auto)" in r.stdout, r.stdout
