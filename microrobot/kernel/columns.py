@@ -20,6 +20,8 @@ of the time-series files, the recorder's panels (by group) and the README's colu
                                         measured force vector, world frame
   f_grip, f_part_wafer, f_part_finger   N   pick-and-place
   f_pin_hole_x, _y, _z           N      insertion: the true pin-hole contact force on the pin, world frame
+  f_adh_P_vdw, _capillary, _electrostatic  N  a pair P with adhesion laws (physics/adhesion.py)
+  adh_gap_P                      m      its smallest asperity gap (a face pair)
 
 Adding a column: a ColumnSpec beside its record's dataclass, and its line in for_run below
 (when a run has it).
@@ -31,6 +33,7 @@ import dataclasses
 import numpy as np
 
 from microrobot.kernel.loop import AXIS_COLUMNS, AxisRecord
+from microrobot.physics.adhesion import ADHESION_COLUMNS, ADHESION_GAP_COLUMNS, AdhesionPairRecord
 from microrobot.physics.monitors import (CONTACT_COLUMN, GAP_COLUMN, PART_COLUMNS, PIN_HOLE_COLUMNS,
                                         ContactMonitorRecord)
 from microrobot.physics.sensors import FLEXURE, GRIP_COLUMN, MEASURED_COLUMN, SITE, VECTOR_COLUMNS, ForceSensorRecord
@@ -38,8 +41,9 @@ from microrobot.schema.records import ColumnSpec, dtype_of, flat_offset
 
 # The flat record arrays a column may read, by name: kernel.run_until's `flats` is built in this order
 # (sim.py: tuple(flats[name] for name in FLATS)), a column's `flat` is its index here.
-FLATS = ("axes", "sensors", "contacts")
-RECORDS = {"axes": AxisRecord, "sensors": ForceSensorRecord, "contacts": ContactMonitorRecord}
+FLATS = ("axes", "sensors", "contacts", "adhesion")
+RECORDS = {"axes": AxisRecord, "sensors": ForceSensorRecord, "contacts": ContactMonitorRecord,
+           "adhesion": AdhesionPairRecord}
 UNITS = {  # per stage kind's unit: linear (m) / rotary (rad)
     "position": {"m": "m", "rad": "rad"},
     "velocity": {"m": "m/s", "rad": "rad/s"},
@@ -60,7 +64,7 @@ CONTROL_COLUMNS = (
 DESIRED_COLUMN = ColumnSpec("f_desired", "N", "control.force.desired_n", "desired contact force (0 while force "
                             "control is off)", "force", "", "force control")
 PLAIN_COLUMNS = (CONTACT_COLUMN, GAP_COLUMN, MEASURED_COLUMN, DESIRED_COLUMN, GRIP_COLUMN, *PART_COLUMNS,
-                 *VECTOR_COLUMNS, *PIN_HOLE_COLUMNS)  # every column that is no axis's, in a run's order
+                 *VECTOR_COLUMNS, *PIN_HOLE_COLUMNS, *ADHESION_COLUMNS, *ADHESION_GAP_COLUMNS)  # every column that is no axis's, in a run's order
 TIME_DOC = "time of the row (the state at the start of the physics step)"
 
 
@@ -89,12 +93,12 @@ def _column(spec: ColumnSpec, flat: str, i: int, name: str | None = None, unit: 
 
 
 def for_run(axes, closed_loop: bool, force_axis: int | None, sensors: list[tuple[str, int]],
-            monitors: list[str], part_in_play: bool = False) -> list[Column]:
+            monitors: list[str], part_in_play: bool = False, adhesion: tuple[str, ...] = ()) -> list[Column]:
     """The columns of a run. axes: (name, kind unit 'm' or 'rad') in axis order; closed_loop: any axis
     under motion or force control; force_axis: the index of the axis under force control (None: none);
     sensors: (name, source) of the force sensors in record order (sim.sensor_names); monitors: the
     contact monitors' names in record order; part_in_play: a task that handles parts (their forces,
-    the grip force)."""
+    the grip force); adhesion: the pairs with adhesion laws on, in record order (their columns come last)."""
     cols = [Column("t", "s", TIME_DOC, "time", "", -1, 0)]
     specs = AXIS_COLUMNS + (CONTROL_COLUMNS if closed_loop else ())
     for j, (name, kind_unit) in enumerate(axes):
@@ -114,6 +118,8 @@ def for_run(axes, closed_loop: bool, force_axis: int | None, sensors: list[tuple
     if closed_loop and tool_source in (SITE, FLEXURE):  # last: the columns before keep their places
         cols += [_column(c, "sensors", names.index(c.of)) for c in VECTOR_COLUMNS]
     cols += [_column(c, "contacts", monitors.index(c.of)) for c in PIN_HOLE_COLUMNS if c.of in monitors]
+    cols += [_column(c, "adhesion", list(adhesion).index(c.of)) for c in ADHESION_COLUMNS + ADHESION_GAP_COLUMNS
+             if c.of in adhesion]
     return cols
 
 

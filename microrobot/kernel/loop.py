@@ -15,6 +15,8 @@ Each physics step k (time t = k*dt), in this fixed order:
      closed-loop ones at samples, their current held in between), plant friction
      (LuGre) and ripple; qfrc_applied[dof] = -(f_f + f_r), ctrl = current;
      the bristle state z advanced by dt;
+  2a. adhesion laws (physics/adhesion.py; runs with layout.adhesion pairs only): each pair's force
+     from the gaps of the state before, into xfrc_applied of both its bodies;
   3. mj_step; MuJoCo's instability warnings checked;
   4. sensors: every force sensor's register from the step just taken;
   5. contact monitors: forces and full-rate statistics (physics/monitors.py);
@@ -76,6 +78,7 @@ import numpy as np
 
 from microrobot.kernel._mujoco_c import mj_step
 from microrobot.control.registry import OPEN_LOOP, AxisControlRecord, control_step
+from microrobot.physics.adhesion import apply as apply_adhesion
 from microrobot.physics.monitors import update as update_monitor
 from microrobot.physics.lugre import LuGreParams, lugre_force_and_update, lugre_mean_force_and_update
 from microrobot.physics.ripple import RippleRecord, ripple_force
@@ -271,7 +274,7 @@ def _large_step_ok(k, k_end, run, axes, contacts, stops, qvel, stepping) -> bool
 
 
 @numba.njit(cache=True)
-def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping):
+def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping, adhesion):
     """Advance until a stop condition, a full row buffer, max_steps steps, the end or a failure.
 
     m_addr, d_addr: MjModel/MjData addresses. mj = (qpos, qvel, ctrl, qfrc_applied, sensordata,
@@ -282,7 +285,8 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping):
     stepping = (MuJoCo's timestep (a length-1 view of m.opt.timestep), the non-free joints (n, 4):
     joint id, DOF, hinge lever (0: a slide), qpos address, the free DOFs, the tool's and the work's
     colliding geoms, geom_xpos, geom_xmat, geom_aabb, the approach direction, xaxis, a scratch
-    array of n velocities): adaptive stepping (module doc; run.big).
+    array of n velocities): adaptive stepping (module doc; run.big). adhesion = (the adhesion pairs'
+    records (none: no adhesion laws), xfrc_applied, geom_xpos, geom_xmat, geom_size, xipos).
     Returns the status (also in run.status); run.rows rows were written from rows[0] and
     run.metric_rows metrics rows from metrics rows[0]. ROWS_FULL: either buffer is full.
     """
@@ -377,6 +381,9 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping):
         if n > 1:
             for q in range(joints.shape[0]):
                 v_before[q] = qvel[int(joints[q, 1])]
+        if adhesion[0].shape[0] > 0:
+            apply_adhesion(adhesion[0], sensordata, contacts, adhesion[1], adhesion[2], adhesion[3], adhesion[4],
+                           adhesion[5], t, h)
         mj_step(m_addr, d_addr)
         if n > 1:  # positions as the small steps would have them (module doc)
             for q in range(joints.shape[0]):

@@ -21,8 +21,8 @@ from microrobot.control.kind import AxisSetup
 from microrobot.kernel.loop import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNING, NON_FINITE, ROWS_FULL, WHAT,
                                AxisRecord, RunRecord, StopRecord, run_until)
 from microrobot.kernel.metrics import RunMetrics
-from microrobot.plant.model import BuiltModel, build, satisfy_joint_equalities
-from microrobot.physics import monitors
+from microrobot.plant.model import TIP_NORMAL_SENSOR, BuiltModel, build, satisfy_joint_equalities
+from microrobot.physics import adhesion, monitors
 from microrobot.physics.monitors import ContactMonitorRecord, summary
 from microrobot.physics.sensors import CONTACT, SITE, SPRING, ForceSensorRecord, lateral_seed_state, seed_state
 from microrobot.schema.scenario import Scenario
@@ -83,6 +83,7 @@ class Simulation:
         sensors = [self._force_sensor(i, h) for i, h in enumerate(self.built.tool.sensors.values())]
         self.sensors = records.array_of(ForceSensorRecord, sensors)
         self.axes["control"]["force"]["sensor"] = self.sensor_names.index("tool")  # what force control reads
+        self.adhesion_names, self.adhesion = self._adhesion_pairs()
         self.stops = np.zeros(MAX_STOPS, dtype=records.dtype_of(StopRecord))
         self._stop_list: list = []
         self._geom_bits: dict[int, tuple[int, int]] = {}
@@ -95,7 +96,7 @@ class Simulation:
         self.column_registry = columns_mod.for_run(
             [(a.name, a.kind.unit) for a in self.built.axes], closed_loop, self.force_axis,
             [(n, int(self.sensors[i]["source"])) for i, n in enumerate(self.sensor_names)], self.monitor_names,
-            part_in_play=kind.handles_parts)  # the part's forces: only in play
+            part_in_play=kind.handles_parts, adhesion=self.adhesion_names)  # the part's forces: only in play
         self.columns = [c.name for c in self.column_registry]  # the rows' columns, in order
         self.units = [c.unit for c in self.column_registry]
         self._col_src = columns_mod.sources(self.column_registry)
@@ -108,7 +109,7 @@ class Simulation:
                                                         for c in self.metric_columns[2:]], dtype=np.int64)
         self._mrows = np.empty((METRIC_ROWS, len(self.metric_columns)))
         self._rows_written = 0
-        flats = {"axes": self.axes, "sensors": self.sensors, "contacts": self.contacts}
+        flats = {"axes": self.axes, "sensors": self.sensors, "contacts": self.contacts, "adhesion": self.adhesion}
         self._flats = tuple(records.flat(flats[name]) for name in columns_mod.FLATS)  # the columns' `flat` order
         # qpos addresses recorded beside the rows for the recording's 3D scene: the free bodies'
         # (micro-parts, 7 each) and every joint that is no stage's (the flexures, the second finger),
@@ -128,11 +129,26 @@ class Simulation:
         d = self.data
         self._mj = (d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, d.warning.number)
         self._stepping = self._stepping_arrays()
+        self._adhesion_arrays = (self.adhesion, d.xfrc_applied, d.geom_xpos, d.geom_xmat,
+                                 np.ascontiguousarray(self.model.geom_size), d.xipos)
         r["big"] = self.large_step_steps = self._large_step()
         r["settle_steps"] = int(math.ceil(s.stepping.settle_s / s.dt_s - 1e-9))
         r["min_gap_m"], r["settle_s"] = s.stepping.min_gap_m, s.stepping.settle_s
 
     # --- building the records ----------------------------------------------------------
+
+    def _adhesion_pairs(self):
+        """The pairs with adhesion laws on (layout.adhesion; physics/adhesion.py): names, kernel records."""
+        lay, m = self.scenario.layout, self.model
+        out = []
+        for name, p in lay.adhesion.pairs().items():
+            gap = normal = -1
+            if adhesion.PAIRS[name][0] == adhesion.SPHERE:
+                gap, normal = int(self.built.tip_gap_adr), int(m.sensor(TIP_NORMAL_SENSOR).adr[0])
+            out.append((name, adhesion.pair_record(name, p, lay.adhesion, m, self.monitor_names,
+                                                   lay.tool.tip_radius_m, gap, normal,
+                                                   adhesion.pair_stiffness(name, lay))))
+        return [n for n, _ in out], records.array_of(adhesion.AdhesionPairRecord, [r for _, r in out])
 
     def _axis(self, a) -> AxisRecord:
         s, st = self.scenario, self.scenario.layout.axes[a.name]
@@ -335,7 +351,7 @@ class Simulation:
                                (self.axes, self.sensors, self.contacts, self.stops, self.run),
                                (rows[written:], self._col_src, self._flats, free_adr,
                                 free_rows[written:] if free_rows is not None else self._no_free_rows,
-                                self._mrows, self._mcol_src), left, self._stepping)
+                                self._mrows, self._mcol_src), left, self._stepping, self._adhesion_arrays)
             written += int(run["rows"])
             n_metric = int(run["metric_rows"])
             self.metrics.add(self._mrows[:n_metric])
@@ -378,7 +394,10 @@ class Simulation:
 
     def monitor_stats(self) -> dict[str, dict[str, float | None]]:
         """Every contact monitor's full-rate statistics, by name."""
-        return {name: summary(self.contacts[i]) for i, name in enumerate(self.monitor_names)}
+        out = {name: summary(self.contacts[i]) for i, name in enumerate(self.monitor_names)}
+        for i, name in enumerate(self.adhesion_names):  # the adhesion laws' pairs (physics/adhesion.py)
+            out.setdefault(name, {}).update(adhesion.summary(self.adhesion[i]))
+        return out
 
     # --- runtime switches of the model (task layer) ---------------------------------------
 

@@ -10,7 +10,8 @@ wafer_stage) describes
   [tool]      what the tool chain ends in (a probe tip or a two-finger gripper),
               the direction it approaches the wafer from, and its clearance;
   [contact]   the tip-wafer contact's stiffness (the paper's Eq. 9);
-  [wafer], [parts]   the process wafer and the micro-parts tray.
+  [wafer], [parts]   the process wafer and the micro-parts tray;
+  [adhesion]  gap-dependent adhesion laws per pair (physics/adhesion.py; off by default).
 
 A scenario names its layout with `[layout] file = "gantry"` and may override
 any of its keys under `[layout]` (or `--set layout.axes.z.carriage_mass_kg=1.2`).
@@ -25,6 +26,8 @@ import dataclasses
 import re
 
 from microrobot.schema.params import ScenarioError, param, section
+from microrobot.physics import adhesion as adhesion_laws
+from microrobot.physics.adhesion import AdhesionParams
 from microrobot.physics.contact import ContactParams
 from microrobot.physics.geometric_errors import MAX_COEFFICIENTS, GeometricErrorParams
 from microrobot.physics.lugre import LuGreParams
@@ -189,6 +192,8 @@ class LayoutParams:
     contact: ContactParams = section(ContactParams, "tip-wafer contact (the paper's Eq. 9)")
     wafer: WaferParams = section(WaferParams, "process wafer")
     parts: PartsParams = section(PartsParams, "micro-parts")
+    adhesion: AdhesionParams = section(AdhesionParams, "gap-dependent adhesion laws per pair (van der Waals, "
+                                       "capillary, electrostatic: physics/adhesion.py); off by default")
 
     def kind(self, axis: str):
         """The StageKind of stage `axis`."""
@@ -285,6 +290,7 @@ def check(layout: LayoutParams, origin) -> LayoutParams:
     if n_parts > MAX_PARTS:
         raise ScenarioError(origin("layout.parts.rows"), "layout.parts.rows",
                             f"rows * cols <= {MAX_PARTS} parts", n_parts)
+    adhesion_laws.check(layout.adhesion, layout.parts.pull_off_n, n_parts > 0, origin)
     return layout
 
 

@@ -50,6 +50,7 @@ ERROR_ARMATURE = {"slide": 1e-3, "hinge": 1e-6}  # kg, kg*m^2 on a geometric err
 TIP_CONTACT_SENSOR = "tip_wafer_contact"
 TIP_GAP_SENSOR = "tip_wafer_gap"
 TIP_GAP_CUTOFF_M = 0.5  # gaps beyond this read as this (far beyond any stage travel)
+TIP_NORMAL_SENSOR = "tip_wafer_normal"  # with the tip-wafer adhesion laws on: the direction they pull along
 
 
 @dataclasses.dataclass(frozen=True)
@@ -292,6 +293,10 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     # column. A sensor, read after the step: it changes no dynamics (~0.3 % of a step's cost).
     spec.add_sensor(name=TIP_GAP_SENSOR, type=mujoco.mjtSensor.mjSENS_GEOMDIST, objtype=mujoco.mjtObj.mjOBJ_GEOM,
                     objname="tip", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="wafer", cutoff=TIP_GAP_CUTOFF_M)
+    if layout.adhesion.tip_wafer.on:  # physics/adhesion.py: only then (the model is otherwise unchanged)
+        spec.add_sensor(name=TIP_NORMAL_SENSOR, type=mujoco.mjtSensor.mjSENS_GEOMNORMAL,
+                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname="tip", reftype=mujoco.mjtObj.mjOBJ_GEOM,
+                        refname="wafer", cutoff=TIP_GAP_CUTOFF_M)
     if n_parts:
         _add_handled_part(spec, layout)
     kind.add_sensors(spec, layout)  # what the tool's force sensors read (sensors that change no dynamics)
