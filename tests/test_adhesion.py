@@ -95,12 +95,14 @@ def test_vdw_snap_in_gap_is_where_the_gradient_meets_the_spring(A, k):
 
 def test_vdw_pull_off_is_the_contact_value():
     A, D0 = 1e-19, 0.4e-9
+    # (pressed 5 nm into the surface first: the pull acts towards the wafer in penetration too, where
+    # MuJoCo's geom normal turns round; the tip rests there instead of chattering)
     rec, out = spring_tip(approach_and_retract(speed=5e-7, retract_m=100e-9), 1000.0, hamaker_j=A, cutoff_m=D0)
     assert rec["releases"] >= 1 and out[-1, 0] > 50e-9
     assert abs(rec["pull_off_force_n"] / (A * R_TIP / (6 * D0 ** 2)) - 1) < 0.02
-    # the spring held about that tension at the last moment before the tip let go (the tip's inertia on
-    # MuJoCo's soft contact: a few per cent)
-    assert abs(out[:, 1].max() / (A * R_TIP / (6 * D0 ** 2)) - 1) < 0.05
+    # the spring held that tension, and a little more while the tip accelerated out of the cut-off's
+    # 0.4 nm (its inertia: ~3 % at 0.5 um/s on 1000 N/m), when it let go
+    assert 0.0 <= out[:, 1].max() / (A * R_TIP / (6 * D0 ** 2)) - 1 < 0.05
 
 
 def test_capillary_pull_off_and_the_humidity_threshold():
@@ -108,10 +110,7 @@ def test_capillary_pull_off_and_the_humidity_threshold():
     rec, out = spring_tip(approach_and_retract(speed=5e-7, retract_m=250e-9), 1000.0, rh=0.6,
                           surface_tension_n_per_m=gamma, contact_angle_rad=theta)
     f0 = 4 * math.pi * gamma * R_TIP * math.cos(theta)
-    assert abs(rec["pull_off_force_n"] / f0 - 1) < 0.02
-    # (the spring itself reads less, ~0.66 f0: the tip chatters on MuJoCo's soft contact at +-0.5 nm under
-    # the meniscus's steep gradient, and lets go from the chatter's top; see the report)
-    assert 0.5 * f0 < out[:, 1].max() <= f0
+    assert abs(rec["pull_off_force_n"] / f0 - 1) < 0.02 and abs(out[:, 1].max() / f0 - 1) < 0.02
     assert rec["meniscus"][0] == 0.0 and out[-1, 0] > rec["rupture_m"] and rec["releases"] >= 1  # broke at the rupture distance
     assert 0 < rec["condensation_m"] < rec["rupture_m"] < 200e-9
     dry, _ = spring_tip(approach_and_retract(speed=5e-7), 1000.0, rh=0.1, surface_tension_n_per_m=gamma, contact_angle_rad=theta)

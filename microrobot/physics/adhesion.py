@@ -56,8 +56,9 @@ for the step before (the same state the contact monitors read). No force acts be
 Snap-in and pull-off (metrics contacts.<pair>.snap_in_gap_m, .pull_off_force_n): the approach
 jumps to contact where the adhesion's gradient exceeds the force path's stiffness k (the
 equilibrium F(d) = k*deflection turns unstable there; SPEC sec. 8). The record takes the gradient
-from the force it applied, step to step, (F - F_before)/(d_before - d) while the gap closes, and
-keeps the gap before the first step where it exceeds k; that gap becomes snap_in_gap_m when the
+from the force it applied, step to step, (F - F_before)/(d_before - d) while the gap closes (the
+gradient at about the step's middle gap), and keeps the gap where it first exceeds k (interpolated
+between the two steps' middles); that gap becomes snap_in_gap_m when the
 approach then reaches contact (d <= D0) without opening again (an approach that stops short has no
 snap-in). k is path_stiffness_n_per_m, or from the layout (pair_stiffness). The
 tension a contact holds is the adhesion minus the pair's contact force; pull_off_force_n is the
@@ -298,6 +299,8 @@ class AdhesionPairRecord:
     gap_prev_m: float = -1.0
     f_prev_n: float = 0.0
     snap_candidate_m: float = -1.0  # the gap where the gradient passed the path's stiffness on this approach
+    grad_prev_n_per_m: float = 0.0  # the step before's secant gradient, at the gap mid_prev_m
+    mid_prev_m: float = -1.0
     snap_in_gap_m: float = -1.0  # the first snap-in's (-1: none)
     snaps: float = 0.0
     in_episode: int = 0
@@ -485,6 +488,8 @@ def apply(pairs, sensordata, contacts, xfrc, geom_xpos, geom_xmat, geom_size, xi
         if c.mode == SPHERE:
             d = sensordata[c.gap_adr]
             nx, ny, nz = sensordata[c.normal_adr], sensordata[c.normal_adr + 1], sensordata[c.normal_adr + 2]
+            if d < 0.0:  # MuJoCo's geom normal turns round in penetration: towards the wafer is then -normal
+                nx, ny, nz = -nx, -ny, -nz
             fv, fc, fe = _laws(c, 0, d, True)
             c.gap_m, c.asperities, c.menisci = d, 1.0, c.meniscus[0]
             f = fv + fc + fe
@@ -510,11 +515,19 @@ def _statistics(c, t: float, h: float) -> None:
     if c.gap_prev_m != -1.0:
         closing = d < c.gap_prev_m
         if closing and c.gap_prev_m > c.cutoff_m:
-            if c.snap_candidate_m < 0.0 and (f - c.f_prev_n) > c.path_stiffness_n_per_m * (c.gap_prev_m - d) \
-                    and c.gap_prev_m < SNAP_RANGE_M:
-                c.snap_candidate_m = c.gap_prev_m  # the gradient has passed the path's stiffness
-        elif d > c.gap_prev_m and c.snap_candidate_m >= 0.0 and d > c.snap_candidate_m:
-            c.snap_candidate_m = -1.0  # it opened again before touching: no jump
+            grad = (f - c.f_prev_n) / (c.gap_prev_m - d)  # the secant: the gradient near the step's middle
+            mid = 0.5 * (c.gap_prev_m + d)
+            if c.snap_candidate_m < 0.0 and grad > c.path_stiffness_n_per_m and c.gap_prev_m < SNAP_RANGE_M:
+                # the gradient has passed the path's stiffness: where, between this secant and the one before
+                x = mid
+                if c.grad_prev_n_per_m < c.path_stiffness_n_per_m and c.mid_prev_m > mid:
+                    x = mid + (c.mid_prev_m - mid) * (grad - c.path_stiffness_n_per_m) / (grad - c.grad_prev_n_per_m)
+                c.snap_candidate_m = x
+            c.grad_prev_n_per_m, c.mid_prev_m = grad, mid
+        else:
+            c.grad_prev_n_per_m, c.mid_prev_m = 0.0, -1.0
+            if d > c.gap_prev_m and c.snap_candidate_m >= 0.0 and d > c.snap_candidate_m:
+                c.snap_candidate_m = -1.0  # it opened again before touching: no jump
         if d <= c.cutoff_m and c.snap_candidate_m >= 0.0:
             if c.snap_in_gap_m < 0.0:
                 c.snap_in_gap_m = c.snap_candidate_m
