@@ -237,3 +237,17 @@ def test_robot_touchdown_snaps_in_at_the_formula(run_scenario):
     cols, rows = read_timeseries(r.out_dir)
     f = rows[:, cols.index("f_adh_tip_wafer_vdw")]
     assert abs(f.max() / (A * R_TIP / (6 * 0.4e-9 ** 2)) - 1) < 1e-9
+
+
+def test_analyze_reports_the_snap_in_as_a_negative_stiffness():
+    """`microrobot analyze`: the laws' gradient against the force path (the 50 N/m flexure): the approach
+    turns unstable at the formula's gap; stiffer than every gradient, it stays stable."""
+    from microrobot.control.analysis import adhesion_lines
+
+    s = scenario.load("adhesion_snapin_vdw_compliant")
+    (head, line), = [adhesion_lines(s)]
+    gap = float(line.split("unstable at a gap of ")[1].split(" m")[0])
+    assert abs(gap / ad.vdw_snap_in_gap(1e-19, R_TIP, 50.0) - 1) < 1e-3
+    stiff = scenario.load("adhesion_snapin_vdw_compliant", {"layout.adhesion.tip_wafer.path_stiffness_n_per_m": 1e5})
+    assert "stable down to contact" in adhesion_lines(stiff)[1]
+    assert adhesion_lines(scenario.load("robot_touchdown_compliant_gantry")) == []

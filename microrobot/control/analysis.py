@@ -222,4 +222,35 @@ def report(s: Scenario, max_period_s: float = 2e-3) -> str:
     else:
         at_limit = " (the search limit)" if largest >= max_period_s * 0.999 else ""
         lines.append(f"  largest stable sample period: {largest:.4g} s{at_limit}")
-    return "\n".join(lines)
+    return "\n".join(lines + adhesion_lines(s))
+
+
+def adhesion_lines(s: Scenario) -> list[str]:
+    """The adhesion laws (layout.adhesion; physics/adhesion.py) as a negative stiffness -dF/dd in parallel with
+    each pair's force path: in contact (gap <= D0) it is 0, so the in-contact loop above holds as it is; on the
+    approach the path's stiffness minus it vanishes at the snap-in gap, below which no controller holds the
+    tip (the jump takes place inside the path, faster than the stage moves)."""
+    from microrobot.physics import adhesion
+
+    pairs = s.layout.adhesion.pairs()
+    if not pairs:
+        return []
+    from microrobot.plant.model import build
+
+    model = build(s.layout, s.dt_s).model
+    lines = ["  adhesion (layout.adhesion), its gradient -dF/dd as a negative stiffness in parallel with the force path:"]
+    for name, p in pairs.items():
+        k = p.path_stiffness_n_per_m or adhesion.pair_stiffness(name, s.layout)
+        rec = adhesion.pair_record(name, p, s.layout.adhesion, model, [], s.layout.tool.tip_radius_m, -1, -1, k)
+        n = 1.0 if rec.mode == adhesion.SPHERE else float(adhesion.grid_side(s.layout.parts.size_m,
+                                                                            p.asperity_density_per_m2) ** 2)
+        gap, why = adhesion.snap_in(rec, k, n)
+        top = adhesion.approach_gradient(rec.cutoff_m * (1 + 1e-9), rec, n)
+        if gap is None:
+            lines.append(f"    {name}: path {k:.4g} N/m stiffer than the largest gradient ({top:.4g} N/m at D0): "
+                         "the approach is stable down to contact")
+        else:
+            lines.append(f"    {name}: path {k:.4g} N/m; the approach turns unstable at a gap of {gap:.4g} m ({why}; "
+                         f"gradient {top:.4g} N/m at D0 = {rec.cutoff_m:g} m): it snaps in; at the operating "
+                         "point, in contact, the gradient is 0 N/m (the in-contact loop above is unchanged)")
+    return lines

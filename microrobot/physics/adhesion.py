@@ -179,6 +179,44 @@ def grid_side(side_m: float, density_per_m2: float) -> int:
     return int(min(MAX_SIDE, max(2, 1 + round(side_m * math.sqrt(density_per_m2)))))
 
 
+def approach_gradient(d: float, rec: AdhesionPairRecord, asperities: float = 1.0) -> float:
+    """The laws' gradient -dF/dd [N/m] at gap d on an approach (no meniscus yet): the negative stiffness
+    the adhesion puts in parallel with the force path. rec: a pair record (pair_record); asperities: how
+    many of them (a face's, all at the same gap; 1 for the tip)."""
+    g = vdw_gradient(d, rec.hamaker_j, rec.radius_m, rec.cutoff_m) if rec.hamaker_j > 0 else 0.0
+    if rec.potential_v != 0.0 and d > rec.cutoff_m:
+        if rec.mode == SPHERE:
+            r = rec.radius_m
+            g += math.pi * EPS0 * rec.potential_v ** 2 * r * r * (2 * d + r) / (d * d * (d + r) ** 2)
+        else:
+            g += EPS0 * rec.cell_area_m2 * rec.potential_v ** 2 / (d + rec.radius_m) ** 3
+    return g * asperities
+
+
+def snap_in(rec: AdhesionPairRecord, stiffness_n_per_m: float, asperities: float = 1.0) -> tuple[float | None, str]:
+    """Where an approach on a force path of stiffness k jumps to contact, from the laws (pure): the largest gap
+    at which approach_gradient reaches k, or the condensation distance if a meniscus forms first (its force
+    appears at once: an infinite gradient). Returns (gap [m] or None: the path is stiffer than every
+    gradient down to D0, what sets it)."""
+    lo, hi = rec.cutoff_m, SNAP_RANGE_M
+    best, why = None, ""
+    if approach_gradient(lo * (1 + 1e-9), rec, asperities) >= stiffness_n_per_m:
+        if approach_gradient(hi, rec, asperities) >= stiffness_n_per_m:
+            best, why = hi, "gradient above the path's stiffness already at SNAP_RANGE_M"
+        else:
+            a, b = lo * (1 + 1e-9), hi
+            for _ in range(200):  # the gradients fall monotonically with the gap: bisection
+                m = math.sqrt(a * b)
+                if approach_gradient(m, rec, asperities) >= stiffness_n_per_m:
+                    a = m
+                else:
+                    b = m
+            best, why = a, "gradient = path stiffness"
+    if rec.condensation_m > 0 and (best is None or rec.condensation_m > best):
+        best, why = rec.condensation_m, "meniscus condenses (2 r_K cos theta)"
+    return best, why
+
+
 # --- layout keys ----------------------------------------------------------------------------------
 
 
