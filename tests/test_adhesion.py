@@ -251,3 +251,15 @@ def test_analyze_reports_the_snap_in_as_a_negative_stiffness():
     stiff = scenario.load("adhesion_snapin_vdw_compliant", {"layout.adhesion.tip_wafer.path_stiffness_n_per_m": 1e5})
     assert "stable down to contact" in adhesion_lines(stiff)[1]
     assert adhesion_lines(scenario.load("robot_touchdown_compliant_gantry")) == []
+
+
+def test_pick_lifts_the_part_off_the_tray_against_its_face_pull_off(run_scenario):
+    """The face model through the kernel: the gantry demo with van der Waals between the part and the tray;
+    each pick lifts a face off the tray, the tension held before it lets go is the face's 100 asperities'
+    pull-off, and the demo still places every part."""
+    r = run_scenario("pick_and_place_gantry", **{"layout.adhesion.part_tray.hamaker_j": 1e-19})
+    assert r.status == "ok" and r.summary["successes"] == 4, r.message
+    c = json.loads((Path(r.out_dir) / "metrics.json").read_text())["contacts"]["part_tray"]
+    n = ad.grid_side(300e-6, 1e9) ** 2
+    assert c["releases"] >= 4
+    assert abs(c["pull_off_force_n"] / (n * 1e-19 * 1e-6 / (6 * 0.4e-9 ** 2)) - 1) < 0.02
