@@ -460,6 +460,17 @@ def _face(c, xfrc, geom_xpos, geom_xmat, geom_size, xipos):
     nx, ny, nz = s2 * geom_xmat[g2, k2], s2 * geom_xmat[g2, 3 + k2], s2 * geom_xmat[g2, 6 + k2]
     h2 = geom_size[g2, k2]
     ox, oy, oz = geom_xpos[g2, 0] + nx * h2, geom_xpos[g2, 1] + ny * h2, geom_xpos[g2, 2] + nz * h2
+    # Farther than max_range_m everywhere (the part's centre above the plane minus its half extent along
+    # n): nothing to sum, no meniscus stands.
+    reach = 0.0
+    for k in range(3):
+        reach += abs(geom_xmat[g1, k] * nx + geom_xmat[g1, 3 + k] * ny + geom_xmat[g1, 6 + k] * nz) * geom_size[g1, k]
+    bound = nx * (geom_xpos[g1, 0] - ox) + ny * (geom_xpos[g1, 1] - oy) + nz * (geom_xpos[g1, 2] - oz) - reach
+    if bound > c.max_range_m:
+        if c.menisci > 0.0:
+            c.meniscus[:] = 0.0
+        c.asperities, c.menisci, c.gap_m = 0.0, 0.0, bound
+        return 0.0, 0.0, 0.0
     # The part's face towards it: the local axis most anti-parallel to n.
     best, k1, s1 = -1.0, 0, 1.0
     for k in range(3):
