@@ -24,7 +24,7 @@ from microrobot.kernel.loop import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_W
                                AxisRecord, RunRecord, StopRecord, run_until)
 from microrobot.kernel.metrics import RunMetrics
 from microrobot.plant.model import TIP_NORMAL_SENSOR, BuiltModel, build, satisfy_joint_equalities
-from microrobot.physics import adhesion, monitors
+from microrobot.physics import adhesion, monitors, thermal
 from microrobot.physics.monitors import ContactMonitorRecord, summary
 from microrobot.physics.sensors import CONTACT, SITE, SPRING, ForceSensorRecord, lateral_seed_state, seed_state
 from microrobot.schema.scenario import Scenario
@@ -68,7 +68,8 @@ class Simulation:
         s = scenario
         self.scenario = s
         kind = task_kind(s.task.kind)
-        self.built = built if built is not None else build(s.layout, s.dt_s, extend=kind.model_hook(s))
+        self.built = built if built is not None else build(s.layout, s.dt_s, extend=kind.model_hook(s),
+                                                           thermal_drift=s.thermal.on)
         # Gains left to the tuner (control.tuning = "auto") are chosen from the compiled model; the run
         # and everything it writes use the tuned scenario.
         self.tuning = None
@@ -139,6 +140,7 @@ class Simulation:
         self._stepping = self._stepping_arrays()
         self._adhesion_arrays = (self.adhesion, d.xfrc_applied, d.geom_xpos, d.geom_xmat,
                                  np.ascontiguousarray(self.model.geom_size), d.xipos)
+        self._thermal_arrays = self._thermal()
         r["big"] = self.large_step_steps = self._large_step()
         r["settle_steps"] = int(math.ceil(s.stepping.settle_s / s.dt_s - 1e-9))
         r["min_gap_m"], r["settle_s"] = s.stepping.min_gap_m, s.stepping.settle_s
@@ -157,6 +159,48 @@ class Simulation:
                                                    lay.tool.tip_radius_m, gap, normal,
                                                    adhesion.pair_stiffness(name, lay))))
         return [n for n, _ in out], records.array_of(adhesion.AdhesionPairRecord, [r for _, r in out])
+
+    def _thermal(self):
+        """The kernel's thermal arrays (loop.run_until's `thermal`; physics/thermal.py): each member's
+        history, each thermal joint's alpha * L per member along its axis, its equality id, m.eq_data."""
+        s, b = self.scenario, self.built
+        members = list(thermal.MEMBERS)
+        coef = np.zeros((len(b.thermal_joints), len(members)))
+        for j, (side, axis, _, _) in enumerate(b.thermal_joints):
+            for member, m_side, L in b.thermal_loop:
+                if m_side == side:
+                    coef[j, members.index(member)] += s.layout.thermal.alpha(member) * L[axis]
+        eq_ids = np.array([e for _, _, e, _ in b.thermal_joints], dtype=np.int64)
+        if b.thermal_joints:
+            self._thermal_home = self._root_positions()
+        return thermal.history_array(s.thermal, members), coef, eq_ids, self.model.eq_data
+
+    def _root_positions(self) -> np.ndarray:
+        """World positions of the tool and work chains' roots (the thermal bodies) in the current state [m]."""
+        d = mujoco.MjData(self.model)
+        d.qpos[:] = self.data.qpos
+        mujoco.mj_kinematics(self.model, d)
+        return np.array([d.xpos[self.built.thermal_bodies[0]], d.xpos[self.built.thermal_bodies[1]]])
+
+    def thermal_stats(self) -> dict[str, float] | None:
+        """Thermal drift (physics/thermal.py), None without a [thermal] history: the tip's drift against the
+        wafer from MuJoCo's poses, the tool chain root's displacement minus the work chain root's since the
+        start (every stage sits above these roots: the stages' own motion is not in it), world x, y, z [m];
+        and the loop's sum of side * alpha * dT(t) * L at the same time (loop_drift_*), with the machine's
+        temperature change then."""
+        if not self.built.thermal_joints:
+            return None
+        s, t = self.scenario, self.time_s
+        now = self._root_positions()
+        drift = (now[0] - self._thermal_home[0]) - (now[1] - self._thermal_home[1])
+        loop = thermal.expected_drift(s.thermal, s.layout.thermal, self.built.thermal_loop, t)
+        h = s.thermal
+        out = {"delta_t_k": float(thermal.member_temperature(t, h.delta_t_k, h.start_s, h.ramp_s, h.time_constant_s))}
+        for i, axis in enumerate("xyz"):
+            out[f"tip_wafer_drift_{axis}_m"] = float(drift[i])
+        for i, axis in enumerate("xyz"):
+            out[f"loop_drift_{axis}_m"] = float(loop[i])
+        return out
 
     def _axis(self, a) -> AxisRecord:
         s, st = self.scenario, self.scenario.layout.axes[a.name]
@@ -374,7 +418,8 @@ class Simulation:
                                (self.axes, self.sensors, self.contacts, self.stops, self.run),
                                (rows[written:], self._col_src, self._flats, free_adr,
                                 free_rows[written:] if free_rows is not None else self._no_free_rows,
-                                self._mrows, self._mcol_src), left, self._stepping, self._adhesion_arrays)
+                                self._mrows, self._mcol_src), left, self._stepping, self._adhesion_arrays,
+                               self._thermal_arrays)
             written += int(run["rows"])
             n_metric = int(run["metric_rows"])
             self.metrics.add(self._mrows[:n_metric])

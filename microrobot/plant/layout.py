@@ -11,7 +11,9 @@ wafer_stage) describes
               the direction it approaches the wafer from, and its clearance;
   [contact]   the tip-wafer contact's stiffness (the paper's Eq. 9);
   [wafer], [parts]   the process wafer and the micro-parts tray;
-  [adhesion]  gap-dependent adhesion laws per pair (physics/adhesion.py; off by default).
+  [adhesion]  gap-dependent adhesion laws per pair (physics/adhesion.py; off by default);
+  [thermal]   the structural members' materials and expansion coefficients (physics/thermal.py; the
+              drift itself needs a temperature history: the scenario's [thermal]).
 
 A scenario names its layout with `[layout] file = "gantry"` and may override
 any of its keys under `[layout]` (or `--set layout.axes.z.carriage_mass_kg=1.2`).
@@ -33,6 +35,7 @@ from microrobot.physics.geometric_errors import MAX_COEFFICIENTS, GeometricError
 from microrobot.physics.lugre import LuGreParams
 from microrobot.physics.motor import MotorParams
 from microrobot.physics.ripple import RippleParams
+from microrobot.physics.thermal import LayoutThermalParams
 from microrobot.plant.stage_kinds import KINDS
 
 DIRECTIONS = ("x", "y", "z")
@@ -194,6 +197,9 @@ class LayoutParams:
     parts: PartsParams = section(PartsParams, "micro-parts")
     adhesion: AdhesionParams = section(AdhesionParams, "gap-dependent adhesion laws per pair (van der Waals, "
                                        "capillary, electrostatic: physics/adhesion.py); off by default")
+    thermal: LayoutThermalParams = section(LayoutThermalParams, "materials of the structural members and their "
+                                           "expansion coefficients (thermal drift: physics/thermal.py, the "
+                                           "scenario's [thermal])")
 
     def kind(self, axis: str):
         """The StageKind of stage `axis`."""

@@ -35,7 +35,7 @@ import numpy as np
 
 from microrobot.plant.layout import APPROACH_VECTORS, LayoutParams
 from microrobot.plant import structure
-from microrobot.physics import contact, geometric_errors
+from microrobot.physics import contact, geometric_errors, thermal
 from microrobot.schema.resources import mjcf_dir
 from microrobot.plant import tool_kinds
 from microrobot.plant.tool_kinds import (FINGER_SLOTS, GRIPPER_BODY_HALF, MICRO_SOLIMP, ToolHandles, finger_reach,
@@ -90,6 +90,12 @@ class BuiltModel:
     axis_inertia: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))
     # Contact monitors (physics/monitors.py): (name, sensordata address, slots), the tip-wafer pair first.
     monitors: list[tuple[str, int, int]] = dataclasses.field(default_factory=list)
+    # Thermal drift (physics/thermal.py; built with thermal=True only): the structural loop (member, side,
+    # L [m]), the chain roots' bodies (tool, work) and the slide joints: (side +1/-1, world axis 0-2,
+    # equality id, qpos address).
+    thermal_loop: list = dataclasses.field(default_factory=list)
+    thermal_bodies: tuple[int, int] = (-1, -1)
+    thermal_joints: list[tuple[float, int, int, int]] = dataclasses.field(default_factory=list)
 
     def axis(self, name: str) -> AxisInfo:
         return next(a for a in self.axes if a.name == name)
@@ -125,6 +131,25 @@ def _add_errors(spec, stage_body, name: str, st, guide, dt: float):
         eq = spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=joint, name2=name,
                                data=geometric_errors.polycoef(coefficients, half_travel) + [0.0] * 7)
         eq.solref = [2 * dt, 1.0]  # as stiff as the time step allows: the error follows the polynomial
+    return body
+
+
+def _add_thermal(spec, parent, side: str, loop, dt: float):
+    """The root of a chain whose members expand (physics/thermal.py): a body with one slide joint per world
+    axis its side's members reach along, each held by a joint equality (a single joint: q = q0 + c0) whose
+    constant the kernel sets every step. Returns the body that carries the chain."""
+    sign = 1.0 if side == "tool" else -1.0
+    body = parent.add_body(name=f"thermal_{side}")
+    set_inertial(body, 1e-6, [1e-12, 1e-12, 1e-12])  # what it carries gives its joints their inertia
+    for i, axis in enumerate(thermal.AXES):
+        if not any(s == sign and L[i] != 0.0 for _, s, L in loop):
+            continue
+        joint = f"thermal_{side}_{axis}"
+        body.add_joint(name=joint, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(DIRECTION_VECTORS[axis]),
+                       armature=thermal.ARMATURE_KG)
+        eq = spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name=joint, name1=joint, data=[0.0] * 12)
+        eq.solref = [2 * dt, 1.0]
+        eq.solimp = list(thermal.SOLIMP)
     return body
 
 
@@ -244,11 +269,12 @@ def _add_handled_part(spec, layout: LayoutParams) -> None:
 
 
 def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
-               with_structure: bool = True, extend=None) -> mujoco.MjSpec:
+               with_structure: bool = True, extend=None, thermal_drift: bool = False) -> mujoco.MjSpec:
     """The layout's MjSpec (tip-wafer contact not yet calibrated: see build). parts_as_geoms adds the
     tray's parts as visual geoms of the chuck (for looking at the model, not for simulating it);
     with_structure adds the visual-only machine structure (structure.py; no physics); extend(spec),
-    if given, adds what a task kind needs (its workpieces: tasks/registry.py) last, before compiling."""
+    if given, adds what a task kind needs (its workpieces: tasks/registry.py) last, before compiling;
+    thermal_drift adds the expanding structure's joints at the chains' roots (_add_thermal)."""
     spec = mujoco.MjSpec.from_file(str(mjcf_dir() / "robot.xml"))
     spec.option.timestep = dt
     n_parts = layout.parts.rows * layout.parts.cols
@@ -263,13 +289,16 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     else:
         tool_mount.pos = [0, 0, 0]
     offsets = structure.carriage_offsets(layout)
-    parent = tool_mount
+    loop = structure.thermal_members(layout) if thermal_drift else []
+    parent = _add_thermal(spec, tool_mount, "tool", loop, dt) if thermal_drift else tool_mount
     for name in tool_chain:
         parent = layout.kind(name).add_body(parent, name, layout.axes[name], offsets[name])
         parent = _add_errors(spec, parent, name, layout.axes[name], offsets[name], dt)
     kind = tool_kinds.KINDS[layout.tool.kind]
     tool_body = kind.add_bodies(spec, parent, layout, approach)
     parent = spec.body("work_mount")
+    if thermal_drift:
+        parent = _add_thermal(spec, parent, "work", loop, dt)
     for name in work_chain:
         parent = layout.kind(name).add_body(parent, name, layout.axes[name], offsets[name])
         parent = _add_errors(spec, parent, name, layout.axes[name], offsets[name], dt)
@@ -312,10 +341,10 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
 
 
 def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_structure: bool = True,
-          extend=None) -> BuiltModel:
+          extend=None, thermal_drift: bool = False) -> BuiltModel:
     """Compile the layout at time step dt (seconds) and read back the handles the kernel needs.
-    extend(spec): a task kind's additions (build_spec)."""
-    spec = build_spec(layout, dt, parts_as_geoms, with_structure, extend)
+    extend(spec): a task kind's additions; thermal_drift: the expanding structure's joints (build_spec)."""
+    spec = build_spec(layout, dt, parts_as_geoms, with_structure, extend, thermal_drift)
     wafer_body = "chuck" if layout.tool.approach == "-z" else "fixture"
     # Calibrating the contact needs body_invweight0, known only after compiling.
     model = spec.compile()
@@ -367,6 +396,15 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
     built.axis_inertia = M[np.ix_(dofs, dofs)].copy()
     built.error_qpos_adr = [int(model.jnt_qposadr[j]) for j in range(model.njnt)
                             if model.body(model.jnt_bodyid[j]).name.endswith("_errors")]
+    if thermal_drift:  # the planner's nominal kinematics knows no drift: these joints are at 0 there too
+        built.thermal_loop = structure.thermal_members(layout)
+        built.thermal_bodies = (model.body("thermal_tool").id, model.body("thermal_work").id)
+        for e in range(model.neq):
+            name = model.equality(e).name
+            if name.startswith("thermal_"):
+                adr = int(model.jnt_qposadr[model.eq_obj1id[e]])
+                built.thermal_joints.append((1.0 if "_tool_" in name else -1.0, "xyz".index(name[-1]), e, adr))
+                built.error_qpos_adr.append(adr)
     if "part" in [model.body(b).name for b in range(model.nbody)]:
         built.handled_part = model.body("part").id
         built.handled_part_qpos_adr = int(model.jnt_qposadr[model.body_jntadr[built.handled_part]])

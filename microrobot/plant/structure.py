@@ -233,3 +233,65 @@ def _carrier(spec, layout, first: str, offsets, top_face: float, reach: float, f
     _box(mount, "arm", [0, (y0 + COLUMN_Y) / 2, arm_z], [BEAM_HALF[0], (COLUMN_Y - y0) / 2 + POST_HALF, BEAM_HALF[1]])
     height = arm_z + BEAM_HALF[1] - floor
     _box(mount, "column", [0, COLUMN_Y, floor + height / 2], [0.02, POST_HALF, height / 2])
+
+
+
+def _stage_height(st) -> float:
+    """A stage's height in its stack (rail and carriage, or rotor and stator; a vertical stage with its
+    stroke), as _tool_stack and _work_stack stack them [m]."""
+    if KINDS[st.kind].rotary:
+        return 2 * ROTOR_HALF[1] + 2 * STATOR_HALF[1]
+    if _vertical(st):
+        return 2 * VERTICAL_CARRIAGE_HALF[2] + max(st.max_pos, 0.0)
+    return 2 * HORIZONTAL_CARRIAGE_HALF[2] + 2 * RAIL_HALF_THICKNESS
+
+
+def thermal_members(layout) -> list[tuple[str, float, tuple[float, float, float]]]:
+    """The structural loop of an approach -z layout (physics/thermal.py): (member, side, L), side +1 for a
+    member of the tool chain (from the base top to the tip), -1 for one of the work chain (from the base
+    top to the wafer surface); L [m], world frame: how far that member carries its chain's end from its
+    foot, so that its expansion moves the end by alpha * dT * L. The lengths are the drawn structure's
+    (add, _carrier, with the stacking of carriage_offsets) and the tool's (tool_kinds.tip_reach): the loop
+    closes, its z lengths summing to the tip's height above the wafer surface at home (the clearance).
+
+    Gantry: the bridge posts stand up from the base top to the beam's top, the beam hangs from them, the
+    stages from the beam, the hanger and the tool from the lowest stage; the bridge is symmetric about
+    the tool, so the beam's and the base's lengthwise expansions leave the tip where it is. Wafer stage:
+    the column stands at COLUMN_Y on the base (the base's expansion moves its foot away from the base
+    centre, where the work stack stands), its arm reaches back from it to the first tool stage. Work
+    side: the work stages' (or the pedestal's) heights, the chuck's, the wafer's thickness."""
+    from microrobot.plant.model import CHUCK_TOP_Z  # (model imports this module: at call time)
+    from microrobot.plant.tool_kinds import tip_reach
+    tool = [n for n in layout.stack.tool if not KINDS[layout.axes[n].kind].fingers]
+    if layout.tool.approach != "-z" or not tool:
+        raise ValueError("thermal_members: a layout approaching along -z with a tool stage")
+    out: list[tuple[str, float, tuple[float, float, float]]] = []
+    # The work side: the work stack from the base top up to the work mount (add(): its `bottom`).
+    work = list(layout.stack.work)
+    stack = sum(_stage_height(layout.axes[n]) - (min(layout.axes[n].min_pos, 0.0) if _vertical(layout.axes[n])
+                                                 else 0.0) for n in work)
+    if work:
+        out.append(("stages", -1.0, (0.0, 0.0, stack)))
+    else:
+        stack = PEDESTAL_HEIGHT
+        out.append(("pedestal", -1.0, (0.0, 0.0, stack)))
+    out.append(("chuck", -1.0, (0.0, 0.0, CHUCK_TOP_Z)))
+    out.append(("wafer", -1.0, (0.0, 0.0, layout.wafer.thickness_m)))
+    # The tool side, in the tool mount's frame (the tool body's origin at home).
+    h0 = 2 * SENSOR_HALF[1] + HANGER_MIN_LENGTH  # the lowest carriage's bottom
+    top_face = h0 + sum(_stage_height(layout.axes[n]) for n in tool)  # the first stage's top: under the beam
+    reach = tip_reach(layout) + layout.tool.tip_radius_m  # tool body origin -> the tip's lowest point
+    mount_z = CHUCK_TOP_Z + layout.wafer.thickness_m + layout.tool.clearance_m + reach  # build_spec
+    floor = -stack - mount_z  # the base top
+    out.append(("posts", 1.0, (0.0, 0.0, top_face + 2 * BEAM_HALF[1] - floor)))
+    first = layout.axes[tool[0]]
+    if not KINDS[first.kind].rotary and not _vertical(first):  # a bridge
+        out.append(("beam", 1.0, (0.0, 0.0, -2 * BEAM_HALF[1])))
+    else:  # a column with its arm back to the first stage
+        y0 = carriage_offsets(layout)[tool[0]][1]
+        out.append(("base", 1.0, (0.0, COLUMN_Y, 0.0)))
+        out.append(("beam", 1.0, (0.0, -(COLUMN_Y - y0), -2 * BEAM_HALF[1])))
+    out.append(("stages", 1.0, (0.0, 0.0, -(top_face - h0))))
+    out.append(("hanger", 1.0, (0.0, 0.0, -HANGER_MIN_LENGTH)))
+    out.append(("tool", 1.0, (0.0, 0.0, -(2 * SENSOR_HALF[1] + reach))))
+    return out

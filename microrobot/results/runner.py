@@ -205,6 +205,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
             "metrics": summary,
             **extra,
             "contacts": sim.monitor_stats(),
+            **({"thermal": sim.thermal_stats()} if sim.thermal_stats() is not None else {}),
             "events": events,
             "mujoco_warnings": MUJOCO_WARNINGS[warnings_from:],
         }

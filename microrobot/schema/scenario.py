@@ -32,6 +32,8 @@ from microrobot.plant.layout import LayoutParams
 from microrobot.plant.layout import check as check_layout
 from microrobot.schema.params import ScenarioError, from_mapping, iter_keys, param, section, toml_key
 from microrobot.physics.sensors import SensorParams
+from microrobot.physics import thermal as thermal_drift
+from microrobot.physics.thermal import ThermalParams
 from microrobot.tasks.params import ScheduleParams, TaskParams
 from microrobot.tasks.registry import read_params, task_keys, task_kind
 from microrobot.schema.resources import scenarios_dir, shipped_scenarios
@@ -127,6 +129,9 @@ class Scenario:
     uncertainty: UncertaintyParams = section(UncertaintyParams, "plant-model mismatch")
     record: RecordParams = section(RecordParams, "what is written")
     stepping: SteppingParams = section(SteppingParams, "time stepping: the large step where nothing touches")
+    thermal: ThermalParams = section(ThermalParams, "the machine's temperature history: its structure expands "
+                                     "and the tip drifts against the wafer (physics/thermal.py; materials: "
+                                     "layout.thermal)")
 
     @property
     def steps_per_sample(self) -> int:
@@ -456,6 +461,7 @@ def _merge_axis_gains(raw: dict, origin) -> dict:
 def _check_consistency(s: Scenario, origin, axis_gains: dict[str, set[str]] | None = None) -> Scenario:
     """Checks that involve more than one value."""
     layout = check_layout(s.layout, origin)
+    thermal_drift.check(s.thermal, layout.tool.approach, origin)
     names = tuple(layout.axes)
     if not names:
         raise ScenarioError(origin("layout.axes"), "layout.axes", "at least one stage")

@@ -51,14 +51,15 @@ def model_key(s) -> str:
     where its kind adds to the model (registry.TaskKind.extend_model)."""
     axes = {n: dataclasses.replace(st, friction=LuGreParams(), ripple=RippleParams()) for n, st in s.layout.axes.items()}
     task = s.task if task_kind(s.task.kind).extend_model is not None else None
-    return repr((dataclasses.replace(s.layout, axes=axes), s.dt_s, task))
+    return repr((dataclasses.replace(s.layout, axes=axes), s.dt_s, task, s.thermal.on))
 
 
 def _built(s) -> model_mod.BuiltModel:
     key = model_key(s)
     built = _models.get(key)
     if built is None:
-        built = model_mod.build(s.layout, s.dt_s, extend=task_kind(s.task.kind).model_hook(s))
+        built = model_mod.build(s.layout, s.dt_s, extend=task_kind(s.task.kind).model_hook(s),
+                                thermal_drift=s.thermal.on)
         if len(_models) >= MODEL_CACHE_SIZE:
             _models.pop(next(iter(_models)))
         _models[key] = built
