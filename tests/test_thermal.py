@@ -1,0 +1,176 @@
+"""Thermal drift (physics/thermal.py): the tip's drift against the wafer is the structural loop's sum of
+alpha * dT * L, with the lengths read here from the compiled model's geoms (not from the builder's
+bookkeeping), linear in dT, zero at dT = 0; bad input is a one-line error naming the key."""
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from microrobot.kernel.sim import Simulation
+from microrobot.physics import thermal
+from microrobot.plant import model
+from microrobot.schema import scenario
+from microrobot.schema.params import ScenarioError
+from microrobot.tasks.drive import drive
+from microrobot.tasks.registry import make_task
+
+TAU, DURATION = 0.05, 0.4  # s: the members settle to exp(-8) = 3e-4 of their step by the end
+
+
+def _raw(layout: str, delta_t_k: float, **thermal_keys) -> dict:
+    return {"control": {"mode": "motion"}, "duration_s": DURATION, "sensors": {"ideal": True},
+            "stepping": {"adaptive": True}, "layout": {"file": layout},
+            "thermal": {"delta_t_k": delta_t_k, "time_constant_s": TAU, **thermal_keys}}
+
+
+def _held(layout: str, delta_t_k: float, built=None, **thermal_keys) -> Simulation:
+    """Every stage held at home under motion control for DURATION while the machine's temperature steps."""
+    s = scenario.from_raw(_raw(layout, delta_t_k, **thermal_keys), "<test>")
+    sim = Simulation(s, built)
+    rows = np.empty((sim.rows_for(s.n_steps) + 1, len(sim.columns)))
+    drive(sim, make_task(s, sim), rows)
+    return sim
+
+
+def _tip_against_wafer(sim: Simulation) -> np.ndarray:
+    """The tip's lowest point relative to the chuck's origin (world axes), the stages' own displacements
+    from home taken out [m]."""
+    m, d = sim.model, sim.data
+    dd = mujoco.MjData(m)
+    dd.qpos[:] = d.qpos
+    mujoco.mj_kinematics(m, dd)
+    p = dd.geom("tip").xpos - dd.body("chuck").xpos
+    for a in sim.built.axes:
+        if a.kind.linear and not a.kind.fingers:
+            moved = (dd.qpos[a.qpos_adr] - sim.scenario.layout.axes[a.name].home) * a.direction
+            p -= moved if a.name in sim.scenario.layout.stack.tool else -moved
+    return p
+
+
+def _geom_box(m, d, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """A geom's world centre and half sizes (boxes; a cylinder's half height in [2])."""
+    g = m.geom(name).id
+    size = m.geom_size[g].copy()
+    if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        size = np.array([size[0], size[0], size[1]])
+    return d.geom_xpos[g].copy(), size
+
+
+def _loop_from_geometry(layout: str, lt: thermal.LayoutThermalParams) -> tuple[np.ndarray, float]:
+    """sum of side * alpha * L over the loop from the compiled model's geoms [m/K], and the tip's height
+    above the wafer that the z lengths add up to."""
+    s = scenario.from_raw(_raw(layout, 0.0), "<test>")
+    m = model.build(s.layout, s.dt_s).model
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    box = lambda n: _geom_box(m, d, n)  # noqa: E731
+    a = lt.alpha
+    tip_c, _ = box("tip")
+    tip_low = tip_c[2] - s.layout.tool.tip_radius_m
+    hanger_c, hanger_h = box("hanger")
+    hanger_top, hanger_bottom = hanger_c[2] + hanger_h[2], hanger_c[2] - hanger_h[2]
+    wafer_c, wafer_h = box("wafer")
+    chuck_c, chuck_h = box("chuck")
+    base_c, base_h = box("base")
+    base_top = base_c[2] + base_h[2]
+    if layout == "gantry":
+        post_c, post_h = box("bridge_post_0")
+        beam_c, beam_h = box("bridge_beam")
+        up = 2 * post_h[2]
+        beam_bottom = beam_c[2] - beam_h[2]
+        lengths_z = [("posts", up), ("beam", -2 * beam_h[2]), ("stages", -(beam_bottom - hanger_top)),
+                     ("hanger", -2 * hanger_h[2]), ("tool", -(hanger_bottom - tip_low))]
+        ped_c, ped_h = box("pedestal")
+        work_z = [("pedestal", 2 * ped_h[2]), ("chuck", 2 * chuck_h[2]), ("wafer", 2 * wafer_h[2])]
+        lengths_y = []
+    else:
+        col_c, col_h = box("column")
+        arm_c, arm_h = box("arm")
+        arm_bottom = arm_c[2] - arm_h[2]
+        lengths_z = [("posts", 2 * col_h[2]), ("beam", -2 * arm_h[2]), ("stages", -(arm_bottom - hanger_top)),
+                     ("hanger", -2 * hanger_h[2]), ("tool", -(hanger_bottom - tip_low))]
+        chuck_bottom = chuck_c[2] - chuck_h[2]
+        work_z = [("stages", chuck_bottom - base_top), ("chuck", 2 * chuck_h[2]), ("wafer", 2 * wafer_h[2])]
+        lengths_y = [("base", col_c[1] - base_c[1]), ("beam", -(col_c[1] - tip_c[1]))]
+    total = np.zeros(3)
+    total[2] = sum(a(n) * L for n, L in lengths_z) - sum(a(n) * L for n, L in work_z)
+    total[1] = sum(a(n) * L for n, L in lengths_y)
+    # The loop closes: the z lengths carry the base top to the tip, and to the wafer surface.
+    assert base_top + sum(L for _, L in lengths_z) == pytest.approx(tip_low, abs=1e-12)
+    assert base_top + sum(L for _, L in work_z) == pytest.approx(wafer_c[2] + wafer_h[2], abs=1e-12)
+    return total, tip_low - (wafer_c[2] + wafer_h[2])
+
+
+@pytest.mark.parametrize("layout", ["gantry", "wafer_stage"])
+def test_drift_is_the_loop_sum_and_linear_in_delta_t(layout):
+    lt = scenario.from_raw(_raw(layout, 0.0), "<test>").layout.thermal
+    per_kelvin, gap = _loop_from_geometry(layout, lt)
+    assert gap == pytest.approx(5e-3, rel=1e-9)  # the clearance: what the tool side does not span
+    settled = -math.expm1(-DURATION / TAU)  # each member's dT / step at the run's end
+    cold = _tip_against_wafer(_held(layout, 0.0))
+    for dT in (1.0, -2.0):
+        sim = _held(layout, dT)
+        expected = per_kelvin * dT * settled
+        moved = _tip_against_wafer(sim) - cold  # from MuJoCo's poses, stages taken out
+        stats = sim.thermal_stats()
+        metric = np.array([stats[f"tip_wafer_drift_{a}_m"] for a in "xyz"])
+        big = np.abs(expected) > 1e-9
+        assert big[2] and (layout == "gantry") != big[1]  # the wafer stage's arm drifts in y too
+        np.testing.assert_allclose(moved[big], expected[big], rtol=1e-2)
+        np.testing.assert_allclose(metric[big], expected[big], rtol=1e-2)
+        assert np.all(np.abs(moved[~big]) < 1e-9) and np.all(np.abs(metric[~big]) < 1e-12)
+        if dT == 1.0:
+            one = metric
+        else:  # linear: -2 K drifts -2 times as far as 1 K
+            np.testing.assert_allclose(metric[big], -2.0 * one[big], rtol=1e-4)
+
+
+def test_zero_delta_t_is_zero_drift_and_nothing_built():
+    sim = _held("wafer_stage", 0.0)  # [thermal] present, dT = 0: nothing is built or reported
+    assert sim.thermal_stats() is None and "thermal_tool" not in [sim.model.body(b).name for b in
+                                                                   range(sim.model.nbody)]
+    s = scenario.from_raw(_raw("wafer_stage", 0.0), "<test>")
+    forced = model.build(s.layout, s.dt_s, thermal_drift=True)  # the joints there, their targets 0
+    stats = _held("wafer_stage", 0.0, built=forced).thermal_stats()
+    assert all(abs(stats[f"tip_wafer_drift_{a}_m"]) < 1e-11 for a in "xyz")
+
+
+def test_per_member_history_moves_only_that_member():
+    """Only the posts (column) warm, by a ramp: the drift is alpha_posts * dT(t) * L_posts alone."""
+    sim = _held("wafer_stage", 0.0, members={"posts": {"delta_t_k": 2.0, "ramp_s": 0.1, "time_constant_s": TAU}})
+    lt = sim.scenario.layout.thermal
+    L = next(L for m, side, L in sim.built.thermal_loop if m == "posts")
+    dT = thermal.member_temperature(sim.time_s, 2.0, 0.0, 0.1, TAU)
+    stats = sim.thermal_stats()
+    assert stats["tip_wafer_drift_z_m"] == pytest.approx(lt.alpha("posts") * dT * L[2], rel=1e-3)
+    assert abs(stats["tip_wafer_drift_y_m"]) < 1e-12
+
+
+def test_member_temperature_is_the_first_order_response():
+    """The closed form against a fine Euler integration of tau * y' = u(t) - y, for a ramp and a step."""
+    for start, ramp, tau in ((0.1, 0.3, 0.2), (0.05, 0.0, 0.1), (0.0, 0.2, 0.0)):
+        dt, y, t = 1e-5, 0.0, 0.0
+        for k in range(60000):
+            t = k * dt
+            s = t - start
+            u = 0.0 if s <= 0 else (1.5 if s >= ramp else 1.5 * s / ramp)
+            if k % 10000 == 0:
+                assert thermal.member_temperature(t, 1.5, start, ramp, tau) == pytest.approx(
+                    u if tau == 0 else y, abs=2e-4)
+            y += dt / tau * (u - y) if tau > 0 else 0.0
+
+
+@pytest.mark.parametrize("override, key", [
+    ({"thermal": {"time_constant_s": -1.0}}, "thermal.time_constant_s"),
+    ({"thermal": {"members": {"posts": {"ramp_s": -0.1}}}}, "thermal.members.posts.ramp_s"),
+    ({"thermal": {"members": {"roof": {"delta_t_k": 1.0}}}}, "thermal.members.roof"),
+    ({"layout": {"file": "gantry", "thermal": {"posts": "wood"}}}, "layout.thermal.posts"),
+    ({"layout": {"file": "gantry", "thermal": {"alpha_steel_per_k": -1e-6}}}, "layout.thermal.alpha_steel_per_k"),
+    ({"layout": {"file": "single_stage"}, "thermal": {"delta_t_k": 1.0}}, "thermal.delta_t_k"),
+])
+def test_bad_values_are_one_line_errors_naming_the_key(override, key):
+    raw = {"layout": {"file": "gantry"}, **override}
+    with pytest.raises(ScenarioError) as e:
+        scenario.from_raw(raw, "<test>")
+    assert e.value.key == key and "\n" not in str(e.value)
