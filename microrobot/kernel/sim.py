@@ -164,6 +164,8 @@ class Simulation:
         """The kernel's thermal arrays (loop.run_until's `thermal`; physics/thermal.py): each member's
         history, each thermal joint's alpha * L per member along its axis, its equality id, m.eq_data."""
         s, b = self.scenario, self.built
+        if s.thermal.on and not b.thermal_joints:
+            raise ValueError("a [thermal] history needs a model built with thermal_drift=True (plant/model.py)")
         members = list(thermal.MEMBERS)
         coef = np.zeros((len(b.thermal_joints), len(members)))
         for j, (side, axis, _, _) in enumerate(b.thermal_joints):

@@ -103,12 +103,13 @@ class LayoutThermalParams:
 class TemperatureHistory:
     """A temperature change: a step (ramp_s = 0) or a linear ramp to delta_t_k, approached first-order."""
 
-    delta_t_k: float = param(0.0, "K", "temperature change (final value of the step or ramp)")
-    start_s: float = param(0.0, "s", "when the step or ramp begins", "nonnegative")
-    ramp_s: float = param(0.0, "s", "duration of the ramp from 0 to delta_t_k (0: a step)", "nonnegative")
-    time_constant_s: float = param(0.2, "s", "first-order time constant of the member's temperature following "
-                                   "the history (0: at once); compressed from a real machine's minutes (module "
-                                   "doc)", "nonnegative")
+    delta_t_k: float = param(0.0, "K", "member A's temperature change (final value of its step or ramp; A: base, "
+                             "posts, beam, stages, hanger, tool, pedestal, chuck, wafer), replacing the machine's")
+    start_s: float = param(0.0, "s", "when member A's step or ramp begins", "nonnegative")
+    ramp_s: float = param(0.0, "s", "duration of member A's ramp from 0 to delta_t_k (0: a step)", "nonnegative")
+    time_constant_s: float = param(0.2, "s", "first-order time constant of member A's temperature following its "
+                                   "history (0: at once); compressed from a real machine's minutes (module doc)",
+                                   "nonnegative")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,8 +120,10 @@ class ThermalParams:
                              "drift, nothing built)")
     start_s: float = param(0.0, "s", "when the machine's step or ramp begins", "nonnegative")
     ramp_s: float = param(0.0, "s", "duration of its ramp (0: a step)", "nonnegative")
-    time_constant_s: float = param(0.2, "s", "first-order time constant of every member's temperature (module "
-                                   "doc)", "nonnegative")
+    time_constant_s: float = param(0.2, "s", "first-order time constant of every member's temperature "
+                                   "following the history (0: at once); a real machine's are minutes, compressed "
+                                   "here: the settled drift does not depend on it (physics/thermal.py)",
+                                   "nonnegative")
     members: dict[str, TemperatureHistory] = param({}, "-", "per member (one of base, posts, beam, stages, "
                                                    "hanger, tool, pedestal, chuck, wafer): its own history "
                                                    "[thermal.members.M], replacing the machine's for it")
