@@ -127,13 +127,17 @@ def test_drift_is_the_loop_sum_and_linear_in_delta_t(layout):
 
 
 def test_zero_delta_t_is_zero_drift_and_nothing_built():
-    sim = _held("wafer_stage", 0.0)  # [thermal] present, dT = 0: nothing is built or reported
-    assert sim.thermal_stats() is None and "thermal_tool" not in [sim.model.body(b).name for b in
-                                                                   range(sim.model.nbody)]
+    plain = _held("wafer_stage", 0.0)  # [thermal] present, dT = 0: nothing is built or reported
+    assert plain.thermal_stats() is None and "thermal_tool" not in [plain.model.body(b).name for b in
+                                                                     range(plain.model.nbody)]
     s = scenario.from_raw(_raw("wafer_stage", 0.0), "<test>")
-    forced = model.build(s.layout, s.dt_s, thermal_drift=True)  # the joints there, their targets 0
-    stats = _held("wafer_stage", 0.0, built=forced).thermal_stats()
-    assert all(abs(stats[f"tip_wafer_drift_{a}_m"]) < 1e-11 for a in "xyz")
+    forced = model.build(s.layout, s.dt_s, thermal_drift=True)  # the thermal joints there, held at 0
+    sim = _held("wafer_stage", 0.0, built=forced)
+    stats = sim.thermal_stats()
+    assert all(abs(stats[f"tip_wafer_drift_{a}_m"]) < 1e-11 for a in "xyz")  # the equalities' sag only
+    # ... and the stages hold where the plain model's do, to well under a nanometre
+    for a in sim.built.axes:
+        assert abs(sim.position(a.name) - plain.position(a.name)) < 1e-10
 
 
 def test_per_member_history_moves_only_that_member():

@@ -161,21 +161,36 @@ class Simulation:
         return [n for n, _ in out], records.array_of(adhesion.AdhesionPairRecord, [r for _, r in out])
 
     def _thermal(self):
-        """The kernel's thermal arrays (loop.run_until's `thermal`; physics/thermal.py): each member's
-        history, each thermal joint's alpha * L per member along its axis, its equality id, m.eq_data."""
+        """The kernel's thermal arrays (loop.run_until's `thermal`; physics/thermal.py): the distinct
+        temperature histories, each thermal joint's alpha * L per history along its axis (summed over the
+        members that follow it), the joints' qpos and DOF addresses."""
         s, b = self.scenario, self.built
         if s.thermal.on and not b.thermal_joints:
             raise ValueError("a [thermal] history needs a model built with thermal_drift=True (plant/model.py)")
-        members = list(thermal.MEMBERS)
-        coef = np.zeros((len(b.thermal_joints), len(members)))
-        for j, (side, axis, _, _) in enumerate(b.thermal_joints):
-            for member, m_side, L in b.thermal_loop:
-                if m_side == side:
-                    coef[j, members.index(member)] += s.layout.thermal.alpha(member) * L[axis]
-        eq_ids = np.array([e for _, _, e, _ in b.thermal_joints], dtype=np.int64)
+        # One row per distinct temperature history (members sharing the machine's share one: the kernel
+        # evaluates each once a step), its joints' sum of alpha * L over the members that follow it.
+        rows: dict[tuple, int] = {}
+        coef_rows: list[np.ndarray] = []
+        for member in thermal.MEMBERS:
+            h = s.thermal.history(member)
+            c = np.array([sum(s.layout.thermal.alpha(member) * L[axis] for m, m_side, L in b.thermal_loop
+                              if m == member and m_side == side) for side, axis, _, _ in b.thermal_joints])
+            if h.delta_t_k == 0.0 or not np.any(c != 0.0):
+                continue
+            key = (h.delta_t_k, h.start_s, h.ramp_s, h.time_constant_s)
+            if key not in rows:
+                rows[key] = len(rows)
+                coef_rows.append(np.zeros(len(b.thermal_joints)))
+            coef_rows[rows[key]] += c
+        history = np.array(list(rows), dtype=np.float64).reshape(-1, 4)
+        coef = np.zeros((len(b.thermal_joints), len(rows)))
+        for r, c in enumerate(coef_rows):
+            coef[:, r] = c
+        dofs = np.array([d for _, _, d, _ in b.thermal_joints], dtype=np.int64)
+        adrs = np.array([q for _, _, _, q in b.thermal_joints], dtype=np.int64)
         if b.thermal_joints:
             self._thermal_home = self._root_positions()
-        return thermal.history_array(s.thermal, members), coef, eq_ids, self.model.eq_data
+        return history, coef, adrs, dofs
 
     def _root_positions(self) -> np.ndarray:
         """World positions of the tool and work chains' roots (the thermal bodies) in the current state [m]."""
@@ -189,7 +204,8 @@ class Simulation:
         wafer from MuJoCo's poses, the tool chain root's displacement minus the work chain root's since the
         start (every stage sits above these roots: the stages' own motion is not in it), world x, y, z [m];
         and the loop's sum of side * alpha * dT(t) * L at the same time (loop_drift_*), with the machine's
-        temperature change then."""
+        temperature change then and, where every member follows the machine's history, the drift per
+        kelvin of it (drift_per_k_*; else None)."""
         if not self.built.thermal_joints:
             return None
         s, t = self.scenario, self.time_s
@@ -202,6 +218,9 @@ class Simulation:
             out[f"tip_wafer_drift_{axis}_m"] = float(drift[i])
         for i, axis in enumerate("xyz"):
             out[f"loop_drift_{axis}_m"] = float(loop[i])
+        whole = not h.members and out["delta_t_k"] != 0.0  # one history for every member: drift per kelvin
+        for i, axis in enumerate("xyz"):
+            out[f"drift_per_k_{axis}_m_per_k"] = float(drift[i]) / out["delta_t_k"] if whole else None
         return out
 
     def _axis(self, a) -> AxisRecord:
