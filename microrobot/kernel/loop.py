@@ -18,7 +18,7 @@ Each physics step k (time t = k*dt), in this fixed order:
   2a. adhesion laws (physics/adhesion.py; runs with layout.adhesion pairs only): each pair's force
      from the gaps of the state before, into xfrc_applied of both its bodies;
   2b. thermal drift (physics/thermal.py; runs with a [thermal] history only): each thermal joint's
-     position (its target now) and velocity (to its target at the step's end);
+     target at the step's end time into its joint equality;
   3. mj_step; MuJoCo's instability warnings checked;
   4. sensors: every force sensor's register from the step just taken;
   5. contact monitors: forces and full-rate statistics (physics/monitors.py);
@@ -290,8 +290,8 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping, adhes
     colliding geoms, geom_xpos, geom_xmat, geom_aabb, the approach direction, xaxis, a scratch
     array of n velocities): adaptive stepping (module doc; run.big). adhesion = (the adhesion pairs'
     records (none: no adhesion laws), xfrc_applied, geom_xpos, geom_xmat, geom_size, xipos).
-    thermal = (the members' histories (M, 4), the joints' coefficients (J, M), their qpos and DOF
-    addresses (J,) each): physics/thermal.py apply (J = 0: no thermal drift).
+    thermal = (the members' histories (M, 4), the joints' coefficients (J, M), their equality ids (J,),
+    m.eq_data): physics/thermal.py apply (J = 0: no thermal drift).
     Returns the status (also in run.status); run.rows rows were written from rows[0] and
     run.metric_rows metrics rows from metrics rows[0]. ROWS_FULL: either buffer is full.
     """
@@ -396,7 +396,7 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping, adhes
             apply_adhesion(adhesion[0], sensordata, contacts, adhesion[1], adhesion[2], adhesion[3], adhesion[4],
                            adhesion[5], t, h)
         if thermal[2].shape[0] > 0:
-            apply_thermal(thermal[0], thermal[1], thermal[2], thermal[3], qpos, qvel, t, h)
+            apply_thermal(thermal[0], thermal[1], thermal[2], thermal[3], t + h)
         mj_step(m_addr, d_addr)
         if n > 1:  # positions as the small steps would have them (module doc)
             for q in range(joints.shape[0]):

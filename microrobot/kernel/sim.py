@@ -163,7 +163,7 @@ class Simulation:
     def _thermal(self):
         """The kernel's thermal arrays (loop.run_until's `thermal`; physics/thermal.py): the distinct
         temperature histories, each thermal joint's alpha * L per history along its axis (summed over the
-        members that follow it), the joints' qpos and DOF addresses."""
+        members that follow it), the joints' equality ids, m.eq_data."""
         s, b = self.scenario, self.built
         if s.thermal.on and not b.thermal_joints:
             raise ValueError("a [thermal] history needs a model built with thermal_drift=True (plant/model.py)")
@@ -186,11 +186,11 @@ class Simulation:
         coef = np.zeros((len(b.thermal_joints), len(rows)))
         for r, c in enumerate(coef_rows):
             coef[:, r] = c
-        dofs = np.array([d for _, _, d, _ in b.thermal_joints], dtype=np.int64)
-        adrs = np.array([q for _, _, _, q in b.thermal_joints], dtype=np.int64)
+        eq_ids = np.array([e for _, _, e, _ in b.thermal_joints], dtype=np.int64)
         if b.thermal_joints:
+            self.model.eq_data[eq_ids, 0] = 0.0  # a model another run has driven starts at home
             self._thermal_home = self._root_positions()
-        return history, coef, adrs, dofs
+        return history, coef, eq_ids, self.model.eq_data
 
     def _root_positions(self) -> np.ndarray:
         """World positions of the tool and work chains' roots (the thermal bodies) in the current state [m]."""

@@ -22,21 +22,24 @@ chain sits) moves by the sum of its members' expansions,
 
 and the tip's drift against the wafer is s_tool - s_work. The model (plant/model.py) builds it as
 MuJoCo slide joints at the two chain roots (one per world axis the side's members reach along), whose
-positions the kernel drives (below): the change is in MuJoCo's geometry, so contacts, grasps and placements see it; the encoders, which read
-the stages' joints, do not. Translations commute with the chains' linear stages, so lumping a side's
+positions follow the targets the kernel sets (below): the change is in MuJoCo's geometry, so
+contacts, grasps and placements see it; the encoders, which read the stages' joints, do not. Translations commute with the chains' linear stages, so lumping a side's
 members at its root is exact for them; a member below a rotary stage (the hanger and the tool under
 the gantry's theta) expands along the rotation axis (z), where it commutes too. The planner's nominal
 kinematics puts these joints at 0 (tasks/kinematics.py, like the geometric errors): it knows no drift.
 
-The joints are driven kinematically: before every physics step the kernel sets each one's position to
-its target at the step's start and its velocity to the one that carries it to the target at the
-step's end (`apply`); a huge armature (ARMATURE_KG) keeps the step's forces from moving it otherwise.
-Two other mechanisms were tried and dropped. A jointless body moved by writing mjModel.body_pos (exact
-in position) gives the drift no velocity, and MuJoCo's friction acts on velocities: a gripper drifting
-so slides under the part it holds instead of carrying it (the wafer stage's demo, a 1 K step between
-grasp and place: the part landed 7 nm from its site instead of the drift's 0.59 um). A slide held by a
-joint equality whose target moves (soft: it sags by the weight it carries over its stiffness) adds
-constraint rows that cost 20-35 % of a step.
+Each joint is held by a joint equality (a single joint: q = q0 + c0) whose constant c0 the kernel sets
+to the target before every physics step (`apply`); stiff (solref 2*dt) and near-hard (SOLIMP), it
+lags and sags (under the weight it carries: ARMATURE_KG) by ~1e-11 m. Its constraint rows cost
+20-35 % of a step while a history runs; without one nothing is built. Two cheaper mechanisms were
+tried and dropped. A jointless body moved by writing mjModel.body_pos (exact in position) gives the
+drift no velocity, and MuJoCo's friction acts on velocities: a gripper drifting so slides under the
+part it holds instead of carrying it (the wafer stage's demo, a 1 K step between grasp and place: the
+part landed 7 nm from its site instead of the drift's 0.59 um). A slide without a constraint whose
+position and velocity the kernel sets each step needs a huge armature to stay put within the step,
+and that is numerically fragile in the contact solve (1e8 kg broke the demo's grasps; 1e5-1e6 kg
+moved the carried part by 0.05-0.4 um against the model without it), while a small one lets the
+stages' reactions move it.
 
 Linear expansion coefficients near 20 C (defaults of layout.thermal.alpha_*_per_k): carbon steel
 11.5e-6 /K, aluminium alloys 23e-6 /K, granite 6-8e-6 /K (7e-6 here), Invar 36 1.2e-6 /K (A. H. Slocum,
@@ -63,12 +66,16 @@ from microrobot.schema.params import ScenarioError, param
 MATERIALS = ("steel", "aluminium", "granite", "invar", "silicon")
 MEMBERS = ("base", "posts", "beam", "stages", "hanger", "tool", "pedestal", "chuck", "wafer")
 AXES = "xyz"
-# On each thermal slide [kg]: the joint is driven kinematically (apply sets its position and velocity
-# before every step), so what the step itself does to it must be nothing worth naming: under the weight
-# it carries (~50 N on the gantry) it accelerates by 5e-7 m/s^2, ~5e-15 m within a 1e-4 s step (reset at
-# the next). MuJoCo's factorization handles the ratio to a 10 mg finger (1e13) in double precision; the
-# solver's tolerance scale (stat.meaninertia) is set as without it (plant/model.py).
-ARMATURE_KG = 1e8
+# The thermal joints' equality: stiff (solref 2*dt) and near-hard (d = 0.9999), so that the weight they
+# carry sags them by ~1e-11 m (the default 0.9 would let it sag ~4e-8 m).
+SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+# On each thermal slide [kg]: it moves what a stage's joint may move along the same axis (the joint-space
+# inertia would be singular without). Large, because a soft constraint's static error is (1 - d)/d times
+# the joint's unconstrained acceleration over its stiffness, and that acceleration is the carried weight
+# over this armature where a stage's motor holds the weight along the same axis (the wafer stage's Z on
+# its thermal z slide: ~5000 m/s^2 at 1e-3 kg, a 2e-8 m sag; ~0.5 m/s^2, 2e-12 m, at 10 kg). The slide
+# moves micrometres per second: the inertia costs no force worth naming.
+ARMATURE_KG = 10.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -175,24 +182,19 @@ def member_temperature(t: float, delta: float, start: float, ramp: float, tau: f
 
 
 @numba.njit(cache=True)
-def apply(history, coef, qpos_adr, dof_adr, qpos, qvel, t: float, h: float) -> None:
-    """Drive every thermal joint for the step from t to t + h [s]: its position the target at t, its
-    velocity the one that reaches the target at t + h (MuJoCo's Euler step: q + h*v'), where a joint's
-    target is sum over histories m of coef[j, m] * dT_m. history: (histories, 4) delta, start, ramp, tau
-    (delta 0: skipped); coef: (joints, histories) the sum of alpha * L along the joint's axis over the
-    members that follow history m [m/K] (kernel/sim.py: members sharing a history share its row)."""
-    for j in range(qpos_adr.shape[0]):
-        qpos[qpos_adr[j]] = 0.0
-        qvel[dof_adr[j]] = 0.0
+def apply(history, coef, eq_ids, eq_data, t: float) -> None:
+    """Every thermal joint's target at time t [s] into its joint equality's constant term: the sum over
+    histories m of coef[j, m] * dT_m(t). history: (histories, 4) delta, start, ramp, tau (delta 0:
+    skipped); coef: (joints, histories) the sum of alpha * L along the joint's axis over the members
+    that follow history m [m/K] (kernel/sim.py: members sharing a history share its row)."""
+    for j in range(eq_ids.shape[0]):
+        eq_data[eq_ids[j], 0] = 0.0
     for m in range(history.shape[0]):
         if history[m, 0] == 0.0:
             continue
-        d, st, r, tau = history[m, 0], history[m, 1], history[m, 2], history[m, 3]
-        now = member_temperature(t, d, st, r, tau)
-        rate = (member_temperature(t + h, d, st, r, tau) - now) / h
-        for j in range(qpos_adr.shape[0]):
-            qpos[qpos_adr[j]] += coef[j, m] * now
-            qvel[dof_adr[j]] += coef[j, m] * rate
+        dT = member_temperature(t, history[m, 0], history[m, 1], history[m, 2], history[m, 3])
+        for j in range(eq_ids.shape[0]):
+            eq_data[eq_ids[j], 0] += coef[j, m] * dT
 
 
 def expected_drift(params: ThermalParams, layout_thermal: LayoutThermalParams, loop, t: float) -> np.ndarray:

@@ -92,7 +92,7 @@ class BuiltModel:
     monitors: list[tuple[str, int, int]] = dataclasses.field(default_factory=list)
     # Thermal drift (physics/thermal.py; built with thermal=True only): the structural loop (member, side,
     # L [m]), the chain roots' bodies (tool, work) and the slide joints: (side +1/-1, world axis 0-2,
-    # DOF address, qpos address).
+    # equality id, qpos address).
     thermal_loop: list = dataclasses.field(default_factory=list)
     thermal_bodies: tuple[int, int] = (-1, -1)
     thermal_joints: list[tuple[float, int, int, int]] = dataclasses.field(default_factory=list)
@@ -134,18 +134,22 @@ def _add_errors(spec, stage_body, name: str, st, guide, dt: float):
     return body
 
 
-def _add_thermal(spec, parent, side: str, loop):
+def _add_thermal(spec, parent, side: str, loop, dt: float):
     """The root of a chain whose members expand (physics/thermal.py): a body with one slide joint per world
-    axis its side's members reach along, driven kinematically by the kernel (its position and velocity set
-    before every step; an armature of ARMATURE_KG keeps the step itself from moving it). Returns the body
-    that carries the chain."""
+    axis its side's members reach along, each held by a joint equality (a single joint: q = q0 + c0) whose
+    constant the kernel sets every step. Returns the body that carries the chain."""
     sign = 1.0 if side == "tool" else -1.0
     body = parent.add_body(name=f"thermal_{side}")
     set_inertial(body, 1e-6, [1e-12, 1e-12, 1e-12])  # what it carries gives its joints their inertia
     for i, axis in enumerate(thermal.AXES):
-        if any(s == sign and L[i] != 0.0 for _, s, L in loop):
-            body.add_joint(name=f"thermal_{side}_{axis}", type=mujoco.mjtJoint.mjJNT_SLIDE,
-                           axis=list(DIRECTION_VECTORS[axis]), armature=thermal.ARMATURE_KG)
+        if not any(s == sign and L[i] != 0.0 for _, s, L in loop):
+            continue
+        joint = f"thermal_{side}_{axis}"
+        body.add_joint(name=joint, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(DIRECTION_VECTORS[axis]),
+                       armature=thermal.ARMATURE_KG)
+        eq = spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name=joint, name1=joint, data=[0.0] * 12)
+        eq.solref = [2 * dt, 1.0]
+        eq.solimp = list(thermal.SOLIMP)
     return body
 
 
@@ -286,7 +290,7 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
         tool_mount.pos = [0, 0, 0]
     offsets = structure.carriage_offsets(layout)
     loop = structure.thermal_members(layout) if thermal_drift else []
-    parent = _add_thermal(spec, tool_mount, "tool", loop) if thermal_drift else tool_mount
+    parent = _add_thermal(spec, tool_mount, "tool", loop, dt) if thermal_drift else tool_mount
     for name in tool_chain:
         parent = layout.kind(name).add_body(parent, name, layout.axes[name], offsets[name])
         parent = _add_errors(spec, parent, name, layout.axes[name], offsets[name], dt)
@@ -294,7 +298,7 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     tool_body = kind.add_bodies(spec, parent, layout, approach)
     parent = spec.body("work_mount")
     if thermal_drift:
-        parent = _add_thermal(spec, parent, "work", loop)
+        parent = _add_thermal(spec, parent, "work", loop, dt)
     for name in work_chain:
         parent = layout.kind(name).add_body(parent, name, layout.axes[name], offsets[name])
         parent = _add_errors(spec, parent, name, layout.axes[name], offsets[name], dt)
@@ -395,16 +399,15 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
     if thermal_drift:  # the planner's nominal kinematics knows no drift: these joints are at 0 there too
         built.thermal_loop = structure.thermal_members(layout)
         built.thermal_bodies = (model.body("thermal_tool").id, model.body("thermal_work").id)
-        for j in range(model.njnt):
-            name = model.joint(j).name
+        for e in range(model.neq):
+            name = model.equality(e).name
             if name.startswith("thermal_"):
-                adr = int(model.jnt_qposadr[j])
-                built.thermal_joints.append((1.0 if "_tool_" in name else -1.0, "xyz".index(name[-1]),
-                                             int(model.jnt_dofadr[j]), adr))
+                adr = int(model.jnt_qposadr[model.eq_obj1id[e]])
+                built.thermal_joints.append((1.0 if "_tool_" in name else -1.0, "xyz".index(name[-1]), e, adr))
                 built.error_qpos_adr.append(adr)
         # MuJoCo scales its solver's tolerance by the mean joint-space inertia: as without these joints'
-        # armature (physics/thermal.py), so that the contacts are solved as accurately as without drift.
-        dofs = [d for _, _, d, _ in built.thermal_joints]
+        # armature (physics/thermal.py ARMATURE_KG), so that contacts are solved as accurately as without.
+        dofs = [int(model.jnt_dofadr[model.eq_obj1id[e]]) for _, _, e, _ in built.thermal_joints]
         model.stat.meaninertia = float(np.trace(M) - M[dofs, dofs].sum()) / model.nv
     if "part" in [model.body(b).name for b in range(model.nbody)]:
         built.handled_part = model.body("part").id
