@@ -134,3 +134,12 @@ def test_unreachable_targets_are_one_line_errors(sets, words, tmp_path):
     with pytest.raises(SetupError, match=words):  # a run stops before it writes anything
         run(s, tmp_path / "run", record=False, progress=False)
     assert not (tmp_path / "run").exists()
+
+
+def test_one_axis_under_auto_the_others_manual():
+    """control.axes.A.tuning = "auto" tunes that axis only; the others keep the scenario's (the paper's) gains."""
+    s = sm.load("robot_touchdown_fine_z_auto", {"control.tuning": "manual", "control.axes.zf.tuning": "auto"})
+    tuned, report = resolve(s)
+    assert tuned.control.gains_of("zf").lambda_ == pytest.approx(2 * math.pi * 50.0)
+    assert tuned.control.gains_of("z") == s.control.gains_of("z")  # the paper's defaults, untouched
+    assert report.sources["zf"]["K_i"] == "auto" and report.sources["z"]["K_i"] == "scenario"
