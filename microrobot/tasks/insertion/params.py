@@ -19,7 +19,8 @@ import dataclasses
 import math
 
 from microrobot.schema.params import ScenarioError, param, section
-from microrobot.tasks.params import MoveParams, PartParams, SiteParams, TaskParams, check_part_task, check_sites_and_parts
+from microrobot.tasks.params import MoveParams, PartParams, SiteParams, TaskParams, check_part_task, check_sites_and_parts, \
+    check_tray_clearance, min_site_spacing
 from microrobot.tasks.pick_and_place.params import ApproachParams, GraspParams, ReleaseParams
 
 SEARCH_STRATEGIES = ("spiral", "none")
@@ -186,5 +187,11 @@ def check(s, origin, grip_depth_m: float | None = None) -> None:
                             f"< chamfer_width_m + clearance_m = {h.chamfer_width_m + h.clearance_m:g} m (a coarser "
                             "spiral can step over the hole)", t.search.pitch_m)
     r_ok = lay.wafer.diameter_m / 2 - h.plate_size_m / 2 * math.sqrt(2)
+    # Two plate pieces (squares of side plate_size_m, each at its hole's yaw) never overlap beyond their
+    # diagonal; the pin and the fingers need min_site_spacing (tasks/params.py).
+    spacing = max(min_site_spacing(lay), h.plate_size_m * math.sqrt(2))
     check_sites_and_parts(t, lay, origin, "hole", "pin", lambda site: f"a hole on the wafer (its plate piece within "
-                          f"{r_ok:g} m of the wafer's centre)" if math.hypot(site.x_m, site.y_m) > r_ok else None)
+                          f"{r_ok:g} m of the wafer's centre)" if math.hypot(site.x_m, site.y_m) > r_ok else None,
+                          min_spacing_m=spacing, spacing_why=f"the plate pieces' diagonal {h.plate_size_m * math.sqrt(2):g} "
+                          "m, or the pin's and the closed fingers' reach, whichever is larger")
+    check_tray_clearance(lay, origin)

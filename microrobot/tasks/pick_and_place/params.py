@@ -6,7 +6,8 @@ import dataclasses
 import math
 
 from microrobot.schema.params import ScenarioError, param, section
-from microrobot.tasks.params import MoveParams, PartParams, SiteParams, TaskParams, check_part_task, check_sites_and_parts
+from microrobot.tasks.params import MoveParams, PartParams, SiteParams, TaskParams, check_part_task, check_sites_and_parts, \
+    check_tray_clearance
 
 PHASES = ("move", "approach", "grasp", "lift", "rotate", "place", "release", "retract")
 # The move to the site turns the part as it goes (a cycle with "rotate" after it turns it there instead).
@@ -108,12 +109,7 @@ def check(s, origin) -> None:
     for key, force in forces:
         if force >= available:
             raise ScenarioError(origin(key), key, f"less than the gripper can give ({available:.3g} N)", force)
-    half = lay.parts.size_m / 2
-    reach_x = grip.home + 2e-4  # the open fingers' outer faces, from the part's centre
-    if reach_x + 1e-4 > lay.parts.pitch_m - half:
-        raise ScenarioError(origin("layout.parts.pitch_m"), "layout.parts.pitch_m",
-                            f"a pitch that leaves the open fingers ({reach_x:g} m from the part's centre) clear of "
-                            "the neighbouring parts", lay.parts.pitch_m)
+    check_tray_clearance(lay, origin)
     mu_g = lay.parts.friction * 9.81
     for name in lay.stack.work:
         st = lay.axes[name]
