@@ -15,7 +15,10 @@ Each physics step k (time t = k*dt), in this fixed order:
      closed-loop ones at samples, their current held in between), plant friction
      (LuGre) and ripple; qfrc_applied[dof] = -(f_f + f_r), ctrl = current;
      the bristle state z advanced by dt;
-  3. mj_step; MuJoCo's instability warnings checked;
+  3. mj_step; MuJoCo's instability warnings checked; its solver's iteration count
+     (mjData.solver_niter, the largest over the islands) kept: the most of any step,
+     and how many steps, and the first, used the whole of m.opt.iterations (the
+     constraint solve stopped at the cap, not at its tolerance);
   4. sensors: every force sensor's register from the step just taken;
   5. contact monitors: forces and full-rate statistics (physics/monitors.py);
   6. every `every_n` steps, one row: each column gathered from the records
@@ -181,6 +184,10 @@ class RunRecord:
     min_gap_m: float = 0.0  # separation bound: the gap kept beyond the travel bound [m]
     settle_s: float = 0.0  # ... and the time at dt kept before contact at the speed bound [s]
     large_steps: int = 0  # large steps taken
+    solver_cap: int = 0  # m.opt.iterations: a step whose solve used this many stopped there, unconverged
+    max_solver_niter: int = 0  # the most solver iterations of any step (mjData.solver_niter, over islands)
+    solver_capped_steps: int = 0  # steps whose solve reached solver_cap
+    first_capped_s: float = -1.0  # the first of them, its start time [s] (-1: none)
     gap_bound_m: float = 0.0  # the latest separation bound G [m] (diagnostics)
     workspace_lo: np.ndarray = array_field((3,), "STOP_BODY_OUTSIDE box, world frame [m]")
     workspace_hi: np.ndarray = array_field((3,))
@@ -275,7 +282,7 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping):
     """Advance until a stop condition, a full row buffer, max_steps steps, the end or a failure.
 
     m_addr, d_addr: MjModel/MjData addresses. mj = (qpos, qvel, ctrl, qfrc_applied, sensordata,
-    warning counts). records = (axes, force sensors, contact monitors, stop conditions, run: the
+    warning counts, solver_niter (per island)). records = (axes, force sensors, contact monitors, stop conditions, run: the
     RunRecord, a length-1 array). recording = (rows, column sources (n, 2): which flat record
     array and where, the flat record arrays, free-body qpos addresses, their rows, metrics rows,
     their column sources (m, 2): columns 0 and 1 are t and the step's length h, the rest gathered).
@@ -286,7 +293,7 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping):
     Returns the status (also in run.status); run.rows rows were written from rows[0] and
     run.metric_rows metrics rows from metrics rows[0]. ROWS_FULL: either buffer is full.
     """
-    qpos, qvel, ctrl, qfrc, sensordata, warnings = mj
+    qpos, qvel, ctrl, qfrc, sensordata, warnings, solver_niter = mj
     axes, sensors, contacts, stops, runs = records
     rows, col_src, flats, free_adr, free_rows, mrows, mcol_src = recording
     run = runs[0]
@@ -397,6 +404,16 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping):
         run.step = k + n
         if n > 1:
             run.large_steps += 1
+        niter = 0
+        for isl in range(solver_niter.shape[0]):
+            if solver_niter[isl] > niter:
+                niter = solver_niter[isl]
+        if niter > run.max_solver_niter:
+            run.max_solver_niter = niter
+        if run.solver_cap > 0 and niter >= run.solver_cap:
+            if run.solver_capped_steps == 0:
+                run.first_capped_s = t
+            run.solver_capped_steps += 1
         for s in range(n_sensors):
             read_force(sensors[s], sensordata, contacts)
         for c in range(n_contacts):

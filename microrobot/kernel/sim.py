@@ -94,6 +94,7 @@ class Simulation:
         self.stops = np.zeros(MAX_STOPS, dtype=records.dtype_of(StopRecord))
         self._stop_list: list = []
         self._geom_bits: dict[int, tuple[int, int]] = {}
+        self._before_reset: dict[str, dict] = {}  # monitor -> its statistics before its latest reset
         self.run = records.array_of(RunRecord, [RunRecord(
             end_step=s.n_steps, dt=s.dt_s, every_n=s.record.every_n_steps, steps_per_sample=s.steps_per_sample)])
         r = self.run[0]
@@ -134,7 +135,8 @@ class Simulation:
         satisfy_joint_equalities(self.model, self.data)  # geometric errors start on their polynomials
         mujoco.mj_forward(self.model, self.data)
         d = self.data
-        self._mj = (d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, d.warning.number)
+        self._mj = (d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, d.warning.number, d.solver_niter)
+        r["solver_cap"] = int(self.model.opt.iterations)
         self._stepping = self._stepping_arrays()
         r["big"] = self.large_step_steps = self._large_step()
         r["settle_steps"] = int(math.ceil(s.stepping.settle_s / s.dt_s - 1e-9))
@@ -313,8 +315,11 @@ class Simulation:
 
     def reset_monitor(self, name: str) -> None:
         """Restart contact monitor `name`'s statistics (per-phase peaks), keeping its configuration
-        (monitors.CONFIG_FIELDS: addresses, slot layout, frame, the ratio histogram's arming)."""
-        monitors.reset(self.contacts[self.monitor_names.index(name)])
+        (monitors.CONFIG_FIELDS: addresses, slot layout, frame, the ratio histogram's arming). What it
+        had seen is folded into the run's statistics first (monitor_stats_over_run)."""
+        i = self.monitor_names.index(name)
+        self._before_reset[name] = monitors.combine(self._before_reset.get(name), monitors.summary(self.contacts[i]))
+        monitors.reset(self.contacts[i])
 
     def request_tare(self, sensor: int) -> None:
         """Zero force sensor `sensor` at the next control sample."""
@@ -399,9 +404,32 @@ class Simulation:
         out["max_current_a"] = float(self.run[0]["max_abs_current_a"])
         return out
 
+    def solver_stats(self) -> dict:
+        """MuJoCo's constraint solver over the run (metrics.json `solver`): its iteration cap
+        (m.opt.iterations), the most iterations of any step, and the steps that reached the cap (their
+        solve stopped unconverged) with the first one's time; `warning` is a sentence where any did."""
+        r = self.run[0]
+        capped = int(r["solver_capped_steps"])
+        out = {"iterations_cap": int(r["solver_cap"]), "max_iterations": int(r["max_solver_niter"]),
+               "capped_steps": capped, "first_capped_s": float(r["first_capped_s"]) if capped else None,
+               "warning": ""}
+        if capped:
+            out["warning"] = (f"MuJoCo's solver reached its iteration cap (m.opt.iterations = {out['iterations_cap']}) "
+                              f"in {capped} of {self.step_index} steps, first at t = {out['first_capped_s']:.6g} s: "
+                              "those steps' constraint forces are unconverged")
+        return out
+
     def monitor_stats(self) -> dict[str, dict[str, float | None]]:
-        """Every contact monitor's full-rate statistics, by name."""
+        """Every contact monitor's full-rate statistics since its last reset, by name (metrics.json
+        `contacts`: a part's monitors are reset as each part comes into play, so theirs are the last part's)."""
         return {name: summary(self.contacts[i]) for i, name in enumerate(self.monitor_names)}
+
+    def monitor_stats_over_run(self) -> dict[str, dict[str, float | None]]:
+        """Every contact monitor's statistics over the whole run, whatever resets the task made (metrics.json
+        `contacts_over_run`; monitors.combine: the first contact, the largest forces and penetration, the
+        losses summed, peak_force_n the largest of the peaks after each reset's first contact)."""
+        return {name: monitors.combine(self._before_reset.get(name), summary(self.contacts[i]))
+                for i, name in enumerate(self.monitor_names)}
 
     # --- runtime switches of the model (task layer) ---------------------------------------
 

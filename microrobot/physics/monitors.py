@@ -163,6 +163,22 @@ def summary(c) -> dict[str, float | None]:
     }
 
 
+def combine(a: dict | None, b: dict) -> dict:
+    """Two spans' summary() statistics of one monitor as one (a: the earlier, None: none): the first
+    contact, the larger peak and maximum force and penetration, the losses summed."""
+    if a is None:
+        return dict(b)
+
+    def larger(x, y):
+        return y if x is None else x if y is None else max(x, y)
+
+    return {"first_contact_s": a["first_contact_s"] if a["first_contact_s"] is not None else b["first_contact_s"],
+            "peak_force_n": larger(a["peak_force_n"], b["peak_force_n"]),
+            "contact_losses": a["contact_losses"] + b["contact_losses"],
+            "max_force_n": max(a["max_force_n"], b["max_force_n"]),
+            "max_penetration_m": max(a["max_penetration_m"], b["max_penetration_m"])}
+
+
 def slot_layout(dataspec: int) -> tuple[int, int]:
     """(slot size, frame flag) of a contact sensor's data specification (mjtConDataField bits): the
     two layouts a monitor reads, "found force dist linvel" and that with "normal tangent"."""

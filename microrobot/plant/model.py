@@ -250,6 +250,9 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     if given, adds what a task kind needs (its workpieces: tasks/registry.py) last, before compiling."""
     spec = mujoco.MjSpec.from_file(str(mjcf_dir() / "robot.xml"))
     spec.option.timestep = dt
+    if layout.parts.noslip_iterations > 0:  # opt-in: a grip that does not creep (layout.parts.noslip_*)
+        spec.option.noslip_iterations = layout.parts.noslip_iterations
+        spec.option.noslip_tolerance = layout.parts.noslip_tolerance
     n_parts = layout.parts.rows * layout.parts.cols
     approach = np.array(APPROACH_VECTORS[layout.tool.approach])
     tool_chain = [n for n in layout.stack.tool if not KINDS[layout.axes[n].kind].fingers]

@@ -205,9 +205,13 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
             "metrics": summary,
             **extra,
             "contacts": sim.monitor_stats(),
+            "contacts_over_run": sim.monitor_stats_over_run(),
             "events": events,
             "mujoco_warnings": MUJOCO_WARNINGS[warnings_from:],
+            "solver": sim.solver_stats(),
         }
+        if record["solver"]["warning"]:
+            print(f"warning: {record['solver']['warning']}", file=sys.stderr)
         for w in MUJOCO_WARNINGS[warnings_from:]:
             print(f"warning: MuJoCo: {w}", file=sys.stderr)
         try:

@@ -24,6 +24,7 @@ class HandledPart:
         self.qpos_adr = sim.built.handled_part_qpos_adr
         self.dof_adr = int(m.jnt_dofadr[m.body_jntadr[self.body]])
         self.active = False
+        self._fingers = None  # the finger bodies (in_fingers), found on first use
 
     def activate(self, sim, centre_chuck) -> None:
         """The part becomes physical with its centre at centre_chuck (x, y, z in the chuck frame),
@@ -50,6 +51,18 @@ class HandledPart:
     def pose(self, d) -> np.ndarray:
         """Its centre (x, y, z) and yaw in the chuck frame."""
         return self.kin.body_pose(d, self.body)
+
+    def in_fingers(self, sim) -> np.ndarray:
+        """Its centre relative to the fingers [m]: from the midpoint of the two finger bodies (the
+        fingertips on a compliant gripper), in the left one's frame (which turns with the tool), so that
+        the difference of two readings is the part's slip in the grip, whatever the stages did between."""
+        m, d = sim.model, sim.data
+        if self._fingers is None:
+            names = {m.body(i).name: i for i in range(m.nbody)}
+            self._fingers = tuple(names.get(f"fingertip_{s}", names[f"finger_{s}"]) for s in ("left", "right"))
+        left, right = self._fingers
+        mid = 0.5 * (d.xpos[left] + d.xpos[right])
+        return d.xmat[left].reshape(3, 3).T @ (d.xpos[self.body] - mid)
 
     def world_text(self, d) -> str:
         p = d.xpos[self.body]

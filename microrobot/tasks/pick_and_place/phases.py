@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from microrobot.tasks import cycle, skills
 from microrobot.tasks.base import Phase, PhaseFailed
 from microrobot.tasks.cycle import GRIP, TOOL, TRAVEL_GUARDS, PartContext
@@ -25,6 +27,8 @@ from microrobot.tasks.pick_and_place.params import PHASES as PHASE_NAMES
 @dataclasses.dataclass
 class PickContext(PartContext):
     """One part's cycle (tasks/cycle.py PartContext) and the descent onto a surface."""
+
+    in_fingers_at_grasp: object = None  # the part relative to the fingers at the grasp's end (HandledPart.in_fingers)
 
     def descend(self, surface_z: float, carried: bool = False, monitor: str | None = None):
         """Fast to the stand-off above `surface_z` (chuck frame), tare, guarded descent to contact."""
@@ -58,6 +62,7 @@ def approach(ctx: PickContext):
 
 def grasp(ctx: PickContext):
     yield from cycle.grasp(ctx)
+    ctx.in_fingers_at_grasp = ctx.part.in_fingers(ctx.sim)
     if ctx.p.backstop == "pick":
         ctx.sim.set_pair_enabled("part_tip", False)
 
@@ -71,6 +76,8 @@ def lift(ctx: PickContext):
 def place(ctx: PickContext):
     pl, r, site, sim = ctx.p.place, ctx.result, ctx.site, ctx.sim
     yield from ctx.descend(ctx.z_wafer, carried=True, monitor="part_wafer")
+    if ctx.in_fingers_at_grasp is not None:
+        r.slip_in_grip_m = float(np.linalg.norm(ctx.part.in_fingers(sim) - ctx.in_fingers_at_grasp))
     yield from skills.force_hold(ctx, ctx.z_axis, TOOL, pl.force_n, ctx.direction, pl.dwell_s, "dwell")
     c = sim.contacts[sim.monitor_names.index("part_wafer")]
     r.force_at_dwell_end_n = float(c["force_n"])

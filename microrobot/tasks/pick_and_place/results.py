@@ -26,6 +26,9 @@ class PartResult:
     peak_place_force_n: float | None = None
     force_at_dwell_end_n: float | None = None
     max_grip_force_n: float | None = None
+    # How far the part moved relative to the fingers between the end of the grasp (grip force reached,
+    # settled) and the place contact (the guarded descent's touch-down): its slip in the grip.
+    slip_in_grip_m: float | None = None
     cycle_time_s: float | None = None
     final_pose: tuple | None = None  # (x, y, z, yaw) in the chuck frame, for the recorder
 

@@ -45,6 +45,9 @@ class PickAndPlaceTask(PartCycleTask):
 
     # --- the cycle's hooks -----------------------------------------------------------------
 
+    def begin_cycle(self, ctx) -> None:
+        ctx.in_fingers_at_grasp = None
+
     def end_cycle(self, ctx) -> None:
         if ctx.result.placement_error_x_m is None:  # the cycle had no retract: measure where the part is now
             self.measure(ctx)
