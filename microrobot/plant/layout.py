@@ -172,12 +172,16 @@ class PartsParams:
                                      "(a 300 um cube has 9.4e-16, so its rotations run ~20x slow; its translation, "
                                      "weight and grip are exact)", "positive")
     noslip_iterations: int = param(0, "-", "MuJoCo's noslip solver (m.opt.noslip_iterations): after the main "
-                                   "solver, this many projected Gauss-Seidel sweeps over the friction dimensions "
-                                   "alone, without the soft-constraint regularization that lets a held part creep "
-                                   "down the fingers (~0.26 um/s at 200 uN); it acts on every contact of the model. "
-                                   "0: off (the shipped scenarios)", "nonnegative")
-    noslip_tolerance: float = param(1e-6, "-", "the noslip solver's tolerance (m.opt.noslip_tolerance, MuJoCo's "
-                                    "default)", "positive")
+                                   "solver, up to this many projected Gauss-Seidel sweeps over the friction "
+                                   "dimensions alone, without the soft-constraint regularization that lets a held "
+                                   "part creep down the fingers (~0.26 um/s at 200 uN per finger). 300 (with "
+                                   "noslip_tolerance 1e-16) holds the demo's part to < 1 nm/s at 1.6x the cost per "
+                                   "step; it acts on every contact of the model. 0: off (the shipped scenarios)",
+                                   "nonnegative")
+    noslip_tolerance: float = param(1e-16, "-", "the noslip solver's tolerance (m.opt.noslip_tolerance). MuJoCo's "
+                                    "default, 1e-6, stops it early at these micronewton forces: the held part then "
+                                    "climbs and turns in the grip (+0.19 um/s with the backstop touching)",
+                                    "positive")
     pull_off_n: PullOffParams = section(PullOffParams, "adhesion (van der Waals, electrostatic, capillary)")
     adhesion_range_m: float = param(1e-6, "m", "separation up to which adhesion still pulls (the contact gap)",
                                     "positive")
