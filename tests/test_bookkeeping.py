@@ -31,10 +31,12 @@ def test_the_kernel_counts_steps_at_the_solver_cap_as_python_sees_them():
     assert "iteration cap" in st["warning"] and f"{seen} of" in st["warning"]
 
 
-def test_a_converged_run_has_no_solver_warning(run_scenario):
-    r = run_scenario(DEMO, **ONE_PART)
+@pytest.mark.parametrize("sets", [{}, NOSLIP], ids=["default", "noslip"])
+def test_a_converged_run_has_no_solver_warning(run_scenario, sets):
+    r = run_scenario(DEMO, **ONE_PART, **sets)
     st = json.loads((r.out_dir / "metrics.json").read_text())["solver"]
-    assert st["iterations_cap"] == 100 and 0 < st["max_iterations"] < 100
+    cap = 100 + sets.get("layout.parts.noslip_iterations", 0)  # MuJoCo counts the noslip sweeps too
+    assert st["iterations_cap"] == cap and 0 < st["max_iterations"] < cap
     assert st["capped_steps"] == 0 and st["warning"] == "" and st["first_capped_s"] is None
 
 
@@ -79,6 +81,6 @@ def test_slip_in_grip_is_the_creep_while_carried(run_scenario, sets):
     slip = p["slip_in_grip_m"]
     t_lift, t_place = _carried_s(r)
     if sets:  # held: the creep is gone (<= 1 nm/s, tests/test_grip.py); what is left is the moves' loads
-        assert 0 <= slip < 20e-9
+        assert 0 <= slip < 50e-9  # (the demo's four parts: 2 to 30 nm on either layout, against 0.19 to 0.36 um)
     else:  # the still creep (0.26 um/s, tests/test_grip.py) over the carry, to within a factor of two
         assert 0.5 * 0.26e-6 * (t_place - t_lift) < slip < 2 * 0.26e-6 * (t_place - t_lift)

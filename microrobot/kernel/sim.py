@@ -136,7 +136,9 @@ class Simulation:
         mujoco.mj_forward(self.model, self.data)
         d = self.data
         self._mj = (d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, d.warning.number, d.solver_niter)
-        r["solver_cap"] = int(self.model.opt.iterations)
+        # mjData.solver_niter counts the main solver's iterations and the noslip solver's after it
+        # (layout.parts.noslip_iterations): with noslip on, the cap is their sum (both at their caps).
+        r["solver_cap"] = int(self.model.opt.iterations) + int(self.model.opt.noslip_iterations)
         self._stepping = self._stepping_arrays()
         r["big"] = self.large_step_steps = self._large_step()
         r["settle_steps"] = int(math.ceil(s.stepping.settle_s / s.dt_s - 1e-9))
@@ -406,7 +408,8 @@ class Simulation:
 
     def solver_stats(self) -> dict:
         """MuJoCo's constraint solver over the run (metrics.json `solver`): its iteration cap
-        (m.opt.iterations), the most iterations of any step, and the steps that reached the cap (their
+        (m.opt.iterations, plus m.opt.noslip_iterations where the noslip solver is on: MuJoCo's count
+        includes its sweeps), the most iterations of any step, and the steps that reached the cap (their
         solve stopped unconverged) with the first one's time; `warning` is a sentence where any did."""
         r = self.run[0]
         capped = int(r["solver_capped_steps"])
@@ -414,7 +417,8 @@ class Simulation:
                "capped_steps": capped, "first_capped_s": float(r["first_capped_s"]) if capped else None,
                "warning": ""}
         if capped:
-            out["warning"] = (f"MuJoCo's solver reached its iteration cap (m.opt.iterations = {out['iterations_cap']}) "
+            what = "m.opt.iterations + noslip_iterations" if self.model.opt.noslip_iterations else "m.opt.iterations"
+            out["warning"] = (f"MuJoCo's solver reached its iteration cap ({what} = {out['iterations_cap']}) "
                               f"in {capped} of {self.step_index} steps, first at t = {out['first_capped_s']:.6g} s: "
                               "those steps' constraint forces are unconverged")
         return out
