@@ -16,7 +16,7 @@ from microrobot.schema import scenario
 from microrobot.tasks.registry import make_task
 
 DEMO = "pick_and_place_gantry"
-NOSLIP = {"layout.parts.noslip_iterations": 300, "layout.parts.noslip_tolerance": 1e-16}
+NOSLIP = {"layout.parts.noslip_iterations": 100}  # at its default tolerance, 1e-16
 
 
 def _held_part(sets):

@@ -174,9 +174,9 @@ class PartsParams:
     noslip_iterations: int = param(0, "-", "MuJoCo's noslip solver (m.opt.noslip_iterations): after the main "
                                    "solver, up to this many projected Gauss-Seidel sweeps over the friction "
                                    "dimensions alone, without the soft-constraint regularization that lets a held "
-                                   "part creep down the fingers (~0.26 um/s at 200 uN per finger). 300 (with "
-                                   "noslip_tolerance 1e-16) holds the demo's part to < 1 nm/s at 1.6x the cost per "
-                                   "step; it acts on every contact of the model. 0: off (the shipped scenarios)",
+                                   "part creep down the fingers (~0.26 um/s at 200 uN per finger). 100 (at noslip_"
+                                   "tolerance 1e-16) holds the demo's part to < 1 nm/s, the demo's run taking ~2.5x "
+                                   "as long; it acts on every contact of the model. 0: off (the shipped scenarios)",
                                    "nonnegative")
     noslip_tolerance: float = param(1e-16, "-", "the noslip solver's tolerance (m.opt.noslip_tolerance). MuJoCo's "
                                     "default, 1e-6, stops it early at these micronewton forces: the held part then "
