@@ -10,9 +10,15 @@ What is physical and what is not. The fingers hold the part by MuJoCo's contact 
 alone: there is no weld, so a part slips when the friction the fingers can give is less than what
 the motion demands. The part in play is a free body (tasks/part.py); parts not in play (in the
 tray, or placed and released) are not simulated: the task keeps their poses in the chuck frame and
-they ride the chuck. That is exact as long as nothing touches them (the fingers' footprint is
-checked against the neighbouring slots) and the chuck's acceleration stays below what friction
-holds (mu*g; checked at load).
+they ride the chuck. That is exact as long as nothing touches them (the open fingers' footprint is
+checked at load against the neighbouring slots, along and across the opening, and the sites against
+each other: the part's diagonal plus the closed fingers' reach, tasks/params.py) and the chuck's
+acceleration stays below what friction holds (mu*g; checked at load).
+
+MuJoCo's friction is regularized: a held part creeps down the fingers (~0.26 um/s at the demo's
+200 uN per finger; scripts/grip_creep.py) and each part's slip_in_grip_m records what it slid while
+carried. layout.parts.noslip_iterations (opt-in) turns on MuJoCo's noslip solver, which holds it to
+< 1 nm/s and keeps the Coulomb slip threshold (tests/test_grip.py).
 """
 from __future__ import annotations
 
