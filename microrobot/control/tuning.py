@@ -83,7 +83,7 @@ def needs_tuning(s: Scenario) -> bool:
     return any(math.isnan(getattr(s.control.gains_of(a), f)) for a in s.layout.axes for f in TUNED)
 
 
-def servo_gains(mass: float, friction, ripple, bound: float, period_s: float, omega: float) -> dict[str, float]:
+def servo_gains(mass: float, friction, ripple, bound: float, omega: float) -> dict[str, float]:
     """phi, lambda, eps, eta, k of one axis for servo bandwidth omega [rad/s] (module doc)."""
     from microrobot.control.sliding_mode import switching_bounds
 
@@ -125,6 +125,23 @@ def _margins_ok(s: Scenario, plant) -> bool:
     return analyze(doubled, plant_axis=plant).stable
 
 
+def _tuning_key(s: Scenario, axis: str) -> str:
+    """The key that asked for auto on this axis (for an error message)."""
+    return f"control.axes.{axis}.tuning" if axis in s.control.axes and s.control.axes[axis].tuning else \
+        "control.tuning"
+
+
+def _force_candidate(s: Scenario, axis: str, auto: set[str], scale: float, w_f: float, plant) -> Scenario | None:
+    """The scenario with force gains for bandwidth w_f and the first proportional share that meets the
+    margins (None: none does at this w_f)."""
+    for share in FORCE_P_SHARES:
+        trial = {"K_p": share * scale, "K_i": w_f * scale}
+        candidate = _with_gains(s, {axis: {f: trial[f] for f in auto}})
+        if _margins_ok(candidate, plant):
+            return candidate
+    return None
+
+
 def tuned(s: Scenario, built) -> tuple[Scenario, TunedGains]:
     """The scenario with every NaN gain chosen (module doc), and where each gain came from."""
     from microrobot.control.analysis import force_path
@@ -139,8 +156,7 @@ def tuned(s: Scenario, built) -> tuple[Scenario, TunedGains]:
         sources[name] = {f: ("auto" if f in auto else "scenario") for f in TUNED}
         if not auto:
             continue
-        key = f"control.axes.{name}.tuning" if name in s.control.axes and s.control.axes[name].tuning else \
-            "control.tuning"
+        key = _tuning_key(s, name)
         st = s.layout.axes[name]
         held = st.motor.K_f * st.motor.current_limit_a
         if abs(info.load) >= held:
@@ -152,7 +168,7 @@ def tuned(s: Scenario, built) -> tuple[Scenario, TunedGains]:
                               f"control.bandwidth_hz = {s.control.bandwidth_hz:g} Hz and sample_period_s = {T:g} s "
                               f"has w*T = {omega * T:.3g} > {MAX_SERVO_WT} (at most "
                               f"{MAX_SERVO_WT / (2 * math.pi * T):.4g} Hz at this period)")
-        servo = servo_gains(info.moving_mass, st.friction, st.ripple, s.control.parameter_bound, T, omega)
+        servo = servo_gains(info.moving_mass, st.friction, st.ripple, s.control.parameter_bound, omega)
         fill[name] = {f: v for f, v in servo.items() if f in auto}
         omegas[name] = omega
         # The force law's gains of a non-force axis are never used.
@@ -160,7 +176,7 @@ def tuned(s: Scenario, built) -> tuple[Scenario, TunedGains]:
     s = _with_gains(s, fill)
     axis = s.force_axis
     w_f = None
-    if axis is not None and sources[axis]["K_i"] == "auto" or axis is not None and sources[axis]["K_p"] == "auto":
+    if axis is not None and "auto" in (sources[axis]["K_p"], sources[axis]["K_i"]):
         from microrobot.control.analysis import force_path_is_flexure
 
         info = built.axis(axis)
@@ -181,24 +197,15 @@ def tuned(s: Scenario, built) -> tuple[Scenario, TunedGains]:
             w_f = min(w_f, IMPACT_SHARE * K_eff / math.sqrt(K_c * m_tip))
         auto = {f for f in ("K_p", "K_i") if sources[axis][f] == "auto"}
         found = None
-        while found is None:
-            for share in FORCE_P_SHARES:
-                trial = {"K_p": share * scale, "K_i": w_f * scale}
-                candidate = _with_gains(s, {axis: {f: trial[f] for f in auto}})
-                if _margins_ok(candidate, plant):
-                    found = candidate
-                    break
-            else:
+        while found is None and w_f >= FORCE_MIN_RATIO * w_m:
+            found = _force_candidate(s, axis, auto, scale, w_f, plant)
+            if found is None:
                 w_f *= FORCE_STEP
-                if w_f >= FORCE_MIN_RATIO * w_m:
-                    continue
-            if w_f < FORCE_MIN_RATIO * w_m:
-                key = f"control.axes.{axis}.tuning" if axis in s.control.axes and s.control.axes[axis].tuning \
-                    else "control.tuning"
-                raise TuningError(s.name, key, f"a force loop the sample period can hold: on axis {axis} with the "
-                                  f"force path {K:.4g} N/m at sample_period_s = {T:g} s no force gains down to "
-                                  f"{FORCE_MIN_RATIO * w_m:.3g} rad/s are stable with gain margin {GAIN_MARGIN:g} "
-                                  f"and damping >= {MIN_DAMPING:g} (microrobot analyze shows the poles)")
+        if found is None:
+            raise TuningError(s.name, _tuning_key(s, axis), f"a force loop the sample period can hold: on axis "
+                              f"{axis} with the force path {K:.4g} N/m at sample_period_s = {T:g} s no force gains "
+                              f"down to {FORCE_MIN_RATIO * w_m:.3g} rad/s are stable with gain margin "
+                              f"{GAIN_MARGIN:g} and damping >= {MIN_DAMPING:g} (microrobot analyze shows the poles)")
         s = found
     return s, TunedGains(sources=sources, force_bandwidth_rad_s=w_f, servo_bandwidth_rad_s=omegas)
 
