@@ -8,6 +8,18 @@ f0 = force.desired_n, the force before it):
   steps     f0, then forces_n[i] from t0 + times_s[i] on (times after t0, increasing)
   sine      f0 + amplitude_n * sin(2 pi frequency_hz (t - t0)) from t0 on
 
+Sign: the desired force is what the force sensor reads, positive when the tool presses on the
+work (physics/sensors.py: the flexure's reading -K*deflection is positive pushed back against the
+approach; a site sensor's projection on the pressing direction likewise). A tension (the work
+holding the tool back as it retracts) reads negative, and the PI law (control/force_pi.py,
+ft = f_d - f_measured) retracts the axis while the measured force is above f_d. A contact alone
+cannot pull, so a negative force (ramp to_n, steps forces_n) is an error unless the tool's contact
+has adhesion laws (layout.adhesion.tip_wafer on: physics/adhesion.py): then it is a pull on the
+adhered tip, and a pull beyond the contact's pull-off force releases it (the cycle scenarios
+adhesion_cycle_*: after the release nothing holds the tip, the measured force is ~0 above f_d
+and the integral retracts the axis at K_i*|f_d|/(phi*lambda) until the run ends). The sine stays
+nonnegative (amplitude_n <= force.desired_n).
+
 The force law (control/force_pi.py force_reference) evaluates the profile at each control sample
 (`profile_value`, njit: no allocation) and regulates to it; the `f_desired` column shows that
 reference. With `feedforward`, the reference is also fed forward through the force path's
@@ -47,10 +59,12 @@ class ForceProfileParams:
                       "start_s))", choices=KINDS)
     start_s: float = param(0.0, "s", "run time at which the profile begins (force.desired_n before it; earlier "
                            "than force.start_s: it begins with force control)", "nonnegative")
-    to_n: float = param(0.0, "N", "ramp: the force it ends at", "nonnegative")
+    to_n: float = param(0.0, "N", "ramp: the force it ends at (>= 0; negative, a pull, only with adhesion laws on "
+                        "the tool's contact, layout.adhesion.tip_wafer)", "any")
     duration_s: float = param(1.0, "s", "ramp: its duration", "any")
     times_s: list[float] = param([], "s", "steps: when each force begins, after start_s (increasing)", "any")
-    forces_n: list[float] = param([], "N", "steps: the forces, one per time", "any")
+    forces_n: list[float] = param([], "N", "steps: the forces, one per time (>= 0; negative, a pull, only with "
+                                  "adhesion laws on the tool's contact, layout.adhesion.tip_wafer)", "any")
     amplitude_n: float = param(0.0, "N", "sine: amplitude about force.desired_n", "any")
     frequency_hz: float = param(1.0, "Hz", "sine: frequency (at most 1/20 of the control sample rate)", "any")
     settle_s: float = param(0.5, "s", "time after start_s left out of the tracking metrics (the transient of "
@@ -141,9 +155,13 @@ def profile_values(p: ForceProfileParams, base_n: float, force_start_s: float, t
     return f
 
 
+NO_PULL = "a contact force cannot pull; a pull (< 0) needs adhesion laws on the tool's contact, layout.adhesion.tip_wafer"
+
+
 def check(p: ForceProfileParams, written: set[str], base_n: float, mode: str, sample_period_s: float,
-          origin) -> None:
-    """One-line ScenarioErrors for [force.profile] (written: the keys the scenario gives)."""
+          origin, pull_allowed: bool = False) -> None:
+    """One-line ScenarioErrors for [force.profile] (written: the keys the scenario gives). pull_allowed:
+    the tool's contact has adhesion laws, so a negative desired force (a pull) is meaningful (module doc)."""
     def err(key: str, expected: str, got=dataclasses.MISSING):
         full = f"force.profile.{key}"
         raise ScenarioError(origin(full), full, expected, got)
@@ -160,6 +178,8 @@ def check(p: ForceProfileParams, written: set[str], base_n: float, mode: str, sa
     if p.kind == "ramp":
         if not p.duration_s > 0:
             err("duration_s", "a ramp duration > 0", p.duration_s)
+        if p.to_n < 0 and not pull_allowed:
+            err("to_n", f"a force >= 0 ({NO_PULL})", p.to_n)
     elif p.kind == "steps":
         if len(p.times_s) != len(p.forces_n):
             err("forces_n", f"one force per time in times_s ({len(p.times_s)} times), got {len(p.forces_n)} forces")
@@ -173,8 +193,8 @@ def check(p: ForceProfileParams, written: set[str], base_n: float, mode: str, sa
             if i and not ti > p.times_s[i - 1]:
                 err(f"times_s[{i}]", f"increasing times (> times_s[{i - 1}] = {p.times_s[i - 1]:g} s)", ti)
         for i, fi in enumerate(p.forces_n):
-            if fi < 0:
-                err(f"forces_n[{i}]", "a force >= 0 (a contact force cannot pull)", fi)
+            if fi < 0 and not pull_allowed:
+                err(f"forces_n[{i}]", f"a force >= 0 ({NO_PULL})", fi)
     elif p.kind == "sine":
         if not p.amplitude_n > 0:
             err("amplitude_n", "an amplitude > 0", p.amplitude_n)

@@ -387,7 +387,8 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
     force = raw.get("force")
     profile = force.get("profile") if isinstance(force, dict) else None
     check_profile(scenario.force.profile, set(profile) if isinstance(profile, dict) else set(),
-                  scenario.force.desired_n, scenario.control.mode, scenario.control.sample_period_s, origin)
+                  scenario.force.desired_n, scenario.control.mode, scenario.control.sample_period_s, origin,
+                  pull_allowed=scenario.layout.adhesion.tip_wafer.on)
     return scenario
 
 
