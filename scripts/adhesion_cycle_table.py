@@ -23,9 +23,9 @@ NAMES = ("adhesion_cycle_vdw_compliant", "adhesion_cycle_capillary_compliant")
 
 def main() -> None:
     print("| scenario | snap_in_gap_m | (A*R/(3k))^(1/3) | pull_off_force_n | formula | ratio | released at t [s], "
-          "f_d [uN] | max current after the hold [A] (limit) | Z retraction at the end [um/s] "
+          "f_d [uN] | Z current at the hold's end, largest from the ramp on [A] (limit) | Z retraction at the end [um/s] "
           "(K_i*|f_d|/(phi*lambda)) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")  # noqa
     for name in NAMES:
         s = scenario.load(name)
         p, a = s.layout.adhesion.tip_wafer, s.layout.adhesion
@@ -44,14 +44,17 @@ def main() -> None:
         t = col["t"]
         last = np.nonzero(col["f_contact"] > 0)[0][-1]
         after = t > s.force.profile.start_s
+        hold = np.nonzero(t <= s.force.profile.start_s)[0][-1]
+        cur = col[s.force_axis + ".current"]
         g = s.control.gains
         rate = g.K_i * abs(s.force.profile.to_n) / (g.phi * g.lambda_)
         lim = s.layout.axes[s.force_axis].motor.current_limit_a
         print(f"| {name} | {tw['snap_in_gap_m'] * 1e9:.3f} nm | {ad.vdw_snap_in_gap(p.hamaker_j, R, 50.0) * 1e9:.3f} nm "
               f"| {tw['pull_off_force_n'] * 1e6:.3f} uN | {words} = {formula * 1e6:.3f} uN "
-              f"| {tw['pull_off_force_n'] / formula:.4f} | {t[last]:.4f}, {col['f_desired'][last] * 1e6:.2f} "
-              f"| {np.abs(col[s.force_axis + '.current'][after]).max():.3f} ({lim:g}) "
-              f"| {col[s.force_axis + '.vel'][-1] * 1e6:.2f} ({rate * 1e6:.2f}) |  {r.status}")
+              f"| {tw['pull_off_force_n'] / formula:.5f} | {t[last]:.4f}, {col['f_desired'][last] * 1e6:.2f} "
+              f"| {abs(cur[hold]):.3f}, {np.abs(cur[after]).max():.3f} ({lim:g}) "
+              f"| {col[s.force_axis + '.vel'][-1] * 1e6:.2f} ({rate * 1e6:.2f}) |")
+        assert r.status == "ok", r.message
 
 
 if __name__ == "__main__":
