@@ -25,7 +25,7 @@ def main() -> None:
     print("| scenario | snap_in_gap_m | (A*R/(3k))^(1/3) | pull_off_force_n | formula | ratio | released at t [s], "
           "f_d [uN] | Z current at the hold's end, largest from the ramp on [A] (limit) | Z retraction at the end [um/s] "
           "(K_i*|f_d|/(phi*lambda)) |")
-    print("|---|---|---|---|---|---|---|---|---|")  # noqa
+    print("|---|---|---|---|---|---|---|---|---|")
     for name in NAMES:
         s = scenario.load(name)
         p, a = s.layout.adhesion.tip_wafer, s.layout.adhesion
