@@ -23,6 +23,7 @@ then torques, K_f is N*m/A, the ripple omega is cogging periods per radian).
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 
 from microrobot.schema.params import ScenarioError, param, section
@@ -163,6 +164,8 @@ class PartsParams:
     pocket_tolerance_m: float = param(0.0, "m", "a part rests off its tray slot's nominal centre by a seeded uniform "
                                       "offset within +-this in x and y (sensors.seed; 0: exactly on it)",
                                       "nonnegative")
+    pocket_tolerance_rad: float = param(0.0, "rad", "pick-and-place: and turned off the slot's orientation by a seeded "
+                                        "uniform angle within +-this (sensors.seed; 0: aligned)", "nonnegative")
     pitch_m: float = param(1e-3, "m", "grid pitch", "positive")
     tray_y_m: float = param(0.046, "m", "tray centre, y, in the chuck frame (beside the wafer)")
     density_kg_per_m3: float = param(2330.0, "kg/m^3", "part material density (silicon)", "positive")
@@ -191,6 +194,41 @@ class PartsParams:
 
 
 @dataclasses.dataclass(frozen=True)
+class CameraParams:
+    """A top-view microscope camera (pick-and-place): MuJoCo's offscreen renderer draws what it sees
+    (tasks/camera.py), and each part is located in its image before the pick (tasks/vision.py)."""
+
+    enabled: bool = param(False, "-", "a camera image locates each part before its pick (needs an OpenGL "
+                          "platform for MuJoCo's offscreen renderer: EGL, or OSMesa with MUJOCO_GL=osmesa)")
+    mount: str = param("tool", "-", "tool: on the tool (gripper) body, beside the tip by offset_*_m; the robot "
+                       "brings it over each slot first. fixed: on the work side over the tray's centre (it rides "
+                       "with the chuck, which carries the tray and the wafer), seeing the whole tray",
+                       choices=("tool", "fixed"))
+    field_of_view_m: float = param(1e-3, "m", "width of the imaged area at the working distance (the image's "
+                                   "long side)", "positive")
+    width_px: int = param(640, "px", "image width (the pixel pitch on the part is field_of_view_m / width_px)",
+                          "positive")
+    height_px: int = param(480, "px", "image height", "positive")
+    working_distance_m: float = param(0.01, "m", "the distance at which the image is field_of_view_m wide (a "
+                                      "perspective lens). fixed: the pinhole this far above the parts' top faces; "
+                                      "tool: this far above the tip's lowest point (the image is taken from the "
+                                      "travel height, a little further away: the localization uses the true "
+                                      "distance)", "positive")
+    lens: str = param("perspective", "-", "perspective: a pinhole (off its axis a part shows a dark side face, "
+                      "which biases the located centre by ~0.1 px); telecentric: an orthographic projection, the "
+                      "same scale at every distance and no side faces (a telecentric microscope objective)",
+                      choices=("perspective", "telecentric"))
+    offset_x_m: float = param(0.006, "m", "tool mount: the optical axis beside the tip, along the tool's x (clear "
+                              "of the 8 mm gripper body)")
+    offset_y_m: float = param(0.0, "m", "tool mount: and along the tool's y")
+    lighting: str = param("coaxial", "-", "coaxial: a directional light along the optical axis (faces towards "
+                          "the camera bright, side faces dark); diffuse: ambient light from every direction "
+                          "(less contrast)", choices=("coaxial", "diffuse"))
+    light_level: float = param(0.8, "-", "the light's intensity (0: dark, 1: full white)", "fraction")
+    exposure_s: float = param(0.01, "s", "the robot holds still this long while the image is taken", "nonnegative")
+
+
+@dataclasses.dataclass(frozen=True)
 class LayoutParams:
     """A robot layout (see module doc)."""
 
@@ -203,6 +241,7 @@ class LayoutParams:
     contact: ContactParams = section(ContactParams, "tip-wafer contact (the paper's Eq. 9)")
     wafer: WaferParams = section(WaferParams, "process wafer")
     parts: PartsParams = section(PartsParams, "micro-parts")
+    camera: CameraParams = section(CameraParams, "a top-view microscope camera (off by default)")
     adhesion: AdhesionParams = section(AdhesionParams, "gap-dependent adhesion laws per pair (van der Waals, "
                                        "capillary, electrostatic: physics/adhesion.py); off by default")
 
@@ -302,7 +341,45 @@ def check(layout: LayoutParams, origin) -> LayoutParams:
         raise ScenarioError(origin("layout.parts.rows"), "layout.parts.rows",
                             f"rows * cols <= {MAX_PARTS} parts", n_parts)
     adhesion_laws.check(layout.adhesion, layout.parts.pull_off_n, n_parts > 0, origin)
+    _check_camera(layout, n_parts, origin)
     return layout
+
+
+MAX_IMAGE_PX = 4096  # MuJoCo's offscreen buffer is sized to the image (tasks/camera.py)
+
+
+def _check_camera(layout: LayoutParams, n_parts: int, origin) -> None:
+    """The camera: parts to see, an image the renderer can make, each part wide enough in it to be located,
+    a lens no wider than 120 degrees, and (fixed mount) the whole tray in view."""
+    c, p = layout.camera, layout.parts
+    if not c.enabled:
+        return
+    key = "layout.camera."
+    if n_parts == 0:
+        raise ScenarioError(origin(key + "enabled"), key + "enabled", "a layout with parts (layout.parts.rows, cols) "
+                            "for a camera", c.enabled)
+    for name in ("width_px", "height_px"):
+        if getattr(c, name) > MAX_IMAGE_PX:
+            raise ScenarioError(origin(key + name), key + name, f"<= {MAX_IMAGE_PX} px", getattr(c, name))
+    across = p.size_m / (c.field_of_view_m / c.width_px)
+    if across < 10:
+        raise ScenarioError(origin(key + "field_of_view_m"), key + "field_of_view_m", f"a part at least 10 px wide "
+                            f"in the image (it is {across:.3g} px: field_of_view_m / width_px <= size_m / 10)",
+                            c.field_of_view_m)
+    if c.field_of_view_m / 2 > c.working_distance_m * math.tan(math.radians(60)):
+        raise ScenarioError(origin(key + "working_distance_m"), key + "working_distance_m", "a lens no wider than "
+                            f"120 degrees: >= field_of_view_m / (2 tan 60 deg) = "
+                            f"{c.field_of_view_m / 2 / math.tan(math.radians(60)):.3g} m", c.working_distance_m)
+    margin = p.size_m * math.sqrt(2) + 2 * p.pocket_tolerance_m
+    seen = min(c.field_of_view_m, c.field_of_view_m * c.height_px / c.width_px)
+    if c.mount == "fixed":
+        span = max(p.cols - 1, p.rows - 1) * p.pitch_m + margin
+        what = "the whole tray"
+    else:
+        span, what = margin, "a part anywhere in its pocket"
+    if span > seen:
+        raise ScenarioError(origin(key + "field_of_view_m"), key + "field_of_view_m", f"{what} in view: the "
+                            f"image's short side >= {span:.3g} m", c.field_of_view_m)
 
 
 ERROR_LIMITS = {"m": 1e-4, "rad": 1e-2}  # |coefficient| beyond this is no precision stage (0.1 mm, 10 mrad)

@@ -29,6 +29,7 @@ and used as the controller's nominal mass.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import mujoco
 import numpy as np
@@ -309,9 +310,38 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     kind.add_sensors(spec, layout)  # what the tool's force sensors read (sensors that change no dynamics)
     if with_structure:
         structure.add(spec, layout, offsets, tool_body.name)
+    if layout.camera.enabled:
+        add_camera(spec, layout, tool_body.name)
     if extend is not None:
         extend(spec)
     return spec
+
+
+CAMERA = "microscope"  # the camera's name in the model (tasks/camera.py)
+
+
+def add_camera(spec, layout: LayoutParams, tool_body: str) -> None:
+    """The top-view camera ([layout.camera]; rendering only, no physics): looking straight down (MuJoCo's
+    camera looks along its -z, image right = its x), its vertical field of view set so that the image is
+    field_of_view_m wide at working_distance_m (telecentric: at any distance). tool mount: on the tool body, beside the tip by offset_*_m,
+    the pinhole working_distance_m above the tip's lowest point; fixed: on the chuck, over the tray's
+    centre, working_distance_m above the parts' top faces. The offscreen buffer is sized to the image."""
+    c, p = layout.camera, layout.parts
+    fovy = 2 * math.degrees(math.atan(c.field_of_view_m * c.height_px / c.width_px / 2 / c.working_distance_m))
+    if c.mount == "tool":
+        lowest = tip_reach(layout) + layout.tool.tip_radius_m
+        body, pos = spec.body(tool_body), [c.offset_x_m, c.offset_y_m, c.working_distance_m - lowest]
+    else:
+        top = CHUCK_TOP_Z + layout.wafer.thickness_m + (p.height_m or p.size_m)
+        body, pos = spec.body("chuck"), [0.0, p.tray_y_m, top + c.working_distance_m]
+    if c.lens == "telecentric":  # orthographic: fovy is the image's height [m]
+        cam = body.add_camera(name=CAMERA, pos=pos, fovy=c.field_of_view_m * c.height_px / c.width_px)
+        cam.proj = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
+    else:
+        body.add_camera(name=CAMERA, pos=pos, fovy=fovy)
+    g = spec.visual.global_
+    g.offwidth, g.offheight = max(g.offwidth, c.width_px), max(g.offheight, c.height_px)
+    spec.visual.quality.offsamples = max(spec.visual.quality.offsamples, 8)  # anti-aliased part edges
 
 
 def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_structure: bool = True,

@@ -105,6 +105,7 @@ GAP = "gap/tip_wafer"
 GAP_COLUMN = "tip_gap"  # logged under GAP, in um
 SIGNALS = "signals"
 EVENTS = "events"
+CAMERA = "camera"  # the microscope camera's images (tasks/camera.py), each at the time it was taken
 
 # The least y span a plot shows, by the series' SI unit: a constant signal stays a flat line at its
 # value instead of being autoscaled to floating-point noise (x.pos at 0 +- 1e-22 m reads as chatter).
@@ -542,6 +543,9 @@ class Recorder:
         self._lo, self._hi = np.full(n, np.inf), np.full(n, -np.inf)
         self._nonzero = np.zeros(n, dtype=bool)
         self._n_events = 0
+        self._n_images = 0
+        self._has_camera = built is not None and mujoco.mj_name2id(built.model, mujoco.mjtObj.mjOBJ_CAMERA,
+                                                                   "microscope") >= 0
 
         # A fresh recording id per run: runs streamed to one viewer stay separate.
         self.stream = rr.RecordingStream(APP_ID)
@@ -593,6 +597,9 @@ class Recorder:
                     name="Tip close-up [mm]", origin=self.scene.closeup_path, contents=f"/{SCENE}/**",
                     eye_controls=rrb.EyeControls3D(position=eye, look_target=[0.0, 0.0, 0.0], eye_up=up),
                     line_grid=rrb.LineGrid3D(visible=True, spacing=0.1)))
+        if self._has_camera and (not final or self._n_images):
+            left.append(rrb.Spatial2DView(name="Microscope camera (green: true centre, red: measured)",
+                                          origin=CAMERA))
         right, shares = [], []
         order = {name: i for i, name in enumerate(FORCE_ORDER)}
         row = []  # one panel per declared group; contact and grip forces side by side
@@ -827,6 +834,21 @@ class Recorder:
                    rr.Boxes3D(half_sizes=[half], colors=[PART_RGB], fill_mode="solid"),
                    recording=self.stream)
         rr.reset_time(recording=self.stream)
+
+    def log_image(self, time_s: float, name: str, image, marks: dict) -> None:
+        """A camera image (H, W, 3 uint8) of part `name`, taken at time_s [s], with its marks ({"true": (u, v),
+        "measured": (u, v)} in pixels: the part's true centre and the one located in the image)."""
+        if self._closed:
+            raise RuntimeError("Recorder is closed")
+        rr.set_time(TIMELINE, duration=float(time_s), recording=self.stream)
+        rr.log(f"{CAMERA}/image", rr.Image(image), recording=self.stream)
+        points = [(k, marks[k]) for k in ("true", "measured") if k in marks]
+        rr.log(f"{CAMERA}/marks", rr.Points2D([p for _, p in points], radii=[3.0] * len(points),
+                                              colors=[(40, 220, 60) if k == "true" else (230, 40, 40) for k, _ in points],
+                                              labels=[f"{_part(name)} {k}" for k, _ in points]),
+               recording=self.stream)
+        rr.reset_time(recording=self.stream)
+        self._n_images += 1
 
     def close(self) -> None:
         """Flush the carried-over bin, then close the sinks: writes the .rrd footer."""

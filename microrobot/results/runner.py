@@ -95,7 +95,10 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
         raise SetupError(f"{s.name}: the model does not build: {exc}") from None
     s = sim.scenario  # with the gains control.tuning = "auto" chose
     sim.load_kernel()
-    task = make_task(s, sim)
+    try:
+        task = make_task(s, sim)
+    except ScenarioError as exc:  # e.g. a camera where no OpenGL platform exists (tasks/camera.py)
+        raise SetupError(str(exc)) from None
     names, units = sim.columns, sim.units
     try:
         rundir = RunDir(out_dir)
@@ -130,7 +133,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
         rows = np.empty((CHUNK_ROWS, len(names)))
         # The micro-parts' poses with each row, for the recording only (not in the time series).
         free_rows = np.empty((CHUNK_ROWS, len(sim.free_qpos_adr))) if recorder is not None else None
-        logged, parts_logged = 0, 0
+        logged, parts_logged, images_logged = 0, 0, 0
         part_half = s.layout.parts.size_m / 2
         if recorder is not None:  # the tray's parts, drawn riding the chuck
             for name, pose in task.initial_parts():
@@ -139,7 +142,7 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
         t_column = names.index("t")
 
         def flush(done: np.ndarray) -> None:
-            nonlocal logged, parts_logged
+            nonlocal logged, parts_logged, images_logged
             # Signals wait until the block is done: a write is never cut between rows.
             with signals_deferred():
                 writer.append(done)
@@ -151,8 +154,11 @@ def _run_in(rundir, s, sim, task, names, units, setup_start, record, spawn, conn
                         recorder.log_event(event.time_s, event.phase + (f" ({event.reason})" if event.reason else ""))
                     for t, name, pose in task.part_updates[parts_logged:]:
                         recorder.log_part(t, name, pose, part_half)
+                    for t, name, image, marks in task.images[images_logged:]:
+                        recorder.log_image(t, name, image, marks)
             logged = len(task.events)
             parts_logged = len(task.part_updates)
+            images_logged = len(task.images)
             bar.update(sim.time_s, task.parts_done)
 
         bar = _Progress(s.name, s.duration_s, progress, task.parts_total)

@@ -50,6 +50,8 @@ class Task:
     table(results)  the CLI's printed table for those results, or None (the metrics are printed)
     initial_parts() (name, pose (x, y, z, yaw) in the chuck frame) of the parts drawn at the start
     events          Event list (metrics.json events); part_updates: (t, name, pose or None) for the
+                    recorder; images: (t, name, RGB uint8 array, marks) camera images as they were
+                    taken (marks: {"true": (u, v), "measured": (u, v)} in pixels, or {}), for the
                     recorder; parts_total / parts_done: the progress bar's count (0: by time)
     """
 
@@ -57,6 +59,7 @@ class Task:
         self.scenario = scenario
         self.events: list[Event] = []
         self.part_updates: list = []
+        self.images: list = []
 
     parts_total: int = 0
     parts_done: int = 0

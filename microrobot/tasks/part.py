@@ -7,6 +7,7 @@ when its cycle ends. Its contact monitors are model.PART_PAIRS.
 """
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from microrobot.plant.model import PARK_POS_M, PART_PAIRS
@@ -26,12 +27,16 @@ class HandledPart:
         self.active = False
         self._fingers = None  # the finger bodies (in_fingers), found on first use
 
-    def activate(self, sim, centre_chuck) -> None:
+    def activate(self, sim, centre_chuck, yaw: float = 0.0) -> None:
         """The part becomes physical with its centre at centre_chuck (x, y, z in the chuck frame),
-        aligned with the chuck, at rest."""
+        turned by `yaw` about the chuck's vertical [rad] (0: aligned with the chuck), at rest."""
         m, d = sim.model, sim.data
         pos = self.kin.to_world(d, np.array(centre_chuck))
         quat = d.xquat[self.kin.chuck].copy()
+        if yaw:
+            turned = np.empty(4)
+            mujoco.mju_mulQuat(turned, quat, np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]))
+            quat = turned
         a = self.qpos_adr
         d.qpos[a:a + 3], d.qpos[a + 3:a + 7] = pos, quat
         d.qvel[self.dof_adr:self.dof_adr + 6] = 0.0

@@ -15,10 +15,12 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+import time
 
 import numpy as np
 
-from microrobot.tasks import cycle, skills
+from microrobot.tasks import cycle, skills, vision
 from microrobot.tasks.base import Phase, PhaseFailed
 from microrobot.tasks.cycle import GRIP, TOOL, TRAVEL_GUARDS, PartContext
 from microrobot.tasks.pick_and_place.params import PHASES as PHASE_NAMES
@@ -29,6 +31,28 @@ class PickContext(PartContext):
     """One part's cycle (tasks/cycle.py PartContext) and the descent onto a surface."""
 
     in_fingers_at_grasp: object = None  # the part relative to the fingers at the grasp's end (HandledPart.in_fingers)
+    pocket: list = dataclasses.field(default_factory=list)  # every part's offset in its slot (dx, dy [m], dyaw [rad])
+    camera: object = None  # tasks/camera.py Camera, if layout.camera.enabled
+    target_xy: tuple = (0.0, 0.0)  # where the pick goes (chuck frame): the slot, or where the camera saw the part
+    target_yaw: float = 0.0  # and the tool's yaw for it [rad]
+
+    seen_pose: tuple | None = None  # where the part rested when its image was taken (x, y, z, yaw; chuck frame)
+
+    def rest_pose(self):
+        """The part's centre (x, y, z) in its pocket (chuck frame) and its yaw [rad]: as its image saw it,
+        else the pocket's offset from the slot."""
+        if self.seen_pose is not None:
+            return self.seen_pose[:3], self.seen_pose[3]
+        dx, dy, dyaw = self.pocket[self.index]
+        return (self.slot_xy[0] + dx, self.slot_xy[1] + dy, self.z_wafer + self.size / 2), dyaw
+
+    def put_in_play(self):
+        """The part becomes physical where it rests in its pocket (once per cycle)."""
+        if not self.part.active:
+            centre, yaw = self.rest_pose()
+            self.part.activate(self.sim, centre, yaw)
+            self.task.part_updates.append((self.sim.time_s, self.job.slot, None))
+            self.part.reset_monitors(self.sim)
 
     def descend(self, surface_z: float, carried: bool = False, monitor: str | None = None):
         """Fast to the stand-off above `surface_z` (chuck frame), tare, guarded descent to contact."""
@@ -41,9 +65,50 @@ class PickContext(PartContext):
 
 def move(ctx: PickContext):
     site = ctx.site
-    target = (site.x_m, site.y_m) if ctx.grasped else ctx.slot_xy
-    yaw = None if (ctx.grasped and "rotate" in ctx.p.phases) else (site.theta_rad if ctx.grasped else 0.0)
-    yield from ctx.move_over(target, yaw)
+    if ctx.grasped:
+        yaw = None if "rotate" in ctx.p.phases else site.theta_rad
+        yield from ctx.move_over((site.x_m, site.y_m), yaw)
+        return
+    ctx.target_xy, ctx.target_yaw = ctx.slot_xy, 0.0
+    if ctx.camera is not None:
+        yield from look(ctx)
+    yield from ctx.move_over(ctx.target_xy, ctx.target_yaw)
+
+
+def look(ctx: PickContext):
+    """The camera's image of the part in its pocket: the part located in it (tasks/vision.py) becomes the
+    pick's target (its centre, and its yaw for the tool). A tool-mounted camera is first brought over the
+    slot (the tool at yaw 0, the tip offset_*_m away); a fixed one sees the tray as it is."""
+    cam, sim, kin = ctx.camera, ctx.sim, ctx.kin
+    c = ctx.layout.camera
+    if c.mount == "tool":
+        yield from ctx.move_over((ctx.slot_xy[0] - c.offset_x_m, ctx.slot_xy[1] - c.offset_y_m), 0.0)
+    ctx.put_in_play()
+    yield from skills.wait(ctx, max(c.exposure_s, sim.scenario.dt_s), "exposure")
+    t0 = time.perf_counter()
+    image = cam.render(sim.data)
+    r = ctx.result
+    r.camera_render_wall_s = time.perf_counter() - t0
+    found = vision.locate(image)
+    x, y, z, yaw = ctx.part.pose(sim.data)
+    # Out of play again until its approach (it rests where it is, as the tray's other parts do): a physical
+    # part on a chuck that moves would creep on the tray (MuJoCo's regularized friction) after its image.
+    ctx.part.park(sim)
+    ctx.seen_pose = (float(x), float(y), float(z), float(yaw))
+    ctx.task.part_updates.append((sim.time_s, ctx.job.slot, (float(x), float(y), float(z), float(yaw))))
+    top = ctx.z_wafer + ctx.size
+    marks = {"true": cam.chuck_to_pixel(sim.data, kin, (x, y, top))}
+    if found is None:
+        ctx.task.images.append((sim.time_s, ctx.job.slot, image, marks))
+        raise PhaseFailed("look: no part in the camera's image")
+    u, v, angle, _ = found
+    marks["measured"] = (u, v)
+    ctx.task.images.append((sim.time_s, ctx.job.slot, image, marks))
+    mx, my = cam.pixel_to_chuck(sim.data, kin, u, v, top)
+    myaw = cam.yaw_in_chuck(sim.data, kin, angle)
+    ctx.target_xy, ctx.target_yaw = (float(mx), float(my)), float(math.remainder(myaw, math.pi / 2))
+    r.location_error_x_m, r.location_error_y_m = float(mx - x), float(my - y)
+    r.location_error_theta_rad = float(math.remainder(myaw - yaw, math.pi / 2))
 
 
 def rotate(ctx: PickContext):
@@ -53,9 +118,7 @@ def rotate(ctx: PickContext):
 
 def approach(ctx: PickContext):
     ap = ctx.p.approach
-    ctx.part.activate(ctx.sim, (ctx.slot_xy[0], ctx.slot_xy[1], ctx.z_wafer + ctx.size / 2))
-    ctx.task.part_updates.append((ctx.sim.time_s, ctx.job.slot, None))
-    ctx.part.reset_monitors(ctx.sim)
+    ctx.put_in_play()
     yield from ctx.descend(ctx.z_wafer + ctx.size)
     yield from skills.force_hold(ctx, ctx.z_axis, TOOL, ap.seat_force_n, ctx.direction, ap.seat_s)
 

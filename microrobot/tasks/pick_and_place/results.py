@@ -30,11 +30,27 @@ class PartResult:
     # settled) and the place contact (the guarded descent's touch-down): its slip in the grip.
     slip_in_grip_m: float | None = None
     cycle_time_s: float | None = None
+    # Where the part rested in its pocket off the slot's nominal pose (layout.parts.pocket_tolerance_*;
+    # in metrics.json only when a tolerance is set).
+    pocket_offset_x_m: float | None = None
+    pocket_offset_y_m: float | None = None
+    pocket_offset_theta_rad: float | None = None
+    # The camera's localization (layout.camera; only with it on): measured minus true pose of the part
+    # in its pocket, and the wall time of rendering its image.
+    location_error_x_m: float | None = None
+    location_error_y_m: float | None = None
+    location_error_theta_rad: float | None = None
+    camera_render_wall_s: float | None = None
     final_pose: tuple | None = None  # (x, y, z, yaw) in the chuck frame, for the recorder
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d.pop("final_pose")
+        for group in (("pocket_offset_x_m", "pocket_offset_y_m", "pocket_offset_theta_rad"),
+                      ("location_error_x_m", "location_error_y_m", "location_error_theta_rad", "camera_render_wall_s")):
+            if all(d[k] is None for k in group):  # not in play: metrics.json as without these features
+                for k in group:
+                    d.pop(k)
         return d
 
 

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from microrobot.plant.model import tray_parts
 from microrobot.tasks.cycle import PartCycleTask
 from microrobot.tasks.pick_and_place.phases import PHASES, PickContext
@@ -36,12 +38,32 @@ class PickAndPlaceTask(PartCycleTask):
     context, phases, result = PickContext, PHASES, PartResult
 
     def __init__(self, scenario, sim):
-        super().__init__(scenario, sim)
+        lay = scenario.layout
+        # Where each part rests in its pocket: its own stream of sensors.seed (key 17; insertion's is 16).
+        rng = np.random.default_rng([int(scenario.sensors.seed), 17])
+        tol_m, tol_rad = lay.parts.pocket_tolerance_m, lay.parts.pocket_tolerance_rad
+        pocket = [(*(rng.uniform(-tol_m, tol_m, 2) if tol_m > 0 else (0.0, 0.0)),
+                   rng.uniform(-tol_rad, tol_rad) if tol_rad > 0 else 0.0) for _ in scenario.task.parts]
+        pocket = [tuple(float(v) for v in o) for o in pocket]
+        camera = None
+        if lay.camera.enabled:  # only then is the renderer imported (it needs an OpenGL platform)
+            from microrobot.tasks.camera import Camera
+            camera = Camera(sim, lay.camera)
+        super().__init__(scenario, sim, pocket=pocket, camera=camera)
         self.cycle = tuple(self.p.phases)
+        if tol_m > 0 or tol_rad > 0:
+            for r, o in zip(self.parts, pocket):
+                r.pocket_offset_x_m, r.pocket_offset_y_m, r.pocket_offset_theta_rad = o
 
     def initial_parts(self) -> list:
-        """(slot name, pose (x, y, z, yaw) in the chuck frame) of every part on the tray at the start."""
-        return tray_parts(self.scenario.layout)
+        """(slot name, pose (x, y, z, yaw) in the chuck frame) of every part on the tray at the start, each
+        where it rests in its pocket."""
+        offsets = {j.slot: self.ctx.pocket[k] for k, j in enumerate(self.p.parts)}
+        out = []
+        for name, (x, y, z, yaw) in tray_parts(self.scenario.layout):
+            dx, dy, dyaw = offsets.get(name, (0.0, 0.0, 0.0))
+            out.append((name, (x + dx, y + dy, z, yaw + dyaw)))
+        return out
 
     def results(self, t_end_s: float) -> dict:
         return {"parts": [r.as_dict() for r in self.parts], "summary": summary(self.parts, t_end_s)}
@@ -53,6 +75,7 @@ class PickAndPlaceTask(PartCycleTask):
 
     def begin_cycle(self, ctx) -> None:
         ctx.in_fingers_at_grasp = None
+        ctx.seen_pose = None
 
     def end_cycle(self, ctx) -> None:
         if ctx.result.placement_error_x_m is None:  # the cycle had no retract: measure where the part is now

@@ -1,0 +1,126 @@
+"""The top-view microscope camera ([layout.camera]): MuJoCo's offscreen renderer draws what it sees.
+
+The camera is a MuJoCo camera in the model (plant/model.py add_camera: on the tool body beside the tip,
+or on the chuck over the tray), looking straight down, a pinhole whose vertical field of view gives
+field_of_view_m across the image's width at working_distance_m. Lighting is MuJoCo's headlight, which
+sits at the camera: "coaxial" is its directional light along the optical axis (faces towards the
+camera bright, side faces dark), "diffuse" its ambient light alone; the model's other lights are off
+in the camera's images.
+
+Rendering needs an OpenGL platform. This module picks EGL (headless, Mesa or a GPU driver) unless
+MUJOCO_GL=osmesa asks for OSMesa, and makes its own context, so that `import mujoco` elsewhere never
+depends on it; nothing imports this module unless a camera is on. Without a platform Camera() raises a
+one-line ScenarioError saying what to install (before anything runs).
+
+pixel_to_chuck maps an image point onto a horizontal plane of the chuck frame through the camera's
+true pose (a calibrated camera: intrinsics from the model, extrinsics read from the simulation).
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import mujoco
+import numpy as np
+
+from microrobot.schema.params import ScenarioError
+
+INSTALL = ("an OpenGL platform for MuJoCo's offscreen renderer: install Mesa's EGL (apt-get install libegl1 "
+           "libegl-mesa0 libgl1-mesa-dri libgbm1; or a GPU driver's EGL), or OSMesa (libosmesa6) with "
+           "MUJOCO_GL=osmesa")
+
+
+def gl_context(width: int, height: int):
+    """A current offscreen OpenGL context (EGL, or OSMesa if MUJOCO_GL=osmesa); ScenarioError if none."""
+    backend = os.environ.get("MUJOCO_GL", "").lower().strip()
+    try:
+        if backend == "osmesa":
+            from mujoco.osmesa import GLContext
+        else:
+            from mujoco.egl import GLContext
+        ctx = GLContext(width, height)
+        ctx.make_current()
+    except Exception as exc:  # ImportError, OSError, RuntimeError, EGL errors: no platform here
+        raise ScenarioError("layout.camera", "layout.camera.enabled", INSTALL + f" ({type(exc).__name__}: "
+                            f"{str(exc).splitlines()[0] if str(exc) else 'no detail'})", True) from None
+    return ctx
+
+
+class Camera:
+    """The layout's camera in the simulation `sim` (module doc). render() -> (H, W, 3) uint8 RGB, row 0 at
+    the top; image right = the camera's +x, image up = its +y."""
+
+    def __init__(self, sim, params):
+        m = sim.model
+        self.p, self.model = params, m
+        self.id = m.camera("microscope").id
+        self.width, self.height = int(params.width_px), int(params.height_px)
+        self._gl = gl_context(self.width, self.height)
+        self._ctx = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._scene = mujoco.MjvScene(m, maxgeom=2000)
+        self._opt = mujoco.MjvOption()
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = self.id
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._rgb = np.zeros((self.height, self.width, 3), np.uint8)
+        self.telecentric = int(m.cam_projection[self.id]) == int(mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
+        if self.telecentric:  # the pixel pitch [m], from the image's height
+            self.pitch_m = m.cam_fovy[self.id] / self.height
+        else:  # the focal length in pixels, from the model's vertical field of view
+            self.focal_px = (self.height / 2) / math.tan(math.radians(m.cam_fovy[self.id]) / 2)
+
+    def render(self, d) -> np.ndarray:
+        """The image of the current state (d's kinematics as the last step left them)."""
+        m, level = self.model, self.p.light_level
+        head = m.vis.headlight
+        saved = (head.ambient.copy(), head.diffuse.copy(), head.specular.copy(), int(head.active))
+        if self.p.lighting == "coaxial":
+            head.ambient[:], head.diffuse[:], head.specular[:] = 0.05 * level, level, 0.1 * level
+        else:
+            head.ambient[:], head.diffuse[:], head.specular[:] = level, 0.0, 0.0
+        head.active = 1
+        self._gl.make_current()
+        try:
+            mujoco.mjv_updateScene(m, d, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+            self._scene.nlight = 1  # the headlight (first): the model's own lights are off for the camera
+            mujoco.mjr_render(self._rect, self._scene, self._ctx)
+            mujoco.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
+        finally:
+            head.ambient[:], head.diffuse[:], head.specular[:], head.active = saved
+        return np.flipud(self._rgb).copy()
+
+    def pixel_to_chuck(self, d, kin, u: float, v: float, z_chuck: float) -> np.ndarray:
+        """Image point (u right, v down, in pixels from the top-left corner of the top-left pixel) on the
+        chuck-frame plane z = z_chuck: (x, y) in the chuck frame [m]."""
+        R = d.cam_xmat[self.id].reshape(3, 3)
+        if self.telecentric:  # a parallel ray through the image point
+            offset = np.array([u - self.width / 2, -(v - self.height / 2), 0.0]) * self.pitch_m
+            origin = kin.to_chuck(d, d.cam_xpos[self.id] + R @ offset)
+            ray = kin.rotation(d).T @ (R @ np.array([0.0, 0.0, -1.0]))
+        else:
+            ray_cam = np.array([u - self.width / 2, -(v - self.height / 2), -self.focal_px])
+            origin = kin.to_chuck(d, d.cam_xpos[self.id].copy())
+            ray = kin.rotation(d).T @ (R @ ray_cam)
+        s = (z_chuck - origin[2]) / ray[2]
+        return (origin + s * ray)[:2]
+
+    def chuck_to_pixel(self, d, kin, p_chuck) -> tuple[float, float]:
+        """Where chuck-frame point p_chuck appears in the image: (u, v) in pixels (pixel_to_chuck's inverse)."""
+        R = d.cam_xmat[self.id].reshape(3, 3)
+        p_cam = R.T @ (kin.to_world(d, np.asarray(p_chuck, float)) - d.cam_xpos[self.id])
+        s = 1.0 / self.pitch_m if self.telecentric else -self.focal_px / p_cam[2]
+        return float(self.width / 2 + s * p_cam[0]), float(self.height / 2 - s * p_cam[1])
+
+    def yaw_in_chuck(self, d, kin, angle_image: float) -> float:
+        """An image angle (counter-clockwise from the image's +u axis as seen on the screen, v up) as a
+        yaw about the chuck's vertical [rad]."""
+        R = kin.rotation(d).T @ d.cam_xmat[self.id].reshape(3, 3)
+        return angle_image + math.atan2(R[1, 0], R[0, 0])
+
+    def close(self) -> None:
+        if self._gl is not None:
+            self._ctx.free()
+            self._gl.free()
+            self._gl = None
