@@ -218,6 +218,10 @@ class CameraParams:
                       "which biases the located centre by ~0.1 px); telecentric: an orthographic projection, the "
                       "same scale at every distance and no side faces (a telecentric microscope objective)",
                       choices=("perspective", "telecentric"))
+    supersampling: int = param(3, "-", "the renderer draws this many times the resolution in x and y and each "
+                               "pixel averages its block, as a sensor pixel integrates the light over its area "
+                               "(MuJoCo's multisampling alone resolves an edge along the pixel grid to half a pixel "
+                               "on Mesa's EGL, 3 to ~1/20 px; the cost grows with its square)", "positive")
     offset_x_m: float = param(0.006, "m", "tool mount: the optical axis beside the tip, along the tool's x (clear "
                               "of the 8 mm gripper body)")
     offset_y_m: float = param(0.0, "m", "tool mount: and along the tool's y")
@@ -359,8 +363,9 @@ def _check_camera(layout: LayoutParams, n_parts: int, origin) -> None:
         raise ScenarioError(origin(key + "enabled"), key + "enabled", "a layout with parts (layout.parts.rows, cols) "
                             "for a camera", c.enabled)
     for name in ("width_px", "height_px"):
-        if getattr(c, name) > MAX_IMAGE_PX:
-            raise ScenarioError(origin(key + name), key + name, f"<= {MAX_IMAGE_PX} px", getattr(c, name))
+        if getattr(c, name) * c.supersampling > MAX_IMAGE_PX:
+            raise ScenarioError(origin(key + name), key + name, f"<= {MAX_IMAGE_PX} px with supersampling "
+                                f"{c.supersampling} (<= {MAX_IMAGE_PX // c.supersampling} px)", getattr(c, name))
     across = p.size_m / (c.field_of_view_m / c.width_px)
     if across < 10:
         raise ScenarioError(origin(key + "field_of_view_m"), key + "field_of_view_m", f"a part at least 10 px wide "

@@ -340,7 +340,8 @@ def add_camera(spec, layout: LayoutParams, tool_body: str) -> None:
     else:
         body.add_camera(name=CAMERA, pos=pos, fovy=fovy)
     g = spec.visual.global_
-    g.offwidth, g.offheight = max(g.offwidth, c.width_px), max(g.offheight, c.height_px)
+    g.offwidth = max(g.offwidth, c.width_px * c.supersampling)
+    g.offheight = max(g.offheight, c.height_px * c.supersampling)
     spec.visual.quality.offsamples = max(spec.visual.quality.offsamples, 8)  # anti-aliased part edges
 
 

@@ -844,8 +844,7 @@ class Recorder:
         rr.log(f"{CAMERA}/image", rr.Image(image), recording=self.stream)
         points = [(k, marks[k]) for k in ("true", "measured") if k in marks]
         rr.log(f"{CAMERA}/marks", rr.Points2D([p for _, p in points], radii=[3.0] * len(points),
-                                              colors=[(40, 220, 60) if k == "true" else (230, 40, 40) for k, _ in points],
-                                              labels=[f"{_part(name)} {k}" for k, _ in points]),
+                                              colors=[(40, 220, 60) if k == "true" else (230, 40, 40) for k, _ in points]),
                recording=self.stream)
         rr.reset_time(recording=self.stream)
         self._n_images += 1

@@ -30,8 +30,9 @@ INSTALL = ("an OpenGL platform for MuJoCo's offscreen renderer: install Mesa's E
            "MUJOCO_GL=osmesa")
 
 
-def gl_context(width: int, height: int):
-    """A current offscreen OpenGL context (EGL, or OSMesa if MUJOCO_GL=osmesa); ScenarioError if none."""
+def gl_context(width: int, height: int, source: str = "layout.camera"):
+    """A current offscreen OpenGL context (EGL, or OSMesa if MUJOCO_GL=osmesa); ScenarioError if none
+    (source: the scenario, for the message)."""
     backend = os.environ.get("MUJOCO_GL", "").lower().strip()
     try:
         if backend == "osmesa":
@@ -41,21 +42,24 @@ def gl_context(width: int, height: int):
         ctx = GLContext(width, height)
         ctx.make_current()
     except Exception as exc:  # ImportError, OSError, RuntimeError, EGL errors: no platform here
-        raise ScenarioError("layout.camera", "layout.camera.enabled", INSTALL + f" ({type(exc).__name__}: "
+        raise ScenarioError(source, "layout.camera.enabled", INSTALL + f" ({type(exc).__name__}: "
                             f"{str(exc).splitlines()[0] if str(exc) else 'no detail'})", True) from None
     return ctx
 
 
 class Camera:
     """The layout's camera in the simulation `sim` (module doc). render() -> (H, W, 3) uint8 RGB, row 0 at
-    the top; image right = the camera's +x, image up = its +y."""
+    the top; image right = the camera's +x, image up = its +y. It draws supersampling times the resolution
+    in x and y and averages each pixel's block (a sensor pixel integrates the light over its area)."""
 
-    def __init__(self, sim, params):
+    def __init__(self, sim, params, source: str = "layout.camera"):
         m = sim.model
         self.p, self.model = params, m
         self.id = m.camera("microscope").id
         self.width, self.height = int(params.width_px), int(params.height_px)
-        self._gl = gl_context(self.width, self.height)
+        self.ss = int(params.supersampling)
+        W, H = self.width * self.ss, self.height * self.ss  # what the renderer draws (supersampled)
+        self._gl = gl_context(W, H, source)
         self._ctx = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_100)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
         self._scene = mujoco.MjvScene(m, maxgeom=2000)
@@ -63,8 +67,8 @@ class Camera:
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._cam.fixedcamid = self.id
-        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
-        self._rgb = np.zeros((self.height, self.width, 3), np.uint8)
+        self._rect = mujoco.MjrRect(0, 0, W, H)
+        self._rgb = np.zeros((H, W, 3), np.uint8)
         self.telecentric = int(m.cam_projection[self.id]) == int(mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC)
         if self.telecentric:  # the pixel pitch [m], from the image's height
             self.pitch_m = m.cam_fovy[self.id] / self.height
@@ -89,7 +93,14 @@ class Camera:
             mujoco.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
         finally:
             head.ambient[:], head.diffuse[:], head.specular[:], head.active = saved
-        return np.flipud(self._rgb).copy()
+        k = self.ss
+        if k == 1:
+            return np.flipud(self._rgb).copy()
+        acc = np.zeros((self.height, self.width, 3), np.uint16)  # each pixel's k x k block, summed by slices
+        for i in range(k):
+            for j in range(k):
+                acc += self._rgb[i::k, j::k]
+        return np.flipud((acc + (k * k) // 2) // (k * k)).astype(np.uint8)
 
     def pixel_to_chuck(self, d, kin, u: float, v: float, z_chuck: float) -> np.ndarray:
         """Image point (u right, v down, in pixels from the top-left corner of the top-left pixel) on the

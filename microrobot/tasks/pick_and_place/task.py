@@ -48,7 +48,7 @@ class PickAndPlaceTask(PartCycleTask):
         camera = None
         if lay.camera.enabled:  # only then is the renderer imported (it needs an OpenGL platform)
             from microrobot.tasks.camera import Camera
-            camera = Camera(sim, lay.camera)
+            camera = Camera(sim, lay.camera, f"scenario {scenario.name}")
         super().__init__(scenario, sim, pocket=pocket, camera=camera)
         self.cycle = tuple(self.p.phases)
         if tol_m > 0 or tol_rad > 0:
