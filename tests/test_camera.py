@@ -134,6 +134,9 @@ def test_camera_on_places_within_a_micrometre_and_off_by_the_pocket_offset(run_s
     (["layout.camera.mount=\"fixed\""], ["layout.camera.field_of_view_m", "whole tray"]),
     (["layout.camera.light_level=2"], ["layout.camera.light_level", "[0, 1]"]),
     (["layout.camera.width_px=5000"], ["layout.camera.width_px", "4096"]),
+    (["layout.camera.supersampling=7"], ["layout.camera.width_px", "supersampling 7"]),
+    (["layout.camera.lens=\"fisheye\""], ["layout.camera.lens", "telecentric"]),
+    (["layout.parts.pocket_tolerance_rad=1.0"], ["layout.parts.pocket_tolerance_rad", "pi/4"]),
 ])
 def test_bad_camera_keys_are_one_line_errors(tmp_path, sets, words):
     args = [a for s_ in sets for a in ("--set", s_)]

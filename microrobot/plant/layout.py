@@ -345,6 +345,10 @@ def check(layout: LayoutParams, origin) -> LayoutParams:
         raise ScenarioError(origin("layout.parts.rows"), "layout.parts.rows",
                             f"rows * cols <= {MAX_PARTS} parts", n_parts)
     adhesion_laws.check(layout.adhesion, layout.parts.pull_off_n, n_parts > 0, origin)
+    if layout.parts.pocket_tolerance_rad >= math.pi / 4:
+        key = "layout.parts.pocket_tolerance_rad"
+        raise ScenarioError(origin(key), key, "< pi/4 (a square part looks the same every quarter turn)",
+                            layout.parts.pocket_tolerance_rad)
     _check_camera(layout, n_parts, origin)
     return layout
 
