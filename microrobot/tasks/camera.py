@@ -131,7 +131,16 @@ class Camera:
         return angle_image + math.atan2(R[1, 0], R[0, 0])
 
     def close(self) -> None:
-        if self._gl is not None:
+        """Free the GL resources (also when the task is garbage-collected: a sweep runs many cases in one
+        process)."""
+        if getattr(self, "_gl", None) is not None:
+            self._gl.make_current()
             self._ctx.free()
             self._gl.free()
             self._gl = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: nothing left to free into
+            pass
