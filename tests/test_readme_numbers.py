@@ -46,7 +46,7 @@ FAST = [c for c in CLAIMS if c.fast]
 def test_fast_claim_is_reproduced(run_scenario, claim):
     r = run_scenario(claim.scenario, **dict(claim.set))
     record = {"metrics": r.metrics, "summary": r.summary}
-    if claim.metric.startswith("contacts."):
+    if not claim.metric.startswith(("metrics.", "summary.")):  # contacts.*, thermal.*: metrics.json's other keys
         import json
 
         record = json.loads((r.out_dir / "metrics.json").read_text())
