@@ -29,6 +29,8 @@ import tempfile
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parents[1]
 CLAIMS = REPO / "scripts" / "readme_numbers.toml"
 STATS = ("mean", "std", "min", "max", "passed", "cases")
@@ -151,6 +153,8 @@ def sweep_stat(db_path: Path, variant: str, metric: str, stat: str, where=()):
             values.append(abs(row[0]))  # worst errors are magnitudes; every swept metric quoted is >= 0
     if not values:
         return None
+    if stat in ("p2.5", "p97.5"):  # the 95 % interval's ends: percentiles of the cases (linear interpolation)
+        return float(np.percentile(values, float(stat[1:])))
     return {"mean": statistics.fmean(values), "std": statistics.stdev(values) if len(values) > 1 else 0.0,
             "min": min(values), "max": max(values)}[stat]
 
