@@ -33,7 +33,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 CLAIMS = REPO / "scripts" / "readme_numbers.toml"
-STATS = ("mean", "std", "min", "max", "passed", "cases")
+STATS = ("mean", "std", "min", "max", "p2.5", "p97.5", "passed", "cases")
 
 
 @dataclasses.dataclass(frozen=True)
