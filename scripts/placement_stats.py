@@ -28,7 +28,8 @@ def main(argv: list[str]) -> int:
     keys = sorted({n for (n,) in db.execute("SELECT DISTINCT name FROM params") if n != "sensors.seed"})
     combos = sorted({tuple(db.execute("SELECT value FROM params WHERE case_id = ? AND name = ?", (cid, k)).fetchone()[0]
                            for k in keys) for (cid,) in db.execute("SELECT case_id FROM cases")})
-    print("| scenario | " + " | ".join(keys) + " | runs | placed | worst \\|dx\\| of a run | worst \\|dy\\| | worst \\|dθ\\| |")
+    print("| scenario | " + "".join(f"{k} | " for k in keys) + "runs | placed | worst \\|dx\\| of a run | worst \\|dy\\| | "
+          "worst \\|dθ\\| |")
     print("|---" * (len(keys) + 6) + "|")
     for variant in variants:
         for combo in combos:
@@ -46,7 +47,7 @@ def main(argv: list[str]) -> int:
                 f = f"{{:.{digits}f}}"
                 cells.append(f"{f.format(st['mean'] * scale)} ± {f.format(st['std'] * scale)} {unit} "
                              f"[{f.format(st['p2.5'] * scale)}, {f.format(st['p97.5'] * scale)}]")
-            print(f"| {variant} | " + " | ".join(str(v) for v in combo) + f" | {runs:.0f} | {placed:.0f} of "
+            print(f"| {variant} | " + "".join(f"{v} | " for v in combo) + f"{runs:.0f} | {placed:.0f} of "
                   f"{4 * runs:.0f} | " + " | ".join(cells) + " |")
     return 0
 
