@@ -103,8 +103,13 @@ STOP_SENSOR_ABOVE = 2  # measured value of force sensor `index` >= value [N]
 STOP_SENSOR_BELOW = 3  # measured value of force sensor `index` <= value [N]
 STOP_BODY_OUTSIDE = 6  # free body with qpos address `index` outside the run's workspace box
 STOP_CONTACT_ABOVE = 7  # contact monitor `index` force > value [N] (a guarded move's contact, a collision limit)
+# Geom `index` (the tool's tip) has moved, in the frame of geom `index2` (one fixed to the chuck), from
+# anchor[0:3] by more than `value` [m] horizontally or `tol` [m] vertically, or axis qpos axis_adr[i] (>= 0)
+# by more than axis_tol[i] from anchor[3 + i]: the tool may have come near a part that is not simulated
+# (tasks/obstacles.py).
+STOP_TOOL_MOVED = 8
 # (4 and 5 were a second name for STOP_CONTACT_ABOVE and an unused "no contact" kind; the numbers stay free.)
-MAX_STOPS = 16
+MAX_STOPS = 32
 
 # MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets
 # the data on a bad acceleration and carries on, so they must be checked).
@@ -164,6 +169,10 @@ class StopRecord:
     index: int = 0
     value: float = 0.0
     tol: float = 0.0
+    index2: int = 0  # STOP_TOOL_MOVED: the reference geom
+    axis_adr: np.ndarray = array_field((2,), "STOP_TOOL_MOVED: qpos addresses of two axes watched too (-1: none)")
+    axis_tol: np.ndarray = array_field((2,), "STOP_TOOL_MOVED: how far each may move [m or rad]")
+    anchor: np.ndarray = array_field((5,), "STOP_TOOL_MOVED: the tip in the reference frame (3), the axes (2)")
 
 
 @dataclasses.dataclass
@@ -200,7 +209,24 @@ class RunRecord:
 
 
 @numba.njit(cache=True, inline="always")
-def _stop_holds(c, t, qpos, axes, sensors, contacts, run) -> bool:
+def _tool_moved(c, qpos, gxpos, gxmat) -> bool:
+    """STOP_TOOL_MOVED (see its definition): geom_xpos/xmat are the poses of the latest step's start."""
+    g, r = c.index, c.index2
+    dx, dy, dz = gxpos[g, 0] - gxpos[r, 0], gxpos[g, 1] - gxpos[r, 1], gxpos[g, 2] - gxpos[r, 2]
+    x = gxmat[r, 0] * dx + gxmat[r, 3] * dy + gxmat[r, 6] * dz - c.anchor[0]  # R^T (p_g - p_r) - anchor
+    y = gxmat[r, 1] * dx + gxmat[r, 4] * dy + gxmat[r, 7] * dz - c.anchor[1]
+    z = gxmat[r, 2] * dx + gxmat[r, 5] * dy + gxmat[r, 8] * dz - c.anchor[2]
+    if x * x + y * y > c.value * c.value or abs(z) > c.tol:
+        return True
+    for i in range(2):
+        adr = int(c.axis_adr[i])
+        if adr >= 0 and abs(qpos[adr] - c.anchor[3 + i]) > c.axis_tol[i]:
+            return True
+    return False
+
+
+@numba.njit(cache=True, inline="always")
+def _stop_holds(c, t, qpos, axes, sensors, contacts, run, gxpos, gxmat) -> bool:
     k = c.kind
     if k == STOP_TIME:
         return t >= c.value
@@ -218,6 +244,8 @@ def _stop_holds(c, t, qpos, axes, sensors, contacts, run) -> bool:
             if p < run.workspace_lo[i] or p > run.workspace_hi[i] or not math.isfinite(p):
                 return True
         return False
+    if k == STOP_TOOL_MOVED:
+        return _tool_moved(c, qpos, gxpos, gxmat)
     return False
 
 
@@ -329,7 +357,7 @@ def run_until(m_addr, d_addr, mj, records, recording, max_steps, stepping, adhes
             run.status = END
             return END
         for c in range(run.n_stops):
-            if _stop_holds(stops[c], t, qpos, axes, sensors, contacts, run):
+            if _stop_holds(stops[c], t, qpos, axes, sensors, contacts, run, stepping[5], stepping[6]):
                 run.event = c
                 run.status = EVENT
                 return EVENT

@@ -410,12 +410,16 @@ class Simulation:
 
     def set_stops(self, stops: list) -> None:
         """The conditions that end the current phase (any of them): objects with kind (kernel.STOP_*),
-        index, value, tol and reason (the task layer's tasks.base.Stop)."""
+        index, value, tol and reason (the task layer's tasks.base.Stop; a STOP_TOOL_MOVED one also index2,
+        axis_adr, axis_tol and anchor)."""
         if len(stops) > MAX_STOPS:
             raise ValueError(f"at most {MAX_STOPS} stop conditions")
         self._stop_list = list(stops)
         for i, c in enumerate(stops):
-            records.fill(self.stops[i], StopRecord(kind=c.kind, index=c.index, value=c.value, tol=c.tol))
+            rec = StopRecord(kind=c.kind, index=c.index, value=c.value, tol=c.tol)
+            if getattr(c, "anchor", None) is not None:  # STOP_TOOL_MOVED (tasks/obstacles.py)
+                rec.index2, rec.axis_adr, rec.axis_tol, rec.anchor = c.index2, c.axis_adr, c.axis_tol, c.anchor
+            records.fill(self.stops[i], rec)
         self.run[0]["n_stops"] = len(stops)
 
     @property

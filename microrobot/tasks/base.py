@@ -27,6 +27,12 @@ class Stop:
     reason: str = ""  # what holding it means, for the event log (a guard: its message, a template)
     guard: bool = False  # watched in every phase: firing fails the run (or the part in play)
     timeout: bool = False  # the phase's deadline: firing fails the phase
+    # STOP_TOOL_MOVED only (kernel/loop.py): the reference geom, two watched axes' qpos addresses (-1: none)
+    # and how far each may move, the anchor (tip x, y, z in the reference frame, the two axes' positions).
+    index2: int = 0
+    axis_adr: tuple = (-1, -1)
+    axis_tol: tuple = (0.0, 0.0)
+    anchor: tuple | None = None
 
 
 @dataclasses.dataclass(frozen=True)
