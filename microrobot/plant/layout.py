@@ -191,6 +191,11 @@ class PartsParams:
                                     "default, 1e-6, stops it early at these micronewton forces: the held part then "
                                     "climbs and turns in the grip (+0.19 um/s with the backstop touching)",
                                     "positive")
+    wake_distance_m: float = param(1e-4, "m", "pick-and-place: a part not in play (on the tray, or placed) becomes a "
+                                   "MuJoCo body with its contacts when a tool geom or the part in play comes this "
+                                   "close to touching it (footprints seen from above, or heights), and every part "
+                                   "within half of it is one (tasks/obstacles.py); larger costs solver time while "
+                                   "they rest near the tool", "positive")
     pull_off_n: PullOffParams = section(PullOffParams, "adhesion (van der Waals, electrostatic, capillary)")
     adhesion_range_m: float = param(1e-6, "m", "separation up to which adhesion still pulls (the contact gap)",
                                     "positive")

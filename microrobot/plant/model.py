@@ -245,28 +245,79 @@ def _add_handled_part(spec, layout: LayoutParams) -> None:
     settings and the pull-off force of each surface (MuJoCo's adhesion acts per contact: a face
     on a face makes four, so each carries a quarter; it pulls across up to adhesion_range_m).
     While no part is in play it waits under the base, its weight compensated (gravcomp)."""
+    _add_part_body(spec, layout, "part", PARK_POS_M)
+    for name, other, key, slots in PART_PAIRS:
+        _add_part_pair(spec, layout, name, "part", other, key, slots)
+
+
+def _add_part_body(spec, layout: LayoutParams, name: str, pos) -> None:
+    """A micro-part as a free body `name` (its geom of the same name) at pos, weight compensated."""
     p = layout.parts
     h = p.size_m / 2
     hz = (p.height_m or p.size_m) / 2  # a pin: its length along z
-    b = spec.worldbody.add_body(name="part", pos=list(PARK_POS_M))
+    b = spec.worldbody.add_body(name=name, pos=list(pos))
     b.gravcomp = 1.0
-    b.add_freejoint(name="part")
+    b.add_freejoint(name=name)
     mass = p.density_kg_per_m3 * (p.size_m ** 2 * p.height_m if p.height_m else p.size_m ** 3)
     set_inertial(b, mass, [max(i, p.min_inertia_kg_m2) for i in box_inertia(mass, (h, h, hz))])
-    b.add_geom(name="part", type=GEOM.mjGEOM_BOX, size=[h, h, hz], density=0, rgba=(0.95, 0.75, 0.15, 1),
+    b.add_geom(name=name, type=GEOM.mjGEOM_BOX, size=[h, h, hz], density=0, rgba=(0.95, 0.75, 0.15, 1),
                contype=0, conaffinity=0)
-    for name, other, key, slots in PART_PAIRS:
-        pair = spec.add_pair(name=name, geomname1="part", geomname2=other, condim=1 if other == "tip" else 3)
-        pair.solref = [p.contact_timeconst_s, 1.0]
-        pair.solimp = list(MICRO_SOLIMP)
-        pair.friction = [p.friction, p.friction, 0.005, 0.0001, 0.0001]
-        pull_off = getattr(p.pull_off_n, key) if key else 0.0
-        if pull_off > 0:
-            pair.adhesion = pull_off / slots
-            pair.gap = p.adhesion_range_m
+
+
+def _add_part_pair(spec, layout: LayoutParams, name: str, part: str, other: str, key, slots: int,
+                   monitor: bool = True) -> None:
+    """The contact pair `name` of part geom `part` with geom `other` (micro-contact settings, the pull-off
+    force of layout.parts.pull_off_n.KEY, none for key None) and, if monitor, its contact sensor."""
+    p = layout.parts
+    pair = spec.add_pair(name=name, geomname1=part, geomname2=other, condim=1 if other == "tip" else 3)
+    pair.solref = [p.contact_timeconst_s, 1.0]
+    pair.solimp = list(MICRO_SOLIMP)
+    pair.friction = [p.friction, p.friction, 0.005, 0.0001, 0.0001]
+    pull_off = getattr(p.pull_off_n, key) if key else 0.0
+    if pull_off > 0:
+        pair.adhesion = pull_off / slots
+        pair.gap = p.adhesion_range_m
+    if monitor:
         spec.add_sensor(name=f"{name}_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
-                        objtype=mujoco.mjtObj.mjOBJ_BODY, objname="part", reftype=mujoco.mjtObj.mjOBJ_GEOM,
+                        objtype=mujoco.mjtObj.mjOBJ_BODY, objname=part, reftype=mujoco.mjtObj.mjOBJ_GEOM,
                         refname=other, intprm=[_contact_dataspec(), 1, slots])
+
+
+# A resting part's contacts when it is an obstacle body (the handled part's, and the other obstacles');
+# what touches it from the tool or the part in play is what its two monitors see (add_obstacle_parts).
+OBSTACLE_PAIRS = (("finger_left", "finger_left", 4), ("finger_right", "finger_right", 4), ("tip", None, 1),
+                  ("wafer_surface", "wafer", 4), ("parts_tray", "tray", 4), ("part", None, 4))
+OBSTACLE_TOUCH_SLOTS = 8  # the tool's fingers and tip on one part: up to 4 contacts each, the deepest kept
+
+
+def obstacle_name(k: int) -> str:
+    return f"obstacle_{k}"
+
+
+def obstacle_park_pos(k: int) -> tuple[float, float, float]:
+    """Where obstacle body k waits (under the base, 2 mm apart and from the handled part) [m]."""
+    return PARK_POS_M[0] + 2e-3 * (k + 1), PARK_POS_M[1], PARK_POS_M[2]
+
+
+def add_obstacle_parts(spec, layout: LayoutParams, count: int) -> None:
+    """`count` more free part bodies, obstacle_0 ..., each with the handled part's contacts, with each other
+    and with the handled part, parked like it: a part that is not in play (on the tray, or placed) takes
+    one while the tool is near it (tasks/obstacles.py). Two contact monitors each: obstacle_K_tool (with
+    anything of the tool's chain: fingers, tip) and obstacle_K_part (with the part in play)."""
+    tool_root = spec.body("tool_mount").name
+    for k in range(count):
+        name = obstacle_name(k)
+        _add_part_body(spec, layout, name, obstacle_park_pos(k))
+        for other, key, slots in OBSTACLE_PAIRS:
+            _add_part_pair(spec, layout, f"{name}_{other}", name, other, key, slots, monitor=False)
+        for j in range(k):
+            _add_part_pair(spec, layout, f"{name}_{obstacle_name(j)}", name, obstacle_name(j), None, 4, monitor=False)
+        spec.add_sensor(name=f"{name}_tool_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_BODY, objname=name, reftype=mujoco.mjtObj.mjOBJ_XBODY,
+                        refname=tool_root, intprm=[_contact_dataspec(), 1, OBSTACLE_TOUCH_SLOTS])
+        spec.add_sensor(name=f"{name}_part_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_BODY, objname=name, reftype=mujoco.mjtObj.mjOBJ_BODY,
+                        refname="part", intprm=[_contact_dataspec(), 1, 4])
 
 
 def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
@@ -430,6 +481,17 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
     built.axis_inertia = M[np.ix_(dofs, dofs)].copy()
     built.error_qpos_adr = [int(model.jnt_qposadr[j]) for j in range(model.njnt)
                             if model.body(model.jnt_bodyid[j]).name.endswith("_errors")]
+    # Obstacle bodies (add_obstacle_parts) are parked, light and apart from everything: MuJoCo's solver
+    # tolerance, which it scales by the mean joint-space inertia, stays what it is without them (the
+    # diagonal summed in MuJoCo's order: bitwise its own value for the model without them).
+    obstacle_dofs = {int(model.jnt_dofadr[model.body_jntadr[b]]) + k for b in range(model.nbody)
+                     if model.body(b).name.startswith("obstacle_") for k in range(6)}
+    if obstacle_dofs:
+        total, n = 0.0, 0
+        for i in range(model.nv):
+            if i not in obstacle_dofs:
+                total, n = total + float(M[i, i]), n + 1
+        model.stat.meaninertia = total / n
     if thermal_drift:  # the planner's nominal kinematics knows no drift: these joints are at 0 there too
         built.thermal_loop = structure.thermal_members(layout)
         built.thermal_bodies = (model.body("thermal_tool").id, model.body("thermal_work").id)
@@ -442,7 +504,8 @@ def build(layout: LayoutParams, dt: float, parts_as_geoms: bool = False, with_st
         # MuJoCo scales its solver's tolerance by the mean joint-space inertia: as without these joints'
         # armature (physics/thermal.py ARMATURE_KG), so that contacts are solved as accurately as without.
         dofs = [int(model.jnt_dofadr[model.eq_obj1id[e]]) for _, _, e, _ in built.thermal_joints]
-        model.stat.meaninertia = float(np.trace(M) - M[dofs, dofs].sum()) / model.nv
+        od = sorted(obstacle_dofs)
+        model.stat.meaninertia = float(np.trace(M) - M[dofs, dofs].sum() - M[od, od].sum()) / (model.nv - len(od))
     if "part" in [model.body(b).name for b in range(model.nbody)]:
         built.handled_part = model.body("part").id
         built.handled_part_qpos_adr = int(model.jnt_qposadr[model.body_jntadr[built.handled_part]])
