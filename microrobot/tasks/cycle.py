@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 
 from microrobot.control.trajectory import set_hold
-from microrobot.kernel.loop import STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE
+from microrobot.kernel.loop import STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_TOOL_MOVED
 from microrobot.plant.model import CHUCK_TOP_Z, finger_reach, part_slot, tip_reach
 from microrobot.schema.params import ScenarioError
 from microrobot.tasks import skills
@@ -49,6 +49,7 @@ class PartContext(skills.Context):
     result: object = None  # the kind's per-part result
     site: object = None  # SiteParams
     slot_xy: tuple = (0.0, 0.0)
+    moved_pose: tuple | None = None  # where the part rests if something moved it on the tray (x, y, z, yaw)
     task: object = None  # the PartCycleTask (its part log and measurement)
 
     def z_for_height(self, height: float, below_tip: bool = True) -> float:
@@ -123,8 +124,10 @@ class PartCycleTask(Task):
             finger_depth=max(0.0, finger_reach(lay) - tip_reach(lay) - lay.tool.tip_radius_m), task=self, **fields)
         self.parts = [self.result(slot=j.slot, site=j.site) for j in p.parts]
         self.sites = {site.name: site for site in p.sites}
+        self.obstacles = None  # tasks/obstacles.py Obstacles, where the kind has them: the resting parts
         self._job = -1
         self._gen = None
+        self._phase_stops = []  # the current phase's own stops (re-armed with fresh guards after a tool move)
         self._recovering = False
         self._cycle_start = 0.0
         self.done = False
@@ -147,8 +150,17 @@ class PartCycleTask(Task):
 
     def on_event(self, sim) -> None:
         stop = sim.fired_stop
+        if stop.kind == STOP_TOOL_MOVED:  # the resting parts near the tool, again (tasks/obstacles.py)
+            self._arm(sim)
+            return
         if stop.guard:
-            self._fail(sim, stop.reason.format(t=sim.time_s, pos=self.part.world_text(sim.data)))
+            touch = self.obstacles.describe(sim, stop) if "{touch}" in stop.reason else ""
+            reason = stop.reason.format(t=sim.time_s, pos=self.part.world_text(sim.data), touch=touch)
+            if self._recovering:  # the cycle has failed already: what happens now is on the record only
+                self.log(sim.time_s, "recover", reason)
+                self._arm(sim)
+            else:
+                self._fail(sim, reason)
             return
         self._resume(sim, stop)
 
@@ -181,6 +193,8 @@ class PartCycleTask(Task):
     def _next_job(self, sim, reason: str) -> None:
         self._job += 1
         if self._job >= len(self.parts):
+            if self.obstacles is not None:
+                self.obstacles.finish()
             self.log(sim.time_s, "task done", reason)
             self.done = True
             sim.run[0]["end_step"] = sim.step_index  # nothing left to do: end the run here
@@ -206,7 +220,11 @@ class PartCycleTask(Task):
             else:
                 self._fail(sim, str(exc))
             return
-        sim.set_stops(list(stops) + self._guards(sim))
+        self._phase_stops = list(stops)
+        self._arm(sim)
+
+    def _arm(self, sim) -> None:
+        sim.set_stops(self._phase_stops + self._guards(sim))
 
     def _guards(self, sim) -> list:
         """Conditions watched in every phase: the part leaving the workspace, and the phase's crashes."""
@@ -219,6 +237,8 @@ class PartCycleTask(Task):
             out.append(Stop(STOP_CONTACT_ABOVE, index=sim.monitor_names.index(name), value=limit, guard=True,
                             reason=f"collision: {name} contact above {limit:g} N in the {phase} phase at "
                                    f"t = {{t:.4g}} s"))
+        if self.obstacles is not None:
+            out += self.obstacles.update(sim, self._recovering)
         return out
 
     def _finish(self, sim) -> None:
@@ -257,6 +277,7 @@ class PartCycleTask(Task):
         i, j = (int(v) for v in job.slot.split("_"))
         ctx.job, ctx.index, ctx.result, ctx.site = job, k, self.parts[k], self.sites[job.site]
         ctx.slot_xy = part_slot(ctx.layout, i, j)
+        ctx.moved_pose = self.obstacles.take(job.slot) if self.obstacles is not None else None
         ctx.grasped = False
         self.begin_cycle(ctx)
         for name in self.cycle:

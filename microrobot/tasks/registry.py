@@ -58,7 +58,8 @@ TASK_KINDS: dict[str, TaskKind] = {
                          "[[moves]] and force.start_s"),
     "pick_and_place": TaskKind("pick_and_place", PickAndPlaceParams, "microrobot.tasks.pick_and_place.task:"
                                "PickAndPlaceTask", "the parts from the tray to the sites, through task.phases",
-                               check=check_pick_and_place, handles_parts=True, plot_parts=True),
+                               check=check_pick_and_place, extend_model="microrobot.tasks.pick_and_place.model:"
+                               "extend_model", handles_parts=True, plot_parts=True),
     "insertion": TaskKind("insertion", insertion.InsertionParams, "microrobot.tasks.insertion.task:InsertionTask",
                           "pins from the tray into chamfered holes, under hybrid force/admittance control",
                           check=insertion.check, extend_model="microrobot.tasks.insertion.model:extend_model",

@@ -43,6 +43,8 @@ class PickContext(PartContext):
         else the pocket's offset from the slot."""
         if self.seen_pose is not None:
             return self.seen_pose[:3], self.seen_pose[3]
+        if self.moved_pose is not None:  # pushed on the tray while it rested (tasks/obstacles.py)
+            return self.moved_pose[:3], self.moved_pose[3]
         dx, dy, dyaw = self.pocket[self.index]
         return (self.slot_xy[0] + dx, self.slot_xy[1] + dy, self.z_wafer + self.size / 2), dyaw
 
@@ -170,7 +172,7 @@ def retract(ctx: PickContext):
         raise PhaseFailed(f"release: the part left the wafer with the gripper (its bottom "
                           f"{(bottom - ctx.z_wafer) * 1e6:.3g} um above the wafer after the retract)")
     ctx.task.measure(ctx)
-    ctx.task.park(ctx)
+    ctx.task.leave_on_wafer(ctx)
 
 
 PHASES: dict[str, Phase] = {ph.name: ph for ph in (

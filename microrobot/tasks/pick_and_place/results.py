@@ -41,6 +41,10 @@ class PartResult:
     location_error_y_m: float | None = None
     location_error_theta_rad: float | None = None
     camera_render_wall_s: float | None = None
+    # A resting part touched (tasks/obstacles.py): by what, when and how hard, and, once placed, how far it
+    # was moved from where it was placed [m] (in metrics.json only when it happened).
+    disturbed_by: str = ""
+    moved_after_place_m: float | None = None
     final_pose: tuple | None = None  # (x, y, z, yaw) in the chuck frame, for the recorder
 
     def as_dict(self) -> dict:
@@ -51,6 +55,9 @@ class PartResult:
             if all(d[k] is None for k in group):  # not in play: metrics.json as without these features
                 for k in group:
                     d.pop(k)
+        if not d["disturbed_by"] and d["moved_after_place_m"] is None:
+            d.pop("disturbed_by")
+            d.pop("moved_after_place_m")
         return d
 
 

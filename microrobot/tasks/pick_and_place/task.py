@@ -8,12 +8,16 @@ is cleared, and the run goes on to the next part (the driver: tasks/cycle.py).
 
 What is physical and what is not. The fingers hold the part by MuJoCo's contact forces and friction
 alone: there is no weld, so a part slips when the friction the fingers can give is less than what
-the motion demands. The part in play is a free body (tasks/part.py); parts not in play (in the
-tray, or placed and released) are not simulated: the task keeps their poses in the chuck frame and
-they ride the chuck. That is exact as long as nothing touches them (the open fingers' footprint is
-checked at load against the neighbouring slots, along and across the opening, and the sites against
-each other: the part's diagonal plus the closed fingers' reach, tasks/params.py) and the chuck's
-acceleration stays below what friction holds (mu*g; checked at load).
+the motion demands. The part in play is a free body (tasks/part.py). Parts not in play (in the tray,
+or placed and released) are poses the task keeps in the chuck frame (they ride the chuck) while the
+tool is far from them, and free bodies with their contacts while it is near (tasks/obstacles.py): a
+finger, the tip or the part in play touching one fails the cycle with the names, the time and the
+force, and the touched part moves as MuJoCo says (a placed one's result then says so: disturbed_by,
+moved_after_place_m, and its error and success as it now lies). The load checks keep this from
+happening in a valid task (the open fingers' footprint against the neighbouring slots, along and
+across the opening, and the sites against each other: the part's diagonal plus the closed fingers'
+reach, tasks/params.py); resting parts at rest on a chuck whose acceleration stays below what
+friction holds (mu*g; checked at load) do not move.
 
 MuJoCo's friction is regularized: a held part creeps down the fingers (~0.26 um/s at the demo's
 200 uN per finger; scripts/grip_creep.py) and each part's slip_in_grip_m records what it slid while
@@ -24,10 +28,12 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 
-from microrobot.plant.model import tray_parts
+from microrobot.plant.model import obstacle_name, tray_parts
 from microrobot.tasks.cycle import PartCycleTask
+from microrobot.tasks.obstacles import Obstacles
 from microrobot.tasks.pick_and_place.phases import PHASES, PickContext
 from microrobot.tasks.pick_and_place.results import PartResult, parts_table, summary
 
@@ -54,6 +60,11 @@ class PickAndPlaceTask(PartCycleTask):
         if tol_m > 0 or tol_rad > 0:
             for r, o in zip(self.parts, pocket):
                 r.pocket_offset_x_m, r.pocket_offset_y_m, r.pocket_offset_theta_rad = o
+        if mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, obstacle_name(0)) >= 0:
+            self.obstacles = Obstacles(sim, self.ctx.kin, self.part, self.part_updates, self._on_moved)
+            for name, pose in self.initial_parts():
+                self.obstacles.add(name, pose, "on the tray")
+            self._by_slot = {r.slot: r for r in self.parts}
 
     def initial_parts(self) -> list:
         """(slot name, pose (x, y, z, yaw) in the chuck frame) of every part on the tray at the start, each
@@ -66,6 +77,8 @@ class PickAndPlaceTask(PartCycleTask):
         return out
 
     def results(self, t_end_s: float) -> dict:
+        if self.obstacles is not None:
+            self.obstacles.finish()
         return {"parts": [r.as_dict() for r in self.parts], "summary": summary(self.parts, t_end_s)}
 
     def table(self, results: dict) -> str:
@@ -112,3 +125,38 @@ class PickAndPlaceTask(PartCycleTask):
         self.part_updates.append((sim.time_s, r.slot, r.final_pose))
         if r.max_grip_force_n is None:
             r.max_grip_force_n = self.part.peak_force(sim, "part_finger_left")
+
+    def leave_on_wafer(self, ctx) -> None:
+        """The part stays where the retract left it (measured): out of play, a resting part there."""
+        if self.obstacles is not None:
+            self.obstacles.add(ctx.job.slot, ctx.result.final_pose, f"on site {ctx.site.name}", ctx.result)
+        self.park(ctx)
+
+    def _on_moved(self, entry) -> None:
+        """A resting part was touched or pushed (tasks/obstacles.py): a placed one is measured and judged
+        again where it now lies; a tray part is picked from there."""
+        t = self.ctx.sim.time_s
+        r = entry.result if entry.result is not None else self._by_slot.get(entry.name)
+        what = f"part {entry.name} ({entry.where})"
+        if entry.pose is None:
+            self.log(t, f"{what}: lost", "it left the workspace")
+        else:
+            self.log(t, f"{what}: moved", f"touched by {entry.touched}")
+        if r is None:  # a tray part no job takes
+            return
+        r.disturbed_by = entry.touched
+        if entry.result is None:  # still on the tray: its cycle starts from where it lies (take)
+            return
+        if entry.pose is None:
+            r.success, r.failure_reason = False, f"disturbed after its placement ({entry.touched}): it left the workspace"
+            return
+        x0, y0 = r.final_pose[:2]
+        x, y, z, yaw = (float(v) for v in entry.pose)
+        site = self.sites[r.site]
+        r.moved_after_place_m = math.hypot(x - x0, y - y0) + (r.moved_after_place_m or 0.0)
+        r.placement_error_x_m, r.placement_error_y_m = x - site.x_m, y - site.y_m
+        r.placement_error_theta_rad = float(math.remainder(yaw - site.theta_rad, math.pi / 2))
+        r.final_pose = (x, y, z, yaw)
+        self.judge(self.ctx.sim, r)
+        if not r.success:
+            r.failure_reason = f"disturbed after its placement ({entry.touched}): " + r.failure_reason
