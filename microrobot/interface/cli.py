@@ -129,7 +129,7 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from microrobot.interface.bench import BENCH_SCENARIOS, bench_model
+    from microrobot.interface.bench import BENCH_SCENARIOS, CYCLE_MODELS, bench_model
 
     if args.steps < 1:
         print(f"error: --steps: expected an integer >= 1, got {args.steps}", file=sys.stderr)
@@ -138,11 +138,22 @@ def _cmd_bench(args) -> int:
         print(f"error: --parts: expected an integer in [0, 10000], got {args.parts}", file=sys.stderr)
         return 2
     names = [args.model] if args.model else list(BENCH_SCENARIOS)
+    try:
+        overrides = scenario_mod.parse_set(args.set or [])
+        for name in names:  # a bad value is one line before anything runs
+            if name in BENCH_SCENARIOS:
+                scenario_mod.load(BENCH_SCENARIOS[name], overrides)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     for name in names:
         if name not in BENCH_SCENARIOS:
             print(f"error: --model: expected one of {', '.join(BENCH_SCENARIOS)}, got {name!r}", file=sys.stderr)
             return 2
-        print(json.dumps(bench_model(name, steps=args.steps, parts=args.parts)), flush=True)
+        if name in CYCLE_MODELS and args.parts == 0:
+            print("error: --parts: the pick-and-place models need at least 1 part", file=sys.stderr)
+            return 2
+        print(json.dumps(bench_model(name, steps=args.steps, parts=args.parts, overrides=overrides)), flush=True)
     return 0
 
 
@@ -557,6 +568,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", help="benchmark one model only")
     p.add_argument("--steps", type=int, default=200_000, help="physics steps per timing (default 200000)")
     p.add_argument("--parts", type=int, help="micro-parts on the tray (default: the scenario's)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("analyze", help="linearized in-contact closed-loop poles and stability of a force scenario")
