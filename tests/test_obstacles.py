@@ -87,7 +87,7 @@ def test_every_part_within_half_the_wake_distance_is_a_body_and_untouched_ones_k
     before = {n: e.pose.copy() for n, e in ob.resting.items() if n != "1_1"}
     rows = np.empty((50_000, len(sim.columns)))
     task.start(sim)
-    seen, checks = set(), 0
+    seen, asleep, checks = set(), set(), 0
     while not task.done:
         if sim.run_until(rows, None, 20) == EVENT:
             task.on_event(sim)
@@ -96,9 +96,13 @@ def test_every_part_within_half_the_wake_distance_is_a_body_and_untouched_ones_k
             if dist < ob.wake / 2:
                 assert ob.resting[name].body >= 0, (sim.time_s, name, dist)
         seen |= set(ob.physical)
+        for k, entry in enumerate(ob.holder):  # resting untouched, a body sleeps (MuJoCo's islands): no cost
+            if entry is not None and sim.data.tree_asleep[sim.model.body_treeid[ob.bodies[k][0]]] >= 0:
+                asleep.add(entry.name)
         checks += 1
     assert task.parts[0].success and checks > 1000
     assert len(seen) >= 4  # the four edge neighbours at least were bodies at some time
+    assert asleep and asleep <= seen
     for name, pose in before.items():
         entry = ob.resting[name]
         assert not entry.moved and not entry.touched and np.array_equal(entry.pose, pose)

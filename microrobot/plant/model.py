@@ -299,15 +299,28 @@ def obstacle_park_pos(k: int) -> tuple[float, float, float]:
     return PARK_POS_M[0] + 2e-3 * (k + 1), PARK_POS_M[1], PARK_POS_M[2]
 
 
+OBSTACLE_SLEEP_TOLERANCE_M_PER_S = 1e-4  # an obstacle body slower than this (MuJoCo's sleep_tolerance) may sleep
+
+
 def add_obstacle_parts(spec, layout: LayoutParams, count: int) -> None:
     """`count` more free part bodies, obstacle_0 ..., each with the handled part's contacts, with each other
     and with the handled part, parked like it: a part that is not in play (on the tray, or placed) takes
     one while the tool is near it (tasks/obstacles.py). Two contact monitors each: obstacle_K_tool (with
-    anything of the tool's chain: fingers, tip) and obstacle_K_part (with the part in play)."""
+    anything of the tool's chain: fingers, tip) and obstacle_K_part (with the part in play).
+
+    They may sleep (MuJoCo's sleeping islands): one resting untouched on the tray or the wafer, slower than
+    OBSTACLE_SLEEP_TOLERANCE_M_PER_S, leaves the pipeline with its contacts (a tray of resting bodies
+    then costs what parked ones do), and anything awake touching it wakes it at once, as if it had been
+    awake all along. Nothing else sleeps: the stages are actuated, the part in play is kept awake."""
+    if count:
+        spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        spec.option.sleep_tolerance = OBSTACLE_SLEEP_TOLERANCE_M_PER_S
+        spec.body("part").sleep = mujoco.mjtSleepPolicy.mjSLEEP_NEVER
     tool_root = spec.body("tool_mount").name
     for k in range(count):
         name = obstacle_name(k)
         _add_part_body(spec, layout, name, obstacle_park_pos(k))
+        spec.body(name).sleep = mujoco.mjtSleepPolicy.mjSLEEP_ALLOWED
         for other, key, slots in OBSTACLE_PAIRS:
             _add_part_pair(spec, layout, f"{name}_{other}", name, other, key, slots, monitor=False)
         for j in range(k):
