@@ -59,6 +59,7 @@ class PinContext(PartContext):
     pocket: list = dataclasses.field(default_factory=list)  # every pin's offset in its tray slot (x, y) [m]
     target: tuple = (0.0, 0.0)  # where the robot believes the hole is (chuck frame)
     landed: str = ""  # the approach onto the plate: "top" (outside the mouth) or "mouth"
+    in_fingers_at_grasp: object = None  # the pin relative to the fingers at the grasp's end (HandledPart.in_fingers)
     t_landed: float = 0.0  # when it ended [s]
 
     def pin_depth(self) -> float:
@@ -126,6 +127,13 @@ def approach_plate(ctx: PinContext):
     yield from skills.wait(ctx, skills.SETTLE_S, "landed")
     ctx.landed = "mouth" if fired.reason == "over the hole" or ctx.pin_depth() > 0.5e-6 else "top"
     ctx.t_landed = sim.time_s
+    if ctx.in_fingers_at_grasp is not None:  # what it slid in the grip while carried, as pick-and-place's
+        ctx.result.slip_in_grip_m = float(np.linalg.norm(ctx.part.in_fingers(sim) - ctx.in_fingers_at_grasp))
+
+
+def grasp(ctx: PinContext):
+    yield from cycle.grasp(ctx)
+    ctx.in_fingers_at_grasp = ctx.part.in_fingers(ctx.sim)
 
 
 def lift(ctx: PinContext):
@@ -276,7 +284,7 @@ def retract(ctx: PinContext):
 PHASES: dict[str, Phase] = {ph.name: ph for ph in (
     Phase("move", move, TRAVEL_GUARDS, "task.travel_height_m, task.move_*, [[task.parts]] offset_*"),
     Phase("approach", approach, (), "task.approach, task.insert.approach_speed_m_per_s, task.search.drop_m"),
-    Phase("grasp", cycle.grasp, (), "task.grasp"),
+    Phase("grasp", grasp, (), "task.grasp"),
     Phase("lift", lift, TRAVEL_GUARDS, "task.travel_height_m"),
     Phase("search", search, (), "task.search", when=lambda ctx: ctx.landed == "top"),
     Phase("insert", insert, (), "task.insert"),

@@ -23,6 +23,9 @@ class PinResult:
     chamfer_force_ratio: float | None = None  # median |lateral| / |axial| while the end was within the chamfer
     search_time_s: float | None = None  # from landing to the drop into the mouth (0: no search)
     jammed: bool = False  # blocked: no advance at task.insert.max_force_n
+    # How far the pin moved relative to the fingers from the end of the grasp to its landing on the plate
+    # (the approach's contact): its slip in the grip while carried [m] (null: it never got there).
+    slip_in_grip_m: float | None = None
     cycle_time_s: float | None = None
     failure_reason: str = ""
 

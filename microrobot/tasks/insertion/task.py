@@ -59,6 +59,7 @@ class InsertionTask(PartCycleTask):
     def begin_cycle(self, ctx) -> None:
         reset_vector(ctx.sim.contacts[ctx.monitor])
         ctx.landed = ""
+        ctx.in_fingers_at_grasp = None
 
     def judge(self, sim, r) -> None:
         r.success = bool(r.inserted)
