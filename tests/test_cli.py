@@ -207,3 +207,18 @@ def test_layout_file_next_to_the_scenario_and_unreadable_layouts(tmp_path):
     r = cli("run", str(folder / "s.toml"), "--set", "layout.file=\"binary.toml\"", "--out", str(tmp_path / "p"),
             cwd=tmp_path)
     assert r.returncode == 2 and "binary.toml" in r.stderr and "readable text file" in r.stderr
+
+
+def test_bench_times_a_pick_and_place_cycle_on_a_tray_of_n_parts(tmp_path):
+    from conftest import cli_in_process
+
+    r = cli_in_process("bench", "--model", "pick_and_place", "--steps", "3000", "--parts", "9", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    row = json.loads(r.stdout.splitlines()[-1])
+    assert (row["model"], row["parts"], row["steps"], row["dt_s"]) == ("pick_and_place", 9, 3000, 2e-5)
+    assert row["bare_mj_step_us"] is None and row["ratio"] is None and row["us_per_step"] > 0
+    # The demo's tray pitch: a disc of the open tool's reach holds 4 slots at most; nothing near so early.
+    assert row["obstacle_bodies"] == 4 and row["obstacles_awake_max"] == 0 and row["obstacle_updates"] >= 1
+    for bad, what in ((["--parts", "0"], "at least 1 part"), (["--set", "layout.parts.wake_distance_m=-1"], "wake_distance_m")):
+        r = cli_in_process("bench", "--model", "pick_and_place", *bad, cwd=tmp_path)
+        assert r.returncode == 2 and what in r.stderr and len(r.stderr.strip().splitlines()) == 1
