@@ -598,7 +598,7 @@ class Recorder:
                     eye_controls=rrb.EyeControls3D(position=eye, look_target=[0.0, 0.0, 0.0], eye_up=up),
                     line_grid=rrb.LineGrid3D(visible=True, spacing=0.1)))
         if self._has_camera and (not final or self._n_images):
-            left.append(rrb.Spatial2DView(name="Microscope camera (green: true centre, red: measured)",
+            left.append(rrb.Spatial2DView(name="Microscope camera (green disc: true centre, red dot: measured)",
                                           origin=CAMERA))
         right, shares = [], []
         order = {name: i for i, name in enumerate(FORCE_ORDER)}
@@ -842,8 +842,10 @@ class Recorder:
             raise RuntimeError("Recorder is closed")
         rr.set_time(TIMELINE, duration=float(time_s), recording=self.stream)
         rr.log(f"{CAMERA}/image", rr.Image(image), recording=self.stream)
+        # The true centre as a larger green disc under a smaller red one, the measured: where they agree
+        # to a pixel (as they do, 0.01-0.04 px), both still show.
         points = [(k, marks[k]) for k in ("true", "measured") if k in marks]
-        rr.log(f"{CAMERA}/marks", rr.Points2D([p for _, p in points], radii=[3.0] * len(points),
+        rr.log(f"{CAMERA}/marks", rr.Points2D([p for _, p in points], radii=[6.0 if k == "true" else 2.5 for k, _ in points],
                                               colors=[(40, 220, 60) if k == "true" else (230, 40, 40) for k, _ in points]),
                recording=self.stream)
         rr.reset_time(recording=self.stream)
