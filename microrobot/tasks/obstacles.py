@@ -42,7 +42,7 @@ import numpy as np
 
 from microrobot.kernel.loop import STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_TOOL_MOVED
 from microrobot.kernel.sim import SimulationError
-from microrobot.plant.model import PARK_POS_M, obstacle_name, obstacle_park_pos
+from microrobot.plant.model import obstacle_name, obstacle_park_pos
 from microrobot.tasks.base import Stop
 
 SLEEP_FACTOR = 2.0  # a body goes back to being a pose beyond this times the wake distance (and at rest)
@@ -393,5 +393,3 @@ class Obstacles:
             if entry is not None:
                 self._sleep(k)
 
-
-assert PARK_POS_M[2] < 0  # the parked bodies wait below the base, out of everything's reach
