@@ -115,13 +115,8 @@ class PickAndPlaceTask(PartCycleTask):
 
     def measure(self, ctx) -> None:
         """The part against its site: the placement errors, its final pose for the recorder."""
-        r, site, sim = ctx.result, ctx.site, ctx.sim
-        x, y, z, yaw = self.part.pose(sim.data)
-        r.placement_error_x_m = float(x - site.x_m)
-        r.placement_error_y_m = float(y - site.y_m)
-        # A cube looks the same every quarter turn: the error is to the nearest equivalent orientation.
-        r.placement_error_theta_rad = float(math.remainder(yaw - site.theta_rad, math.pi / 2))
-        r.final_pose = (float(x), float(y), float(z), float(yaw))
+        r, sim = ctx.result, ctx.sim
+        _place_at(r, ctx.site, self.part.pose(sim.data))
         self.part_updates.append((sim.time_s, r.slot, r.final_pose))
         if r.max_grip_force_n is None:
             r.max_grip_force_n = self.part.peak_force(sim, "part_finger_left")
@@ -151,12 +146,18 @@ class PickAndPlaceTask(PartCycleTask):
             r.success, r.failure_reason = False, f"disturbed after its placement ({entry.touched}): it left the workspace"
             return
         x0, y0 = r.final_pose[:2]
-        x, y, z, yaw = (float(v) for v in entry.pose)
-        site = self.sites[r.site]
-        r.moved_after_place_m = math.hypot(x - x0, y - y0) + (r.moved_after_place_m or 0.0)
-        r.placement_error_x_m, r.placement_error_y_m = x - site.x_m, y - site.y_m
-        r.placement_error_theta_rad = float(math.remainder(yaw - site.theta_rad, math.pi / 2))
-        r.final_pose = (x, y, z, yaw)
+        r.moved_after_place_m = math.hypot(entry.pose[0] - x0, entry.pose[1] - y0) + (r.moved_after_place_m or 0.0)
+        _place_at(r, self.sites[r.site], entry.pose)
         self.judge(self.ctx.sim, r)
         if not r.success:
             r.failure_reason = f"disturbed after its placement ({entry.touched}): " + r.failure_reason
+
+
+def _place_at(r, site, pose) -> None:
+    """Result r's placement errors and final pose for a part at pose (x, y, z, yaw; chuck frame) on `site`."""
+    x, y, z, yaw = (float(v) for v in pose)
+    r.placement_error_x_m = x - site.x_m
+    r.placement_error_y_m = y - site.y_m
+    # A cube looks the same every quarter turn: the error is to the nearest equivalent orientation.
+    r.placement_error_theta_rad = float(math.remainder(yaw - site.theta_rad, math.pi / 2))
+    r.final_pose = (x, y, z, yaw)
