@@ -191,11 +191,15 @@ def test_force_and_contact_stops_fire_at_the_touch():
     assert float(sim.sensors[0]["measured"]) >= 40e-6
 
 
-def test_axis_near_stop():
-    s, sim, rows = _bench(duration_s=8.0)
+def test_axis_near_stop_compares_the_encoder_reading():
+    # What the robot knows: the encoder at its latest sample, not MuJoCo's position (with a 1 um encoder
+    # the stop holds where the reading is 2 um, while the stage is anywhere within half a count of it).
+    s, sim, rows = _bench(duration_s=8.0, **{"sensors.encoder_resolution_m": 1e-6})
     sim.set_stops([Stop(STOP_AXIS_NEAR, index=0, value=2e-6, tol=1e-8)])
     assert sim.run_until(rows) == EVENT
-    assert abs(sim.data.qpos[0] - 2e-6) <= 1e-8
+    assert float(sim.axes[0]["encoder"]["x_m"]) == pytest.approx(2e-6, abs=1e-12)
+    assert abs(sim.data.qpos[0] - 2e-6) <= 0.5e-6 + 1e-9
+    assert abs(sim.data.qpos[0] - 2e-6) > 1e-8  # not where the true position would have stopped it
 
 
 def test_runs_are_bitwise_deterministic():

@@ -98,7 +98,7 @@ WHAT = ("position", "velocity", "friction force", "contact force", "motor curren
 
 # Stop-condition kinds (StopRecord.kind); each names what its index and value mean.
 STOP_TIME = 0  # t >= value [s]
-STOP_AXIS_NEAR = 1  # |position of axis `index` - value| <= tol
+STOP_AXIS_NEAR = 1  # |encoder reading of axis `index` - value| <= tol (what the robot knows: its latest sample)
 STOP_SENSOR_ABOVE = 2  # measured value of force sensor `index` >= value [N]
 STOP_SENSOR_BELOW = 3  # measured value of force sensor `index` <= value [N]
 STOP_BODY_OUTSIDE = 6  # free body with qpos address `index` outside the run's workspace box
@@ -106,7 +106,7 @@ STOP_CONTACT_ABOVE = 7  # contact monitor `index` force > value [N] (a guarded m
 # Geom `index` (the tool's tip) has moved, in the frame of geom `index2` (one fixed to the chuck), from
 # anchor[0:3] by more than `value` [m] horizontally or `tol` [m] vertically, or axis qpos axis_adr[i] (>= 0)
 # by more than axis_tol[i] from anchor[3 + i]: the tool may have come near a part that is not simulated
-# (tasks/obstacles.py).
+# (world/obstacles.py).
 STOP_TOOL_MOVED = 8
 # (4 and 5 were a second name for STOP_CONTACT_ABOVE and an unused "no contact" kind; the numbers stay free.)
 MAX_STOPS = 32
@@ -231,7 +231,7 @@ def _stop_holds(c, t, qpos, axes, sensors, contacts, run, gxpos, gxmat) -> bool:
     if k == STOP_TIME:
         return t >= c.value
     if k == STOP_AXIS_NEAR:
-        return abs(qpos[axes[c.index].qpos_adr] - c.value) <= c.tol
+        return abs(axes[c.index].encoder.x_m - c.value) <= c.tol
     if k == STOP_SENSOR_ABOVE:
         return sensors[c.index].measured >= c.value
     if k == STOP_SENSOR_BELOW:

@@ -26,7 +26,7 @@ from microrobot.kernel.metrics import RunMetrics
 from microrobot.plant.model import TIP_NORMAL_SENSOR, BuiltModel, build, satisfy_joint_equalities
 from microrobot.physics import adhesion, monitors, thermal
 from microrobot.physics.monitors import ContactMonitorRecord, summary
-from microrobot.physics.sensors import CONTACT, SITE, SPRING, ForceSensorRecord, lateral_seed_state, seed_state
+from microrobot.physics.sensors import CONTACT, SITE, SPRING, ForceSensorRecord, lateral_seed_state, quantize, seed_state
 from microrobot.schema.scenario import Scenario
 from microrobot.tasks.registry import task_kind
 
@@ -235,6 +235,8 @@ class Simulation:
                          K_f=st.motor.K_f)
         sens = s.sensors.effective()
         rec.encoder.resolution = getattr(sens, a.kind.encoder_key) if a.kind.encoder_key else 0.0
+        # The reading before the first sample: the encoder at home (the first sample reads the same).
+        rec.encoder.x_m = quantize(st.home, rec.encoder.resolution)
         # Every controller kind fills its own records (control/registry.py KINDS).
         controllers.fill_axis(rec.control, AxisSetup(
             scenario=s, axis=a, stage=st, gains=c.gains_of(a.name), load=a.load if c.gravity_feedforward else 0.0,
@@ -410,14 +412,14 @@ class Simulation:
 
     def set_stops(self, stops: list) -> None:
         """The conditions that end the current phase (any of them): objects with kind (kernel.STOP_*),
-        index, value, tol and reason (the task layer's tasks.base.Stop; a STOP_TOOL_MOVED one also index2,
+        index, value, tol and reason (kernel/stop.py Stop; a STOP_TOOL_MOVED one also index2,
         axis_adr, axis_tol and anchor)."""
         if len(stops) > MAX_STOPS:
             raise ValueError(f"at most {MAX_STOPS} stop conditions")
         self._stop_list = list(stops)
         for i, c in enumerate(stops):
             rec = StopRecord(kind=c.kind, index=c.index, value=c.value, tol=c.tol)
-            if getattr(c, "anchor", None) is not None:  # STOP_TOOL_MOVED (tasks/obstacles.py)
+            if getattr(c, "anchor", None) is not None:  # STOP_TOOL_MOVED (world/obstacles.py)
                 rec.index2, rec.axis_adr, rec.axis_tol, rec.anchor = c.index2, c.axis_adr, c.axis_tol, c.anchor
             records.fill(self.stops[i], rec)
         self.run[0]["n_stops"] = len(stops)
