@@ -52,9 +52,9 @@ def test_creep_of_a_held_part_and_its_slip_threshold(sets, limit_nm_per_s):
     d = sim.data
     # Creep: the part against the fingers over 0.5 s, after 0.1 s of settling.
     _steps(sim, rows, int(0.1 / dt))
-    t0, z0 = sim.time_s, task.part.in_fingers(sim)[2]
+    t0, z0 = sim.time_s, task.part.true_in_fingers(sim)[2]
     _steps(sim, rows, int(0.5 / dt))
-    creep = (task.part.in_fingers(sim)[2] - z0) / (sim.time_s - t0)
+    creep = (task.part.true_in_fingers(sim)[2] - z0) / (sim.time_s - t0)
     if limit_nm_per_s is None:
         assert -400e-9 < creep < -100e-9  # the known creep, down (~ -0.26 um/s): the default is unchanged
     else:
@@ -63,10 +63,10 @@ def test_creep_of_a_held_part_and_its_slip_threshold(sets, limit_nm_per_s):
     grip_n = s.task.grasp.grip_force_n
     f_g = float(sim.contacts[sim.monitor_names.index("part_finger_left")]["force_n"])
     assert f_g == pytest.approx(grip_n, rel=0.01)  # under grip-force control at the demo's grip force
-    y0 = task.part.in_fingers(sim)
+    y0 = task.part.true_in_fingers(sim)
     rate, chunk = 400e-6, 10
     f = 0.0
-    while np.linalg.norm(task.part.in_fingers(sim) - y0) < 2e-6:
+    while np.linalg.norm(task.part.true_in_fingers(sim) - y0) < 2e-6:
         f += rate * chunk * dt
         d.xfrc_applied[task.part.body, 1] = f
         _steps(sim, rows, chunk)

@@ -17,6 +17,8 @@ LAYERS = [
     # load lazily); the identification experiments' parameters and plans
     ("schema.scenario",),  # one scenario: every layer's parameters composed and cross-checked
     ("kernel",),  # records, the compiled loop, columns, the online metrics, Simulation
+    ("world",),  # the simulated world between kernel calls: the part in play, obstacles, guards, the true chuck frame
+    ("robot",),  # what a real controller has: encoders, force sensors, the camera, the nominal model, commands
     ("tasks",),  # the Task base, skills, phases, one package per task kind
     ("recording",),  # Rerun: reads rows, never drives
     ("results",),  # run directories, outputs, the runner

@@ -1,4 +1,4 @@
-"""Parts not in play as obstacles (tasks/obstacles.py, issue 19 item 1): they become MuJoCo bodies when
+"""Parts not in play as obstacles (world/obstacles.py, issue 19 item 1): they become MuJoCo bodies when
 the tool comes near, a touch fails the cycle with names, time and force, and the touched part moves as
 the physics says. The load checks refuse the layouts that would do this (tests/test_load_checks.py), so
 the two crash cases build a valid scenario and then move a site or the tray's pitch past the check, as a
@@ -12,7 +12,7 @@ import pytest
 from microrobot.kernel.loop import EVENT
 from microrobot.kernel.sim import Simulation
 from microrobot.schema import scenario
-from microrobot.tasks import obstacles
+from microrobot.tasks import obstacle_pool as obstacles
 from microrobot.tasks.drive import drive
 from microrobot.tasks.params import FINGER_THICKNESS_M
 from microrobot.tasks.registry import make_task
@@ -48,7 +48,7 @@ def test_a_neighbours_footprint_gap_is_exact_along_the_opening_and_a_lower_bound
     s = scenario.load(DEMO, {"sensors.ideal": True})
     sim = Simulation(s)
     task = make_task(sim.scenario, sim)
-    ob, d, kin = task.obstacles, sim.data, task.ctx.kin
+    ob, d, kin = task.obstacles, sim.data, task.world.frame
     tip = kin.to_chuck(d, d.geom_xpos[ob.tip_geom])
     home = s.layout.axes[s.layout.gripper_axis].home
     z = 0.0  # (heights do not enter the footprint gap)

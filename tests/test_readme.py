@@ -40,7 +40,7 @@ def test_every_metrics_json_key_is_documented(run_scenario):
         keys |= {k for c in record["contacts"].values() for k in c} | set(record["contacts"])
         keys |= {k for e in record["events"] for k in e}
         per_axis = outputs.replace("`A.", "`")  # A.<metric>: documented once for every stage;
-        # obstacle_K_tool / _part: once for every obstacle body K (tasks/obstacles.py)
+        # obstacle_K_tool / _part: once for every obstacle body K (world/obstacles.py)
         keys = {re.sub(r"^obstacle_\d+_", "obstacle_K_", k) for k in keys}
         undocumented = sorted(k for k in keys if f"`{k}`" not in outputs  # _rad for _m on a rotary stage
                               and f"`{k.split('.', 1)[-1]}`" not in per_axis

@@ -72,22 +72,27 @@ def test_schema_keys_list_every_kind_and_keep_the_pick_and_place_keys():
 # --- the chuck kinematics -----------------------------------------------------------------------
 
 def _fd_solve(sim, kin, names, xy, yaw, fixed):
-    """The finite-difference Newton IK the task used before (independent of the analytic Jacobians)."""
+    """The finite-difference Newton IK the task used before (independent of the analytic Jacobians), on the
+    nominal model: every joint that is not a stage at its compiled reference (qpos0)."""
     m, d = sim.model, mujoco.MjData(sim.model)
     q = {n: sim.position(n) for n in sim.axis_names}
     q.update(fixed)
-    want = kin.tool_yaw(sim.data) if yaw is None else yaw
 
-    def residual(qq):
-        d.qpos[:] = sim.data.qpos
-        d.qpos[sim.built.error_qpos_adr] = 0.0
+    def pose(qq):
+        d.qpos[:] = m.qpos0
         for n, v in qq.items():
             d.qpos[sim.built.axis(n).qpos_adr] = v
         mujoco.mj_kinematics(m, d)
         R = d.xmat[kin.chuck].reshape(3, 3)
         p = R.T @ (d.site_xpos[kin.tip_site] - d.xpos[kin.chuck])
         Rt = R.T @ d.xmat[kin.tool_body].reshape(3, 3)
-        return np.array([p[0] - xy[0], p[1] - xy[1], math.remainder(math.atan2(Rt[1, 0], Rt[0, 0]) - want, 2 * math.pi)])
+        return p, math.atan2(Rt[1, 0], Rt[0, 0])
+
+    want = pose({n: sim.position(n) for n in sim.axis_names})[1] if yaw is None else yaw
+
+    def residual(qq):
+        p, y = pose(qq)
+        return np.array([p[0] - xy[0], p[1] - xy[1], math.remainder(y - want, 2 * math.pi)])
 
     x = np.array([q[n] for n in names])
     for _ in range(20):
@@ -106,11 +111,12 @@ def _fd_solve(sim, kin, names, xy, yaw, fixed):
 @pytest.mark.parametrize("name", ["pick_and_place_gantry", "pick_and_place_wafer_stage"])
 def test_the_analytic_ik_agrees_with_finite_differences_far_below_a_nanometre(name):
     from microrobot.kernel.sim import Simulation
-    from microrobot.tasks.kinematics import ChuckKinematics
+    from microrobot.robot.interface import Robot
 
     s = scenario.load(name, {"layout.axes.x.errors.angle_z_rad": [1e-4, 2e-3]} if name.endswith("gantry") else {})
     sim = Simulation(s)
-    kin = ChuckKinematics(sim)
+    robot = Robot(sim, s.layout)
+    kin = robot.nominal
     z, grip = s.layout.force_axis(), s.layout.gripper_axis
     names = [n for n in sim.axis_names if n not in (z, grip)]
     fixed = {z: sim.position(z) + 1e-3 * s.layout.pressing_direction(z) * -1}
@@ -118,7 +124,7 @@ def test_the_analytic_ik_agrees_with_finite_differences_far_below_a_nanometre(na
         if not any(s.layout.axes[n].kind == "rotary" for n in names) and yaw not in (None, 0.0):
             continue  # no rotary stage to turn the tool
         fd, fd_res = _fd_solve(sim, kin, names, xy, yaw, fixed)
-        new = kin.solve(sim, names, xy, yaw, fixed)
+        new = kin.solve({n: sim.position(n) for n in sim.axis_names}, names, xy, yaw, fixed)
         for n in names:
             assert abs(new[n] - fd[n]) < 1e-11, (n, new[n], fd[n])
         # The solution puts the tip over xy (the residual Newton stops below), independently evaluated:
@@ -126,31 +132,30 @@ def test_the_analytic_ik_agrees_with_finite_differences_far_below_a_nanometre(na
         assert np.max(np.abs(res)) < 1e-12 and np.max(np.abs(fd_res)) < 1e-12
 
 
-# --- a skill through the generator protocol, on a fake simulation --------------------------------
+# --- a skill through the generator protocol, on a fake robot -------------------------------------
 
-class _FakeSim:
-    sensor_names = ["tool", "grip"]
+class _FakeRobot:
+    """The Robot verbs a press uses, recording what it is told (robot/interface.py)."""
+
+    sensor_names = ("tool", "grip")
     time_s = 1.0
 
     def __init__(self):
         self.law, self.modes = None, {}
-        self._axis = {"z": {"control": {"mode": 0}}}
 
-    def set_force_law(self, axis, sensor, desired_n, direction):
-        self.law = (axis, sensor, desired_n, direction)
+    def sensor(self, name):
+        return self.sensor_names.index(name)
 
-    def axis(self, name):
-        return self._axis[name]
-
-    def set_mode(self, axis, mode):
-        self.modes[axis] = mode
+    def set_force(self, axis, sensor, desired_n, direction):
+        self.law = (axis, self.sensor(sensor), desired_n, direction)
+        self.modes[axis] = "force"
 
 
 def test_press_sets_the_law_by_sensor_name_and_fails_its_phase_on_the_deadline():
     from microrobot.kernel.loop import STOP_SENSOR_ABOVE, STOP_TIME
 
-    sim = _FakeSim()
-    ctx = skills.Context(sim=sim, layout=None, phase="release")
+    sim = _FakeRobot()
+    ctx = skills.Context(robot=sim, layout=None, phase="release")
     gen = skills.press(ctx, "z", "tool", 1e-4, -1.0, 0.5)
     stops = next(gen)
     assert sim.law == ("z", 0, 1e-4, -1.0) and sim.modes == {"z": "force"}

@@ -20,7 +20,7 @@ The pick-and-place models time one part's cycle instead (each repeat from a fres
 cycle ends, and with it the run, after ~2.2 s): the demo's tray as `--parts N` sets it (N = 1: the
 slot alone) and one job from its middle slot to site a, the first `steps` steps of the cycle (at most
 the cycle; default 100000 = 2 s at the demo's dt). The resting parts near the tool are MuJoCo bodies
-(tasks/obstacles.py): obstacle_bodies says how many the model has, obstacles_awake_max how many were
+(world/obstacles.py): obstacle_bodies says how many the model has, obstacles_awake_max how many were
 physical at once, obstacle_updates how often the task looked at the resting parts again (its O(N) work: at phase events and when the tool has moved). bare_mj_step_us
 and ratio are null for them: the cycle's states change from phase to phase, so no bare run does the same
 work; compare us_per_step at N parts with N = 1 (same dt, same job).

@@ -26,7 +26,7 @@ positions follow the targets the kernel sets (below): the change is in MuJoCo's 
 contacts, grasps and placements see it; the encoders, which read the stages' joints, do not. Translations commute with the chains' linear stages, so lumping a side's
 members at its root is exact for them; a member below a rotary stage (the hanger and the tool under
 the gantry's theta) expands along the rotation axis (z), where it commutes too. The planner's nominal
-kinematics puts these joints at 0 (tasks/kinematics.py, like the geometric errors): it knows no drift.
+kinematics (robot/nominal.py) has these joints at 0, like the geometric errors: it knows no drift.
 
 Each joint is held by a joint equality (a single joint: q = q0 + c0) whose constant c0 the kernel sets
 to the target before every physics step (`apply`); stiff (solref 2*dt) and near-hard (SOLIMP), it

@@ -194,7 +194,7 @@ class PartsParams:
     wake_distance_m: float = param(1e-4, "m", "pick-and-place: a part not in play (on the tray, or placed) becomes a "
                                    "MuJoCo body with its contacts when a tool geom or the part in play comes this "
                                    "close to touching it (footprints seen from above, or heights), and every part "
-                                   "within half of it is one (tasks/obstacles.py); larger costs solver time while "
+                                   "within half of it is one (world/obstacles.py); larger costs solver time while "
                                    "they rest near the tool", "positive")
     pull_off_n: PullOffParams = section(PullOffParams, "adhesion (van der Waals, electrostatic, capillary)")
     adhesion_range_m: float = param(1e-6, "m", "separation up to which adhesion still pulls (the contact gap)",
@@ -204,7 +204,7 @@ class PartsParams:
 @dataclasses.dataclass(frozen=True)
 class CameraParams:
     """A top-view microscope camera (pick-and-place): MuJoCo's offscreen renderer draws what it sees
-    (tasks/camera.py), and each part is located in its image before the pick (tasks/vision.py)."""
+    (robot/camera.py), and each part is located in its image before the pick (tasks/vision.py)."""
 
     enabled: bool = param(False, "-", "a camera image locates each part before its pick (needs an OpenGL "
                           "platform for MuJoCo's offscreen renderer: EGL, or OSMesa with MUJOCO_GL=osmesa)")
@@ -238,6 +238,19 @@ class CameraParams:
                           "(less contrast)", choices=("coaxial", "diffuse"))
     light_level: float = param(0.8, "-", "the light's intensity (0: dark, 1: full white)", "fraction")
     exposure_s: float = param(0.01, "s", "the robot holds still this long while the image is taken", "nonnegative")
+    # What the robot believes of the camera (robot/camera.py): its calibrated pose is the nominal one off by
+    # these, in the camera's own frame (x, y across the image, yaw about the optical axis).
+    calibration_error_x_m: float = param(0.0, "m", "the calibrated camera pose's error along the camera's x (image "
+                                         "right): every located part is off by it")
+    calibration_error_y_m: float = param(0.0, "m", "the calibrated camera pose's error along the camera's y (image "
+                                         "up)")
+    calibration_error_yaw_rad: float = param(0.0, "rad", "the calibrated camera pose's error about its optical axis: "
+                                             "located yaws are off by it, positions by it times their distance from "
+                                             "the optical axis")
+    noise_std: float = param(0.0, "DN", "image noise: a Gaussian of this standard deviation in grey levels of the "
+                             "8-bit image added to every pixel and channel (seeded by sensors.seed; 0: none; the "
+                             "camera scenarios use 2, a machine-vision CMOS camera's shot noise at half full well)",
+                             "nonnegative")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -364,7 +377,7 @@ def check(layout: LayoutParams, origin) -> LayoutParams:
     return layout
 
 
-MAX_IMAGE_PX = 4096  # MuJoCo's offscreen buffer is sized to the image (tasks/camera.py)
+MAX_IMAGE_PX = 4096  # MuJoCo's offscreen buffer is sized to the image (robot/camera.py)
 
 
 def _check_camera(layout: LayoutParams, n_parts: int, origin) -> None:

@@ -171,7 +171,7 @@ def _add_chuck(spec, parent, layout: LayoutParams, parts_as_geoms: bool) -> None
 
     The wafer is drawn (and touched by the tip) as a disc; parts and fingers touch a box of the same
     top surface (box-box contacts are MuJoCo primitives, exact at the nanometre). Parts that are not
-    in play are not simulated (the task keeps their poses: tasks/part.py); the one in play is the
+    in play are not simulated (the task keeps their poses: world/part.py); the one in play is the
     handled part, a free body (_add_handled_part)."""
     w, p = layout.wafer, layout.parts
     chuck = parent.add_body(name="chuck")
@@ -305,7 +305,7 @@ OBSTACLE_SLEEP_TOLERANCE_M_PER_S = 1e-4  # an obstacle body slower than this (Mu
 def add_obstacle_parts(spec, layout: LayoutParams, count: int) -> None:
     """`count` more free part bodies, obstacle_0 ..., each with the handled part's contacts, with each other
     and with the handled part, parked like it: a part that is not in play (on the tray, or placed) takes
-    one while the tool is near it (tasks/obstacles.py). Two contact monitors each: obstacle_K_tool (with
+    one while the tool is near it (world/obstacles.py). Two contact monitors each: obstacle_K_tool (with
     anything of the tool's chain: fingers, tip) and obstacle_K_part (with the part in play).
 
     They may sleep (MuJoCo's sleeping islands): one resting untouched on the tray or the wafer, slower than
@@ -410,7 +410,7 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     return spec
 
 
-CAMERA = "microscope"  # the camera's name in the model (tasks/camera.py)
+CAMERA = "microscope"  # the camera's name in the model (robot/camera.py)
 
 
 def add_camera(spec, layout: LayoutParams, tool_body: str) -> None:

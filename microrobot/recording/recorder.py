@@ -105,7 +105,7 @@ GAP = "gap/tip_wafer"
 GAP_COLUMN = "tip_gap"  # logged under GAP, in um
 SIGNALS = "signals"
 EVENTS = "events"
-CAMERA = "camera"  # the microscope camera's images (tasks/camera.py), each at the time it was taken
+CAMERA = "camera"  # the microscope camera's images (robot/camera.py), each at the time it was taken
 
 # The least y span a plot shows, by the series' SI unit: a constant signal stays a flat line at its
 # value instead of being autoscaled to floating-point noise (x.pos at 0 +- 1e-22 m reads as chatter).

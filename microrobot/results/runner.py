@@ -97,7 +97,7 @@ def run(scenario: Scenario, out_dir: Path, *, record: bool = True, spawn: bool =
     sim.load_kernel()
     try:
         task = make_task(s, sim)
-    except ScenarioError as exc:  # e.g. a camera where no OpenGL platform exists (tasks/camera.py)
+    except ScenarioError as exc:  # e.g. a camera where no OpenGL platform exists (robot/camera.py)
         raise SetupError(str(exc)) from None
     names, units = sim.columns, sim.units
     try:

@@ -12,8 +12,12 @@ MUJOCO_GL=osmesa asks for OSMesa, and makes its own context, so that `import muj
 depends on it; nothing imports this module unless a camera is on. Without a platform Camera() raises a
 one-line ScenarioError saying what to install (before anything runs).
 
-pixel_to_chuck maps an image point onto a horizontal plane of the chuck frame through the camera's
-true pose (a calibrated camera: intrinsics from the model, extrinsics read from the simulation).
+The image is the sensor's: MuJoCo draws the true state (the camera where the simulation truly has it),
+and layout.camera.noise_std adds Gaussian noise in grey levels (seeded by sensors.seed; none with
+sensors.ideal). The mapping from pixels to the chuck frame is the robot's: the intrinsics from the
+model, the extrinsics from the nominal model at the encoder readings (robot/nominal.py) off by the
+calibration error (layout.camera.calibration_error_*: in the camera's frame, along its x and y and
+about its optical axis). So a drift, a stage error or a calibration error shows in what it locates.
 """
 from __future__ import annotations
 
@@ -48,13 +52,21 @@ def gl_context(width: int, height: int, source: str = "layout.camera"):
 
 
 class Camera:
-    """The layout's camera in the simulation `sim` (module doc). render() -> (H, W, 3) uint8 RGB, row 0 at
-    the top; image right = the camera's +x, image up = its +y. It draws supersampling times the resolution
-    in x and y and averages each pixel's block (a sensor pixel integrates the light over its area)."""
+    """The layout's camera on `robot` (robot/interface.py) in the simulation `sim` (module doc). image() ->
+    (H, W, 3) uint8 RGB, row 0 at the top; image right = the camera's +x, image up = its +y. It draws
+    supersampling times the resolution in x and y and averages each pixel's block (a sensor pixel
+    integrates the light over its area)."""
 
-    def __init__(self, sim, params, source: str = "layout.camera"):
+    def __init__(self, robot, sim, params, sensors=None, source: str = "layout.camera"):
         m = sim.model
-        self.p, self.model = params, m
+        self.p, self.model, self.robot, self._sim = params, m, robot, sim
+        ideal = sensors is None or sensors.ideal
+        self.noise_std = 0.0 if ideal else float(params.noise_std)
+        # Its own stream of sensors.seed (key 18; the pockets' are 16 and 17).
+        self._rng = np.random.default_rng([int(sensors.seed) if sensors is not None else 0, 18])
+        c, s_ = math.cos(params.calibration_error_yaw_rad), math.sin(params.calibration_error_yaw_rad)
+        self._cal_R = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])  # camera from calibrated camera
+        self._cal_p = np.array([params.calibration_error_x_m, params.calibration_error_y_m, 0.0])
         self.id = m.camera("microscope").id
         self.width, self.height = int(params.width_px), int(params.height_px)
         self.ss = int(params.supersampling)
@@ -75,8 +87,16 @@ class Camera:
         else:  # the focal length in pixels, from the model's vertical field of view
             self.focal_px = (self.height / 2) / math.tan(math.radians(m.cam_fovy[self.id]) / 2)
 
+    def image(self) -> np.ndarray:
+        """The sensor's image now: the rendered state with the image noise."""
+        img = self.render(self._sim.data)
+        if self.noise_std > 0.0:
+            noisy = img + self._rng.normal(0.0, self.noise_std, img.shape)
+            img = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+        return img
+
     def render(self, d) -> np.ndarray:
-        """The image of the current state (d's kinematics as the last step left them)."""
+        """The noiseless image of the state in d (its kinematics as the last step left them)."""
         m, level = self.model, self.p.light_level
         head = m.vis.headlight
         saved = (head.ambient.copy(), head.diffuse.copy(), head.specular.copy(), int(head.active))
@@ -102,33 +122,37 @@ class Camera:
                 acc += self._rgb[i::k, j::k]
         return np.flipud((acc + (k * k) // 2) // (k * k)).astype(np.uint8)
 
-    def pixel_to_chuck(self, d, kin, u: float, v: float, z_chuck: float) -> np.ndarray:
-        """Image point (u right, v down, in pixels from the top-left corner of the top-left pixel) on the
-        chuck-frame plane z = z_chuck: (x, y) in the chuck frame [m]."""
-        R = d.cam_xmat[self.id].reshape(3, 3)
-        if self.telecentric:  # a parallel ray through the image point
-            offset = np.array([u - self.width / 2, -(v - self.height / 2), 0.0]) * self.pitch_m
-            origin = kin.to_chuck(d, d.cam_xpos[self.id] + R @ offset)
-            ray = kin.rotation(d).T @ (R @ np.array([0.0, 0.0, -1.0]))
-        else:
-            ray_cam = np.array([u - self.width / 2, -(v - self.height / 2), -self.focal_px])
-            origin = kin.to_chuck(d, d.cam_xpos[self.id].copy())
-            ray = kin.rotation(d).T @ (R @ ray_cam)
-        s = (z_chuck - origin[2]) / ray[2]
-        return (origin + s * ray)[:2]
+    # --- the robot's mapping: the calibrated pose on the nominal model ---------------------------
 
-    def chuck_to_pixel(self, d, kin, p_chuck) -> tuple[float, float]:
-        """Where chuck-frame point p_chuck appears in the image: (u, v) in pixels (pixel_to_chuck's inverse)."""
+    def calibrated_pose(self):
+        """(position, orientation) of the camera as the robot believes it (world frame of the nominal model
+        at the encoders), and the nominal model itself (its chuck frame)."""
+        kin = self.robot.kinematics()
+        p, R = kin.camera_pose(self.id)
+        return p + R @ self._cal_p, R @ self._cal_R, kin
+
+    def pixel_to_chuck(self, u: float, v: float, z_chuck: float) -> np.ndarray:
+        """Image point (u right, v down, in pixels from the top-left corner of the top-left pixel) on the
+        chuck-frame plane z = z_chuck: (x, y) in the robot's chuck frame [m]."""
+        p, R, kin = self.calibrated_pose()
+        return _pixel_to_plane(self, p, R, kin.to_chuck, kin.rotation(), u, v, z_chuck)
+
+    def yaw_in_chuck(self, angle_image: float) -> float:
+        """An image angle (counter-clockwise from the image's +u axis as seen on the screen, v up) as a
+        yaw about the robot's chuck vertical [rad]."""
+        _, R, kin = self.calibrated_pose()
+        Rc = kin.rotation().T @ R
+        return angle_image + math.atan2(Rc[1, 0], Rc[0, 0])
+
+    # --- the truth, for the recorder's marks -----------------------------------------------------
+
+    def true_pixel(self, world, p_chuck) -> tuple[float, float]:
+        """Where true chuck-frame point p_chuck appears in the image (world: world/cell.py PartWorld)."""
+        d, frame = self._sim.data, world.frame
         R = d.cam_xmat[self.id].reshape(3, 3)
-        p_cam = R.T @ (kin.to_world(d, np.asarray(p_chuck, float)) - d.cam_xpos[self.id])
+        p_cam = R.T @ (frame.to_world(d, np.asarray(p_chuck, float)) - d.cam_xpos[self.id])
         s = 1.0 / self.pitch_m if self.telecentric else -self.focal_px / p_cam[2]
         return float(self.width / 2 + s * p_cam[0]), float(self.height / 2 - s * p_cam[1])
-
-    def yaw_in_chuck(self, d, kin, angle_image: float) -> float:
-        """An image angle (counter-clockwise from the image's +u axis as seen on the screen, v up) as a
-        yaw about the chuck's vertical [rad]."""
-        R = kin.rotation(d).T @ d.cam_xmat[self.id].reshape(3, 3)
-        return angle_image + math.atan2(R[1, 0], R[0, 0])
 
     def close(self) -> None:
         """Free the GL resources (also when the task is garbage-collected: a sweep runs many cases in one
@@ -144,3 +168,17 @@ class Camera:
             self.close()
         except Exception:  # interpreter shutdown: nothing left to free into
             pass
+
+
+def _pixel_to_plane(cam, p, R, to_chuck, chuck_R, u: float, v: float, z_chuck: float) -> np.ndarray:
+    """Image point (u, v) of camera `cam` at pose (p, R) (world) on the chuck-frame plane z = z_chuck."""
+    if cam.telecentric:  # a parallel ray through the image point
+        offset = np.array([u - cam.width / 2, -(v - cam.height / 2), 0.0]) * cam.pitch_m
+        origin = to_chuck(p + R @ offset)
+        ray = chuck_R.T @ (R @ np.array([0.0, 0.0, -1.0]))
+    else:
+        ray_cam = np.array([u - cam.width / 2, -(v - cam.height / 2), -cam.focal_px])
+        origin = to_chuck(p)
+        ray = chuck_R.T @ (R @ ray_cam)
+    s = (z_chuck - origin[2]) / ray[2]
+    return (origin + s * ray)[:2]

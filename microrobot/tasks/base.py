@@ -1,6 +1,6 @@
 """What every task is to the runner: hooks with neutral defaults, the stop conditions it states and
-the events it logs. Imports nothing of the kernel (the kinds' params modules and the registry load
-without it).
+the events it logs. Imports nothing of the kernel's machinery (kernel/stop.py is a plain dataclass): the
+kinds' params modules and the registry load without it.
 
 A task starts phases. A phase sets modes, references, gains or switches on the simulation and
 names the conditions that end it (Stop: a time, an axis within a tolerance of a position, a force
@@ -12,27 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 
-
-@dataclasses.dataclass(frozen=True)
-class Stop:
-    """A stop condition as the task layer states it (kernel.STOP_* kinds), with what it means.
-
-    Simulation.set_stops takes any object with kind, index, value, tol and reason; guard and timeout
-    say what firing means to the task (they never reach the kernel)."""
-
-    kind: int
-    index: int = 0
-    value: float = 0.0
-    tol: float = 0.0
-    reason: str = ""  # what holding it means, for the event log (a guard: its message, a template)
-    guard: bool = False  # watched in every phase: firing fails the run (or the part in play)
-    timeout: bool = False  # the phase's deadline: firing fails the phase
-    # STOP_TOOL_MOVED only (kernel/loop.py): the reference geom, two watched axes' qpos addresses (-1: none)
-    # and how far each may move, the anchor (tip x, y, z in the reference frame, the two axes' positions).
-    index2: int = 0
-    axis_adr: tuple = (-1, -1)
-    axis_tol: tuple = (0.0, 0.0)
-    anchor: tuple | None = None
+from microrobot.kernel.stop import Stop  # noqa: F401  (the task layer states its stops with it)
 
 
 @dataclasses.dataclass(frozen=True)

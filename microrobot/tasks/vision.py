@@ -1,4 +1,4 @@
-"""Locating a square part's top face in a top-view image (tasks/camera.py): numpy only.
+"""Locating a square part's top face in a top-view image (robot/camera.py): numpy only.
 
 The method (locate):
   1. brightness L = Rec. 709 luma of the RGB image;
@@ -6,6 +6,9 @@ The method (locate):
      median of the pixels above halfway from it to the brightest; each pixel's weight is its
      brightness between the two, clipped to [0, 1]: 1 inside the lit top face, 0 on the tray and on
      the dark side faces, fractional on the anti-aliased edge (this is what makes it sub-pixel);
+  2a. only the part's neighbourhood counts: the bounding box of the pixels above half weight, grown by
+     MARGIN_PX (an image's noise gives every background pixel above the median a small weight, and
+     hundreds of thousands of them would pull the centroid towards the image's centre);
   3. position: the weighted centroid (first moments / zeroth), pixel centres at i + 0.5;
   4. orientation: a square's second moments are the same in every direction (no principal axis), so
      the angle comes from the fourth-order complex moment c4 = sum w (du - i dv)^4 about the centroid,
@@ -20,6 +23,7 @@ import math
 import numpy as np
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])
+MARGIN_PX = 2  # the part's neighbourhood: its half-weight bounding box grown by this (the edge's blur is < 1 px)
 
 
 def weights(image: np.ndarray) -> np.ndarray:
@@ -30,7 +34,12 @@ def weights(image: np.ndarray) -> np.ndarray:
     if top - bg < 10.0:  # nothing brighter than the tray (8-bit levels)
         return np.zeros_like(L)
     fg = float(np.median(L[L > 0.5 * (bg + top)]))
-    return np.clip((L - bg) / max(fg - bg, 1e-9), 0.0, 1.0)
+    w = np.clip((L - bg) / max(fg - bg, 1e-9), 0.0, 1.0)
+    rows = np.nonzero((w > 0.5).any(axis=1))[0]
+    cols = np.nonzero((w > 0.5).any(axis=0))[0]
+    keep = np.zeros_like(w, dtype=bool)
+    keep[max(rows[0] - MARGIN_PX, 0):rows[-1] + MARGIN_PX + 1, max(cols[0] - MARGIN_PX, 0):cols[-1] + MARGIN_PX + 1] = True
+    return np.where(keep, w, 0.0)
 
 
 def locate(image: np.ndarray) -> tuple[float, float, float, float] | None:

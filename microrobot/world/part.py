@@ -14,7 +14,8 @@ from microrobot.plant.model import PARK_POS_M, PART_PAIRS
 
 
 class HandledPart:
-    """The physical part (see module doc); poses in the chuck frame through `kin` (ChuckKinematics)."""
+    """The physical part (see module doc); poses in the chuck frame through `kin` (world/frame.py ChuckFrame).
+    Its true_* readings are ground truth: for the world, the scorers and the recorder."""
 
     monitors = tuple(name for name, *_ in PART_PAIRS)  # its contact monitors, by name
 
@@ -53,11 +54,11 @@ class HandledPart:
         m.body_gravcomp[self.body] = 1.0
         self.active = False
 
-    def pose(self, d) -> np.ndarray:
+    def true_pose(self, d) -> np.ndarray:
         """Its centre (x, y, z) and yaw in the chuck frame."""
         return self.kin.body_pose(d, self.body)
 
-    def in_fingers(self, sim) -> np.ndarray:
+    def true_in_fingers(self, sim) -> np.ndarray:
         """Its centre relative to the fingers [m]: from the midpoint of the two finger bodies (the
         fingertips on a compliant gripper), in the left one's frame (which turns with the tool), so that
         the difference of two readings is the part's slip in the grip, whatever the stages did between."""
@@ -77,6 +78,6 @@ class HandledPart:
         for name in self.monitors:
             sim.reset_monitor(name)
 
-    def peak_force(self, sim, monitor: str) -> float:
+    def true_peak_force(self, sim, monitor: str) -> float:
         """The largest force contact monitor `monitor` saw since its reset [N]."""
         return float(sim.contacts[sim.monitor_names.index(monitor)]["max_force_n"])

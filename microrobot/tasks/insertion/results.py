@@ -1,7 +1,18 @@
-"""The insertion task's per-pin results (metrics.json `parts`), its summary and the printed table."""
+"""The insertion task's per-pin results (metrics.json `parts`), the scorer that measures them from the
+ground truth, its summary and the printed table.
+
+The scorer is the only part of insertion that reads MuJoCo's state (the pin's true depth, its slip in
+the grip, the true pin-hole forces and the chamfer ratio's window); the phases decide from the encoders
+and the force sensor alone (phases.py), so a pin that slips in the grip can look inserted to the robot
+and is still scored by where it truly is.
+"""
 from __future__ import annotations
 
 import dataclasses
+
+import numpy as np
+
+from microrobot.physics.monitors import ratio_median, reset_vector
 
 from microrobot.tasks.table import fmt
 from microrobot.tasks.table import parts_table as table
@@ -31,6 +42,84 @@ class PinResult:
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+INSERTED_TOLERANCE_M = 5e-6  # inserted: the pin's end within this of task.insert.depth_m after the retract
+
+
+class PinScorer:
+    """What insertion measures of the truth, and when (module doc). world: world/cell.py PartWorld."""
+
+    def __init__(self, world, scenario):
+        from microrobot.tasks.insertion.model import MONITOR, plate_top
+        from microrobot.tasks.insertion.params import chamfer_depth
+
+        self.world, self.sim = world, world.sim
+        self.p = scenario.task
+        self.height = scenario.layout.parts.height_m or scenario.layout.parts.size_m
+        self.plate_top = plate_top(scenario)
+        self.chamfer_depth = chamfer_depth(self.p.hole)
+        self.c = self.sim.contacts[self.sim.monitor_names.index(MONITOR)]
+        self._in_fingers_at_grasp = None
+
+    def depth(self) -> float:
+        """How far the pin's end truly is below the plate's top [m] (negative: above it)."""
+        return float(self.plate_top - (self.world.part.true_pose(self.sim.data)[2] - self.height / 2))
+
+    def begin(self) -> None:
+        reset_vector(self.c)
+        self._in_fingers_at_grasp = None
+
+    def grasped(self) -> None:
+        self._in_fingers_at_grasp = self.world.part.true_in_fingers(self.sim)
+
+    def landed(self, r) -> None:
+        """The approach's landing on the plate: what the pin slid in the grip while carried."""
+        if self._in_fingers_at_grasp is not None:
+            r.slip_in_grip_m = float(np.linalg.norm(self.world.part.true_in_fingers(self.sim) - self._in_fingers_at_grasp))
+
+    def insert_begins(self) -> None:
+        """The chamfer ratio counts while the pin's end is truly within the chamfer."""
+        self.c["ratio_on"] = 1 if self.depth() < self.chamfer_depth else 0
+
+    @property
+    def counting(self) -> bool:
+        return bool(self.c["ratio_on"])
+
+    def insert_check(self, chamfer_crossed: bool) -> None:
+        if chamfer_crossed or (self.c["ratio_on"] and self.depth() >= self.chamfer_depth):
+            self.c["ratio_on"] = 0
+
+    def stop_counting(self) -> None:
+        self.c["ratio_on"] = 0
+
+    def forces(self, r) -> None:
+        r.peak_axial_force_n, r.peak_lateral_force_n = float(self.c["max_axial_n"]), float(self.c["max_lateral_n"])
+
+    def insert_ends(self, r) -> None:
+        self.c["ratio_on"] = 0
+        r.chamfer_force_ratio = ratio_median(self.c["ratio_hist"])
+        r.insertion_depth_m = self.depth()
+        self.forces(r)
+
+    def retracted(self, r) -> tuple:
+        """After the retract: the pin's final depth, whether it is inserted; its pose (for the recorder)."""
+        r.final_depth_m = self.depth()  # released in a through-hole, the pin may drop
+        self.forces(r)
+        want = self.p.insert.depth_m
+        if r.final_depth_m < want - INSERTED_TOLERANCE_M:
+            r.inserted = False
+            if r.insertion_depth_m is not None and r.insertion_depth_m >= want - INSERTED_TOLERANCE_M:
+                r.failure_reason = (f"retract: the pin came out with the gripper (its end {r.final_depth_m * 1e6:.3g} "
+                                    f"um into the hole, wanted {want * 1e6:.3g} um)")
+            else:  # the robot's encoders said it was at depth: the pin had moved in the grip
+                slip = f"; it slid {r.slip_in_grip_m * 1e6:.3g} um in the grip while carried" if r.slip_in_grip_m else ""
+                r.failure_reason = (f"insert: the pin was not at depth when the encoders said so (its end "
+                                    f"{(r.insertion_depth_m or 0.0) * 1e6:.3g} um into the hole, wanted "
+                                    f"{want * 1e6:.3g} um){slip}")
+        else:
+            r.inserted = True
+        return tuple(float(v) for v in self.world.part.true_pose(self.sim.data))
 
 
 def summary(pins: list[PinResult], t_end_s: float) -> dict:

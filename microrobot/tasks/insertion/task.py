@@ -10,20 +10,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from microrobot.control.trajectory import set_hold
-from microrobot.physics.monitors import reset_vector
 from microrobot.plant.model import tray_parts
 from microrobot.tasks.cycle import PartCycleTask
-from microrobot.tasks.insertion.model import MONITOR, plate_top
+from microrobot.tasks.insertion.model import plate_top
 from microrobot.tasks.insertion.params import chamfer_depth
 from microrobot.tasks.insertion.phases import CYCLE, PHASES, PinContext
-from microrobot.tasks.insertion.results import PinResult, pins_table, summary
+from microrobot.tasks.insertion.results import PinResult, PinScorer, pins_table, summary
 
 
 class InsertionTask(PartCycleTask):
     """Runs phases.CYCLE for every pin (module doc)."""
 
-    context, phases, cycle, result = PinContext, PHASES, CYCLE, PinResult
+    context, phases, cycle, result, scorer = PinContext, PHASES, CYCLE, PinResult, PinScorer
     noun, done_word = "pin", "inserted"
     left = "the pin left the workspace at t = {t:.4g} s, at {pos}"
 
@@ -32,9 +30,9 @@ class InsertionTask(PartCycleTask):
         rng = np.random.default_rng([int(scenario.sensors.seed), 16])
         tol = lay.parts.pocket_tolerance_m
         pocket = [tuple(rng.uniform(-tol, tol, 2)) if tol > 0 else (0.0, 0.0) for _ in p.parts]
-        super().__init__(scenario, sim, height=lay.parts.height_m or lay.parts.size_m, plate_top=plate_top(scenario),
-                         chamfer_depth=chamfer_depth(p.hole), monitor=sim.monitor_names.index(MONITOR),
-                         pocket=pocket)
+        top = plate_top(scenario)
+        super().__init__(scenario, sim, height=lay.parts.height_m or lay.parts.size_m, plate_top=top,
+                         plate_top_nominal=top, chamfer_depth=chamfer_depth(p.hole), pocket=pocket)
 
     def initial_parts(self) -> list:
         ctx, out = self.ctx, []
@@ -57,20 +55,19 @@ class InsertionTask(PartCycleTask):
     # --- the cycle's hooks -----------------------------------------------------------------
 
     def begin_cycle(self, ctx) -> None:
-        reset_vector(ctx.sim.contacts[ctx.monitor])
+        ctx.score.begin()
         ctx.landed = ""
-        ctx.in_fingers_at_grasp = None
 
-    def judge(self, sim, r) -> None:
+    def judge(self, r) -> None:
         r.success = bool(r.inserted)
 
-    def on_fail(self, sim, r) -> None:
+    def on_fail(self, r) -> None:
         r.inserted = False
-        self.ctx.forces(r)
+        self.ctx.score.forces(r)
 
-    def clear_axes(self, sim) -> None:
+    def clear_axes(self) -> None:
         ctx = self.ctx
-        sim.contacts[ctx.monitor]["ratio_on"] = 0
+        ctx.score.stop_counting()
         for n in [ctx.z_axis, ctx.grip] + ctx.lateral:
-            sim.set_mode(n, "motion")
-            set_hold(sim.axis(n)["control"]["reference"], sim.position(n))
+            self.robot.set_mode(n, "motion")
+            self.robot.hold(n)

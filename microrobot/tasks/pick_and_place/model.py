@@ -1,9 +1,9 @@
-"""Pick-and-place's additions to the robot model: the obstacle bodies (tasks/obstacles.py) that stand in
+"""Pick-and-place's additions to the robot model: the obstacle bodies (world/obstacles.py) that stand in
 for the resting parts the tool comes near, as many as one disc of the tool's reach can hold."""
 from __future__ import annotations
 
 from microrobot.plant.model import add_obstacle_parts
-from microrobot.tasks.obstacles import pool_size
+from microrobot.tasks.obstacle_pool import pool_size
 
 
 def extend_model(spec, scenario) -> None:

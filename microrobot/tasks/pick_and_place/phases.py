@@ -18,8 +18,6 @@ import dataclasses
 import math
 import time
 
-import numpy as np
-
 from microrobot.tasks import cycle, skills, vision
 from microrobot.tasks.base import Phase, PhaseFailed
 from microrobot.tasks.cycle import GRIP, TOOL, TRAVEL_GUARDS, PartContext
@@ -30,39 +28,37 @@ from microrobot.tasks.pick_and_place.params import PHASES as PHASE_NAMES
 class PickContext(PartContext):
     """One part's cycle (tasks/cycle.py PartContext) and the descent onto a surface."""
 
-    in_fingers_at_grasp: object = None  # the part relative to the fingers at the grasp's end (HandledPart.in_fingers)
-    pocket: list = dataclasses.field(default_factory=list)  # every part's offset in its slot (dx, dy [m], dyaw [rad])
-    camera: object = None  # tasks/camera.py Camera, if layout.camera.enabled
+    pocket: list = dataclasses.field(default_factory=list)  # world: every part's offset in its slot (dx, dy [m], dyaw [rad])
+    camera: object = None  # robot/camera.py Camera, if layout.camera.enabled
     target_xy: tuple = (0.0, 0.0)  # where the pick goes (chuck frame): the slot, or where the camera saw the part
     target_yaw: float = 0.0  # and the tool's yaw for it [rad]
 
-    seen_pose: tuple | None = None  # where the part rested when its image was taken (x, y, z, yaw; chuck frame)
+    seen_pose: tuple | None = None  # world: where the part rested when its image was taken (x, y, z, yaw; chuck frame)
 
     def rest_pose(self):
-        """The part's centre (x, y, z) in its pocket (chuck frame) and its yaw [rad]: as its image saw it,
-        else the pocket's offset from the slot."""
+        """World: the part's centre (x, y, z) in its pocket (chuck frame) and its yaw [rad], where it truly
+        rests: as it lay when its image was taken, where something pushed it, else the pocket's drawn offset
+        from the slot. The robot never sees this: it aims at the slot, or at what its camera measured."""
         if self.seen_pose is not None:
             return self.seen_pose[:3], self.seen_pose[3]
-        if self.moved_pose is not None:  # pushed on the tray while it rested (tasks/obstacles.py)
+        if self.moved_pose is not None:  # pushed on the tray while it rested (world/obstacles.py)
             return self.moved_pose[:3], self.moved_pose[3]
         dx, dy, dyaw = self.pocket[self.index]
         return (self.slot_xy[0] + dx, self.slot_xy[1] + dy, self.z_wafer + self.size / 2), dyaw
 
     def put_in_play(self):
         """The part becomes physical where it rests in its pocket (once per cycle)."""
-        if not self.part.active:
+        if not self.world.part.active:
             centre, yaw = self.rest_pose()
-            self.part.activate(self.sim, centre, yaw)
-            self.task.part_updates.append((self.sim.time_s, self.job.slot, None))
-            self.part.reset_monitors(self.sim)
+            self.world.put_in_play(self.job.slot, centre, yaw)
 
-    def descend(self, surface_z: float, carried: bool = False, monitor: str | None = None):
-        """Fast to the stand-off above `surface_z` (chuck frame), tare, guarded descent to contact."""
+    def descend(self, surface_z: float, carried: bool = False, on_descent=None):
+        """Fast to the stand-off above `surface_z` (chuck frame, nominal), tare, guarded descent to contact."""
         ap = self.p.approach
         depth = self.size if carried else 0.0  # what hangs below the tip's lowest point
         standoff = self.z_for_height(surface_z - self.z_wafer + ap.standoff_m + depth, below_tip=False)
         yield from skills.descend_to_contact(self, self.z_axis, standoff, self.direction, TOOL,
-                                             ap.descent_speed_m_per_s, ap.contact_threshold_n, ap.timeout_s, monitor)
+                                             ap.descent_speed_m_per_s, ap.contact_threshold_n, ap.timeout_s, on_descent)
 
 
 def move(ctx: PickContext):
@@ -79,38 +75,38 @@ def move(ctx: PickContext):
 
 def look(ctx: PickContext):
     """The camera's image of the part in its pocket: the part located in it (tasks/vision.py) becomes the
-    pick's target (its centre, and its yaw for the tool). A tool-mounted camera is first brought over the
+    pick's target (its centre, and its yaw for the tool), mapped to the chuck frame through the camera's
+    calibrated pose on the nominal model (robot/camera.py). A tool-mounted camera is first brought over the
     slot (the tool at yaw 0, the tip offset_*_m away); a fixed one sees the tray as it is."""
-    cam, sim, kin = ctx.camera, ctx.sim, ctx.kin
+    cam, robot = ctx.camera, ctx.robot
     c = ctx.layout.camera
     if c.mount == "tool":
         yield from ctx.move_over((ctx.slot_xy[0] - c.offset_x_m, ctx.slot_xy[1] - c.offset_y_m), 0.0)
     ctx.put_in_play()
-    yield from skills.wait(ctx, max(c.exposure_s, sim.scenario.dt_s), "exposure")
+    yield from skills.wait(ctx, max(c.exposure_s, robot.dt_s), "exposure")
     t0 = time.perf_counter()
-    image = cam.render(sim.data)
+    image = cam.image()
     r = ctx.result
     r.camera_render_wall_s = time.perf_counter() - t0
     found = vision.locate(image)
-    x, y, z, yaw = ctx.part.pose(sim.data)
+    # World: where the part truly lay in the image (for its later put in play, the recorder and the scorer).
+    ctx.seen_pose = ctx.score.seen()
     # Out of play again until its approach (it rests where it is, as the tray's other parts do): a physical
     # part on a chuck that moves would creep on the tray (MuJoCo's regularized friction) after its image.
-    ctx.part.park(sim)
-    ctx.seen_pose = (float(x), float(y), float(z), float(yaw))
-    ctx.task.part_updates.append((sim.time_s, ctx.job.slot, (float(x), float(y), float(z), float(yaw))))
+    ctx.world.park()
+    ctx.task.part_updates.append((robot.time_s, ctx.job.slot, ctx.seen_pose))
     top = ctx.z_wafer + ctx.size
-    marks = {"true": cam.chuck_to_pixel(sim.data, kin, (x, y, top))}
+    marks = {"true": ctx.score.seen_pixel(cam, top)}
     if found is None:
-        ctx.task.images.append((sim.time_s, ctx.job.slot, image, marks))
+        ctx.task.images.append((robot.time_s, ctx.job.slot, image, marks))
         raise PhaseFailed("look: no part in the camera's image")
     u, v, angle, _ = found
     marks["measured"] = (u, v)
-    ctx.task.images.append((sim.time_s, ctx.job.slot, image, marks))
-    mx, my = cam.pixel_to_chuck(sim.data, kin, u, v, top)
-    myaw = cam.yaw_in_chuck(sim.data, kin, angle)
+    ctx.task.images.append((robot.time_s, ctx.job.slot, image, marks))
+    mx, my = cam.pixel_to_chuck(u, v, top)
+    myaw = cam.yaw_in_chuck(angle)
     ctx.target_xy, ctx.target_yaw = (float(mx), float(my)), float(math.remainder(myaw, math.pi / 2))
-    r.location_error_x_m, r.location_error_y_m = float(mx - x), float(my - y)
-    r.location_error_theta_rad = float(math.remainder(myaw - yaw, math.pi / 2))
+    ctx.score.located(r, (mx, my), myaw, ctx.seen_pose)
 
 
 def rotate(ctx: PickContext):
@@ -127,30 +123,21 @@ def approach(ctx: PickContext):
 
 def grasp(ctx: PickContext):
     yield from cycle.grasp(ctx)
-    ctx.in_fingers_at_grasp = ctx.part.in_fingers(ctx.sim)
+    ctx.score.grasped()
     if ctx.p.backstop == "pick":
-        ctx.sim.set_pair_enabled("part_tip", False)
+        ctx.world.set_pair_enabled("part_tip", False)
 
 
 def lift(ctx: PickContext):
-    yield from cycle.lift(ctx, ctx.size, lambda bottom, carried: (
-        f"lift: the part was not carried (its bottom {bottom * 1e3:.4g} mm, the fingers' {carried * 1e3:.4g} mm "
-        "above the chuck)"))
+    yield from cycle.lift(ctx, "part")
 
 
 def place(ctx: PickContext):
-    pl, r, site, sim = ctx.p.place, ctx.result, ctx.site, ctx.sim
-    yield from ctx.descend(ctx.z_wafer, carried=True, monitor="part_wafer")
-    if ctx.in_fingers_at_grasp is not None:
-        r.slip_in_grip_m = float(np.linalg.norm(ctx.part.in_fingers(sim) - ctx.in_fingers_at_grasp))
+    pl = ctx.p.place
+    yield from ctx.descend(ctx.z_wafer, carried=True, on_descent=ctx.score.descent_begins)
+    ctx.score.landed(ctx.result)
     yield from skills.force_hold(ctx, ctx.z_axis, TOOL, pl.force_n, ctx.direction, pl.dwell_s, "dwell")
-    c = sim.contacts[sim.monitor_names.index("part_wafer")]
-    r.force_at_dwell_end_n = float(c["force_n"])
-    x, y = ctx.part.pose(sim.data)[:2]
-    r.pre_release_error_x_m, r.pre_release_error_y_m = float(x - site.x_m), float(y - site.y_m)
-    r.peak_place_force_n = float(c["max_force_n"])
-    if r.peak_place_force_n > pl.max_force_n:
-        raise PhaseFailed(f"place: peak force {r.peak_place_force_n:.3g} N above the limit {pl.max_force_n:g} N")
+    ctx.score.dwell_end(ctx.result, ctx.site)
 
 
 def release(ctx: PickContext):
@@ -165,12 +152,10 @@ def release(ctx: PickContext):
 
 
 def retract(ctx: PickContext):
+    """Z up to the travel height. Whether the part stayed on the wafer is the scorer's to say (the robot
+    cannot see it): judge fails a part that went up with the gripper, and the world takes it away."""
     yield from ctx.up_to_travel()
-    ctx.result.max_grip_force_n = ctx.part.peak_force(ctx.sim, "part_finger_left")
-    bottom = ctx.part.pose(ctx.sim.data)[2] - ctx.size / 2
-    if bottom - ctx.z_wafer > 5e-6:
-        raise PhaseFailed(f"release: the part left the wafer with the gripper (its bottom "
-                          f"{(bottom - ctx.z_wafer) * 1e6:.3g} um above the wafer after the retract)")
+    ctx.score.max_grip(ctx.result, again=True)
     ctx.task.measure(ctx)
     ctx.task.leave_on_wafer(ctx)
 

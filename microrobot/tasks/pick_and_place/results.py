@@ -1,8 +1,16 @@
-"""Pick-and-place's results: one PartResult per part (metrics.json `parts`), the summary and the
-CLI's table."""
+"""Pick-and-place's results: one PartResult per part (metrics.json `parts`), the scorer that measures
+them from the ground truth, the summary and the CLI's table.
+
+The scorer is the only part of this task that reads MuJoCo's state (through the world: world/cell.py):
+the phases call it at the moments its measurements belong to (the grasp's end, the place's touch-down,
+the dwell's end, after the retract), and it never hands a value back to the robot's program.
+"""
 from __future__ import annotations
 
 import dataclasses
+import math
+
+import numpy as np
 
 from microrobot.tasks.table import fmt
 from microrobot.tasks.table import parts_table as table
@@ -41,15 +49,17 @@ class PartResult:
     location_error_y_m: float | None = None
     location_error_theta_rad: float | None = None
     camera_render_wall_s: float | None = None
-    # A resting part touched (tasks/obstacles.py): by what, when and how hard, and, once placed, how far it
+    # A resting part touched (world/obstacles.py): by what, when and how hard, and, once placed, how far it
     # was moved from where it was placed [m] (in metrics.json only when it happened).
     disturbed_by: str = ""
     moved_after_place_m: float | None = None
     final_pose: tuple | None = None  # (x, y, z, yaw) in the chuck frame, for the recorder
+    lifted_m: float | None = None  # after the retract, the part's bottom above the wafer [m] (scorer; judge)
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d.pop("final_pose")
+        d.pop("lifted_m")
         for group in (("pocket_offset_x_m", "pocket_offset_y_m", "pocket_offset_theta_rad"),
                       ("location_error_x_m", "location_error_y_m", "location_error_theta_rad", "camera_render_wall_s")):
             if all(d[k] is None for k in group):  # not in play: metrics.json as without these features
@@ -59,6 +69,108 @@ class PartResult:
             d.pop("disturbed_by")
             d.pop("moved_after_place_m")
         return d
+
+
+LEFT_WAFER_M = 5e-6  # after the retract, a part whose bottom is higher than this above the wafer went with the gripper
+
+
+class PickScorer:
+    """What pick-and-place measures of the truth, and when (module doc). world: world/cell.py PartWorld."""
+
+    def __init__(self, world, scenario):
+        self.world, self.sim = world, world.sim
+        self.p = scenario.task
+        lay = scenario.layout
+        self.size = lay.parts.size_m
+        self._in_fingers_at_grasp = None
+        self._monitor = {n: i for i, n in enumerate(world.sim.monitor_names)}
+
+    def _pose(self):
+        return self.world.part.true_pose(self.sim.data)
+
+    def begin(self) -> None:
+        self._in_fingers_at_grasp = None
+
+    def grasped(self) -> None:
+        """The grasp's end: where the part sits in the fingers (slip_in_grip_m's reference)."""
+        self._in_fingers_at_grasp = self.world.part.true_in_fingers(self.sim)
+
+    def descent_begins(self) -> None:
+        """The place's guarded descent begins: the part-wafer monitor's peak starts here."""
+        self.sim.reset_monitor("part_wafer")
+
+    def landed(self, r) -> None:
+        """The place's touch-down: what the part slid in the grip while carried."""
+        if self._in_fingers_at_grasp is not None:
+            r.slip_in_grip_m = float(np.linalg.norm(self.world.part.true_in_fingers(self.sim) - self._in_fingers_at_grasp))
+
+    def dwell_end(self, r, site) -> None:
+        """The dwell's end, the part still gripped: its force on the wafer, its error, the place's peak."""
+        c = self.sim.contacts[self._monitor["part_wafer"]]
+        r.force_at_dwell_end_n = float(c["force_n"])
+        x, y = self._pose()[:2]
+        r.pre_release_error_x_m, r.pre_release_error_y_m = float(x - site.x_m), float(y - site.y_m)
+        r.peak_place_force_n = float(c["max_force_n"])
+
+    def located(self, r, measured_xy, measured_yaw: float, seen_pose) -> None:
+        """The camera's localization against where the part truly rested when its image was taken."""
+        x, y, _, yaw = seen_pose
+        r.location_error_x_m, r.location_error_y_m = float(measured_xy[0] - x), float(measured_xy[1] - y)
+        r.location_error_theta_rad = float(math.remainder(measured_yaw - yaw, math.pi / 2))
+
+    def seen(self) -> tuple:
+        """Where the part in play rests now (x, y, z, yaw; chuck frame), for the recorder and its put in play."""
+        return tuple(float(v) for v in self._pose())
+
+    def seen_pixel(self, camera, top_z: float) -> tuple[float, float]:
+        """Where the part's top centre truly appears in camera's image (the recorder's green mark)."""
+        x, y = self._pose()[:2]
+        return camera.true_pixel(self.world, (x, y, top_z))
+
+    def max_grip(self, r, again: bool = False) -> None:
+        """The largest grip force on the part since it came into play (again: even if recorded before)."""
+        if r.max_grip_force_n is None or again:
+            r.max_grip_force_n = self.world.part.true_peak_force(self.sim, "part_finger_left")
+
+    def measure(self, r, site, z_wafer: float) -> None:
+        """The part against its site (after the retract, or where a cycle without one ended)."""
+        pose = self._pose()
+        place_at(r, site, pose)
+        r.lifted_m = float(pose[2] - self.size / 2 - z_wafer)
+        self.max_grip(r)
+
+    def judge(self, r) -> None:
+        """r.success and r.failure_reason from what was measured."""
+        p = self.p
+        if r.lifted_m is not None and r.lifted_m > LEFT_WAFER_M:
+            r.success = False
+            r.failure_reason = (f"release: the part left the wafer with the gripper (its bottom {r.lifted_m * 1e6:.3g} "
+                                "um above the wafer after the retract)")
+            return
+        if r.peak_place_force_n is not None and r.peak_place_force_n > p.place.max_force_n:
+            r.success = False
+            r.failure_reason = f"place: peak force {r.peak_place_force_n:.3g} N above the limit {p.place.max_force_n:g} N"
+            return
+        e = (r.placement_error_x_m, r.placement_error_y_m, r.placement_error_theta_rad)
+        r.success = abs(e[0]) <= p.tolerance_m and abs(e[1]) <= p.tolerance_m and abs(e[2]) <= p.tolerance_rad
+        if not r.success:
+            r.failure_reason = (f"placed off its site by x {e[0] * 1e6:.3g} um, y {e[1] * 1e6:.3g} um, theta "
+                                f"{e[2] * 1e3:.3g} mrad (tolerance {p.tolerance_m * 1e6:g} um, "
+                                f"{p.tolerance_rad * 1e3:g} mrad)")
+            pre = (r.pre_release_error_x_m, r.pre_release_error_y_m)
+            if pre[0] is not None and max(abs(pre[0]), abs(pre[1])) <= p.tolerance_m:
+                r.failure_reason = "release: the fingers dragged the part: " + r.failure_reason + \
+                    f"; before the release it was within x {pre[0] * 1e6:.3g} um, y {pre[1] * 1e6:.3g} um"
+
+
+def place_at(r, site, pose) -> None:
+    """Result r's placement errors and final pose for a part at pose (x, y, z, yaw; chuck frame) on `site`."""
+    x, y, z, yaw = (float(v) for v in pose)
+    r.placement_error_x_m = x - site.x_m
+    r.placement_error_y_m = y - site.y_m
+    # A cube looks the same every quarter turn: the error is to the nearest equivalent orientation.
+    r.placement_error_theta_rad = float(math.remainder(yaw - site.theta_rad, math.pi / 2))
+    r.final_pose = (x, y, z, yaw)
 
 
 def summary(results: list[PartResult], t_end_s: float) -> dict:

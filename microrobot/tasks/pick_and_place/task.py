@@ -8,9 +8,9 @@ is cleared, and the run goes on to the next part (the driver: tasks/cycle.py).
 
 What is physical and what is not. The fingers hold the part by MuJoCo's contact forces and friction
 alone: there is no weld, so a part slips when the friction the fingers can give is less than what
-the motion demands. The part in play is a free body (tasks/part.py). Parts not in play (in the tray,
+the motion demands. The part in play is a free body (world/part.py). Parts not in play (in the tray,
 or placed and released) are poses the task keeps in the chuck frame (they ride the chuck) while the
-tool is far from them, and free bodies with their contacts while it is near (tasks/obstacles.py): a
+tool is far from them, and free bodies with their contacts while it is near (world/obstacles.py): a
 finger, the tip or the part in play touching one fails the cycle with the names, the time and the
 force, and the touched part moves as MuJoCo says (a placed one's result then says so: disturbed_by,
 moved_after_place_m, and its error and success as it now lies). The load checks keep this from
@@ -28,20 +28,18 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 
-from microrobot.plant.model import obstacle_name, tray_parts
+from microrobot.plant.model import tray_parts
 from microrobot.tasks.cycle import PartCycleTask
-from microrobot.tasks.obstacles import Obstacles
 from microrobot.tasks.pick_and_place.phases import PHASES, PickContext
-from microrobot.tasks.pick_and_place.results import PartResult, parts_table, summary
+from microrobot.tasks.pick_and_place.results import LEFT_WAFER_M, PartResult, PickScorer, parts_table, place_at, summary
 
 
 class PickAndPlaceTask(PartCycleTask):
     """Runs task.phases for every part (see module doc)."""
 
-    context, phases, result = PickContext, PHASES, PartResult
+    context, phases, result, scorer = PickContext, PHASES, PartResult, PickScorer
 
     def __init__(self, scenario, sim):
         lay = scenario.layout
@@ -51,17 +49,16 @@ class PickAndPlaceTask(PartCycleTask):
         pocket = [(*(rng.uniform(-tol_m, tol_m, 2) if tol_m > 0 else (0.0, 0.0)),
                    rng.uniform(-tol_rad, tol_rad) if tol_rad > 0 else 0.0) for _ in scenario.task.parts]
         pocket = [tuple(float(v) for v in o) for o in pocket]
-        camera = None
+        super().__init__(scenario, sim, pocket=pocket)
         if lay.camera.enabled:  # only then is the renderer imported (it needs an OpenGL platform)
-            from microrobot.tasks.camera import Camera
-            camera = Camera(sim, lay.camera, f"scenario {scenario.name}")
-        super().__init__(scenario, sim, pocket=pocket, camera=camera)
+            from microrobot.robot.camera import Camera
+            self.ctx.camera = self.robot.camera = Camera(self.robot, sim, lay.camera, scenario.sensors,
+                                                          f"scenario {scenario.name}")
         self.cycle = tuple(self.p.phases)
         if tol_m > 0 or tol_rad > 0:
             for r, o in zip(self.parts, pocket):
                 r.pocket_offset_x_m, r.pocket_offset_y_m, r.pocket_offset_theta_rad = o
-        if mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, obstacle_name(0)) >= 0:
-            self.obstacles = Obstacles(sim, self.ctx.kin, self.part, self.part_updates, self._on_moved)
+        if self.world.add_obstacles(self._on_moved):
             for name, pose in self.initial_parts():
                 self.obstacles.add(name, pose, "on the tray")
             self._by_slot = {r.slot: r for r in self.parts}
@@ -87,50 +84,39 @@ class PickAndPlaceTask(PartCycleTask):
     # --- the cycle's hooks -----------------------------------------------------------------
 
     def begin_cycle(self, ctx) -> None:
-        ctx.in_fingers_at_grasp = None
+        ctx.score.begin()
         ctx.seen_pose = None
 
     def end_cycle(self, ctx) -> None:
         if ctx.result.placement_error_x_m is None:  # the cycle had no retract: measure where the part is now
             self.measure(ctx)
 
-    def judge(self, sim, r) -> None:
-        p = self.p
-        e = (r.placement_error_x_m, r.placement_error_y_m, r.placement_error_theta_rad)
-        r.success = abs(e[0]) <= p.tolerance_m and abs(e[1]) <= p.tolerance_m and abs(e[2]) <= p.tolerance_rad
-        if not r.success:
-            r.failure_reason = (f"placed off its site by x {e[0] * 1e6:.3g} um, y {e[1] * 1e6:.3g} um, theta "
-                                f"{e[2] * 1e3:.3g} mrad (tolerance {p.tolerance_m * 1e6:g} um, "
-                                f"{p.tolerance_rad * 1e3:g} mrad)")
-            pre = (r.pre_release_error_x_m, r.pre_release_error_y_m)
-            if pre[0] is not None and max(abs(pre[0]), abs(pre[1])) <= p.tolerance_m:
-                r.failure_reason = "release: the fingers dragged the part: " + r.failure_reason + \
-                    f"; before the release it was within x {pre[0] * 1e6:.3g} um, y {pre[1] * 1e6:.3g} um"
+    def judge(self, r) -> None:
+        self.ctx.score.judge(r)
 
-    def on_fail(self, sim, r) -> None:
-        if r.max_grip_force_n is None:
-            r.max_grip_force_n = self.part.peak_force(sim, "part_finger_left")
+    def on_fail(self, r) -> None:
+        self.ctx.score.max_grip(r)
 
     # --- the handled part ------------------------------------------------------------------
 
     def measure(self, ctx) -> None:
-        """The part against its site: the placement errors, its final pose for the recorder."""
-        r, sim = ctx.result, ctx.sim
-        _place_at(r, ctx.site, self.part.pose(sim.data))
-        self.part_updates.append((sim.time_s, r.slot, r.final_pose))
-        if r.max_grip_force_n is None:
-            r.max_grip_force_n = self.part.peak_force(sim, "part_finger_left")
+        """The scorer's measurement of the part against its site; its final pose for the recorder."""
+        r = ctx.result
+        ctx.score.measure(r, ctx.site, ctx.z_wafer)
+        self.part_updates.append((ctx.robot.time_s, r.slot, r.final_pose))
 
     def leave_on_wafer(self, ctx) -> None:
-        """The part stays where the retract left it (measured): out of play, a resting part there."""
-        if self.obstacles is not None:
-            self.obstacles.add(ctx.job.slot, ctx.result.final_pose, f"on site {ctx.site.name}", ctx.result)
+        """World: the part stays where the retract left it (measured), out of play, a resting part there;
+        one that went up with the gripper is taken away (the scorer fails it)."""
+        r = ctx.result
+        if self.obstacles is not None and not (r.lifted_m is not None and r.lifted_m > LEFT_WAFER_M):
+            self.obstacles.add(ctx.job.slot, r.final_pose, f"on site {ctx.site.name}", r)
         self.park(ctx)
 
     def _on_moved(self, entry) -> None:
-        """A resting part was touched or pushed (tasks/obstacles.py): a placed one is measured and judged
+        """A resting part was touched or pushed (world/obstacles.py): a placed one is measured and judged
         again where it now lies; a tray part is picked from there."""
-        t = self.ctx.sim.time_s
+        t = self.robot.time_s
         r = entry.result if entry.result is not None else self._by_slot.get(entry.name)
         what = f"part {entry.name} ({entry.where})"
         if entry.pose is None:
@@ -147,17 +133,7 @@ class PickAndPlaceTask(PartCycleTask):
             return
         x0, y0 = r.final_pose[:2]
         r.moved_after_place_m = math.hypot(entry.pose[0] - x0, entry.pose[1] - y0) + (r.moved_after_place_m or 0.0)
-        _place_at(r, self.sites[r.site], entry.pose)
-        self.judge(self.ctx.sim, r)
+        place_at(r, self.sites[r.site], entry.pose)
+        self.judge(r)
         if not r.success:
             r.failure_reason = f"disturbed after its placement ({entry.touched}): " + r.failure_reason
-
-
-def _place_at(r, site, pose) -> None:
-    """Result r's placement errors and final pose for a part at pose (x, y, z, yaw; chuck frame) on `site`."""
-    x, y, z, yaw = (float(v) for v in pose)
-    r.placement_error_x_m = x - site.x_m
-    r.placement_error_y_m = y - site.y_m
-    # A cube looks the same every quarter turn: the error is to the nearest equivalent orientation.
-    r.placement_error_theta_rad = float(math.remainder(yaw - site.theta_rad, math.pi / 2))
-    r.final_pose = (x, y, z, yaw)
