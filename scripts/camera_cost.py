@@ -24,14 +24,15 @@ N = 10
 def cost(name: str, supersampling: int | None) -> tuple[float, float, float]:
     s = scenario_mod.load(name, {} if supersampling is None else {"layout.camera.supersampling": supersampling})
     sim = Simulation(s)
-    ctx = make_task(s, sim).ctx
-    lay, kin, d = s.layout, ctx.kin, sim.data
+    task = make_task(s, sim)
+    ctx = task.ctx
+    lay, d = s.layout, sim.data
     sx, sy = part_slot(lay, 0, 0)
     if lay.camera.mount == "tool":  # the camera over the slot, as the task brings it
-        for axis, v in kin.solve(sim, ctx.lateral, (sx - lay.camera.offset_x_m, sy - lay.camera.offset_y_m), 0.0,
-                                 {}).items():
+        for axis, v in task.robot.solve(ctx.lateral, (sx - lay.camera.offset_x_m, sy - lay.camera.offset_y_m), 0.0,
+                                        {}).items():
             d.qpos[sim.built.axis(axis).qpos_adr] = v
-    ctx.part.activate(sim, (sx, sy, ctx.z_wafer + ctx.size / 2), 0.003)
+    task.part.activate(sim, (sx, sy, ctx.z_wafer + ctx.size / 2), 0.003)
     mujoco.mj_forward(sim.model, d)
     t0 = time.perf_counter()
     ctx.camera.render(d)  # the first: GL warm-up

@@ -4,7 +4,7 @@ errors, and a machine without an OpenGL platform.
 
 The camera tests need an OpenGL platform for MuJoCo's offscreen renderer (EGL: Mesa's libegl1
 libegl-mesa0 libgl1-mesa-dri libgbm1, or a GPU driver); without one they fail with the install line
-(tasks/camera.py INSTALL), they are never skipped."""
+(robot/camera.py INSTALL), they are never skipped."""
 from __future__ import annotations
 
 import math
@@ -29,15 +29,15 @@ SUB_PIXEL_PX = 0.1  # the stated accuracy: the located centre within a tenth of 
 ANGLE_RAD = 0.5e-3  # and its orientation within 0.5 mrad
 
 
-def _localization_errors(name: str, n: int = 6, seed: int = 3):
+def _localization_errors(name: str, n: int = 6, seed: int = 3, noise_std: float = 0.0):
     """Located minus true pose of the handled part, put at n random poses within the pocket tolerance
     around slots of the tray, the camera where the task takes its image (tool mount: the tool brought
     over the slot by the planner's IK). Returns (errors in px (x, y), angle errors [rad], pixel pitch [m])."""
-    s = scenario_mod.load(name)
+    s = scenario_mod.load(name, {"layout.camera.noise_std": noise_std})
     sim = Simulation(s)
     task = make_task(s, sim)
     ctx, cam, lay = task.ctx, task.ctx.camera, s.layout
-    m, d, kin = sim.model, sim.data, ctx.kin
+    m, d, robot = sim.model, sim.data, task.robot
     rng = np.random.default_rng(seed)
     tol_m, tol_rad = lay.parts.pocket_tolerance_m, lay.parts.pocket_tolerance_rad
     errs, angles = [], []
@@ -45,22 +45,33 @@ def _localization_errors(name: str, n: int = 6, seed: int = 3):
         i, j = k % lay.parts.rows, k % lay.parts.cols
         sx, sy = part_slot(lay, i, j)
         if lay.camera.mount == "tool":
-            q = kin.solve(sim, ctx.lateral, (sx - lay.camera.offset_x_m, sy - lay.camera.offset_y_m), 0.0, {})
+            q = robot.solve(ctx.lateral, (sx - lay.camera.offset_x_m, sy - lay.camera.offset_y_m), 0.0, {})
             for axis, v in q.items():
                 d.qpos[sim.built.axis(axis).qpos_adr] = v
+                sim.axis(axis)["encoder"]["x_m"] = v  # the robot's encoders read where the stage is put
         x, y = sx + rng.uniform(-tol_m, tol_m), sy + rng.uniform(-tol_m, tol_m)
         yaw = rng.uniform(-tol_rad, tol_rad) if k else 0.0  # the first along the pixel grid (the worst case)
-        ctx.part.activate(sim, (x, y, ctx.z_wafer + ctx.size / 2), yaw)
+        task.part.activate(sim, (x, y, ctx.z_wafer + ctx.size / 2), yaw)
         mujoco.mj_forward(m, d)
-        found = vision.locate(cam.render(d))
+        found = vision.locate(cam.image())  # the sensor's image: the render, with its noise
         assert found is not None
         u, v, angle, area = found
-        mx, my = cam.pixel_to_chuck(d, kin, u, v, ctx.z_wafer + ctx.size)
-        true = ctx.part.pose(d)
+        mx, my = cam.pixel_to_chuck(u, v, ctx.z_wafer + ctx.size)
+        true = task.part.true_pose(d)
         errs.append((mx - true[0], my - true[1]))
-        angles.append(math.remainder(cam.yaw_in_chuck(d, kin, angle) - true[3], math.pi / 2))
+        angles.append(math.remainder(cam.yaw_in_chuck(angle) - true[3], math.pi / 2))
     pitch = lay.camera.field_of_view_m / lay.camera.width_px
     return np.array(errs) / pitch, np.array(angles), pitch
+
+
+@pytest.mark.parametrize("name", [TOOL, FIXED])
+def test_localization_stays_sub_pixel_under_the_image_noise_of_a_real_sensor(name):
+    """The same with the camera scenarios' 2 grey levels of noise per pixel: the locator weighs only the
+    part's neighbourhood (vision.py MARGIN_PX), so the noise on the rest of the image does not pull it."""
+    err_px, err_rad, pitch = _localization_errors(name, noise_std=2.0)
+    print(f"{name} (noise 2 DN): worst |error| {np.abs(err_px).max():.4f} px, {np.abs(err_rad).max() * 1e6:.1f} urad")
+    assert np.abs(err_px).max() < SUB_PIXEL_PX
+    assert np.abs(err_rad).max() < ANGLE_RAD
 
 
 @pytest.mark.parametrize("name", [TOOL, FIXED])
@@ -82,13 +93,14 @@ def test_the_located_centre_moves_with_the_part_by_a_fraction_of_a_pixel():
     pixel grid (the worst case: without layout.camera.supersampling it moves by 0 or 1/2 px)."""
     s = scenario_mod.load(FIXED)
     sim = Simulation(s)
-    ctx = make_task(s, sim).ctx
+    task = make_task(s, sim)
+    ctx = task.ctx
     cam, d = ctx.camera, sim.data
     pitch = s.layout.camera.field_of_view_m / s.layout.camera.width_px
     sx, sy = part_slot(s.layout, 0, 0)
     us = []
     for dx in (0.0, pitch / 3):
-        ctx.part.activate(sim, (sx + 3e-6 + dx, sy, ctx.z_wafer + ctx.size / 2))
+        task.part.activate(sim, (sx + 3e-6 + dx, sy, ctx.z_wafer + ctx.size / 2))
         mujoco.mj_forward(sim.model, d)
         us.append(vision.locate(cam.render(d))[0])
     assert us[1] - us[0] == pytest.approx(1 / 3, abs=0.05)
@@ -163,7 +175,7 @@ def test_without_an_opengl_platform_a_camera_scenario_stops_with_the_install_lin
     script = ("import sys; from microrobot.schema import scenario; from microrobot.results.runner import run; "
               f"run(scenario.load('pick_and_place_gantry', {{'duration_s': 0.01}}), __import__('pathlib').Path("
               f"{str(tmp_path / 'p')!r}), record=False, progress=False); "
-              "print(sorted(m for m in sys.modules if m in ('microrobot.tasks.camera', 'mujoco.egl', 'OpenGL')))")
+              "print(sorted(m for m in sys.modules if m in ('microrobot.robot.camera', 'mujoco.egl', 'OpenGL')))")
     r = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr
