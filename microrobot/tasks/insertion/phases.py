@@ -238,6 +238,7 @@ def insert(ctx: PinContext):
 
 
 def _end_insert(ctx: PinContext, jammed: bool) -> None:
+    ctx.result.encoder_depth_m = ctx.pin_depth()  # the robot's own belief, beside the scorer's truth
     ctx.score.insert_ends(ctx.result)
     ctx.hold([ctx.z_axis] + ctx.lateral)
     ctx.result.jammed = jammed

@@ -29,6 +29,10 @@ class PinResult:
     inserted: bool = False
     insertion_depth_m: float | None = None  # the pin's end below the plate's top when the insertion ended
     final_depth_m: float | None = None  # and after the release and retract (a through-hole: it may drop)
+    # What the robot believed insertion_depth_m was when it ended the insertion: from the Z encoder on the
+    # nominal model, the pin's end hanging where the fingers hold it (the difference is the pin's slip in
+    # the grip, or the drift, that the robot cannot sense).
+    encoder_depth_m: float | None = None
     peak_axial_force_n: float | None = None
     peak_lateral_force_n: float | None = None
     chamfer_force_ratio: float | None = None  # median |lateral| / |axial| while the end was within the chamfer
