@@ -12,8 +12,8 @@ ports only; robosuite hands its controllers corrupted observations: the same ide
                 time, an encoder within a tolerance, a force-sensor threshold)
   nominal       the layout's kinematics at the encoder readings (robot/nominal.py): tip_height(),
                 tip_in_chuck(), tool_yaw(), solve(...) (the lateral IK)
-  commands      hold, ramp, move, follow, set_mode, set_force, tare, set_gains, end_run; wait_for(stops)
-                states what ends the robot's current step, in observed quantities only
+  commands      hold, ramp, move, follow, set_mode, set_force, grip, release, tare, set_gains, end_run;
+                check_stops(stops): what ends the robot's current step must be an observed quantity
 
 It never reads MuJoCo's state for the task: the encoders and the force sensors are the kernel's sensor
 records (what the servo itself reads), the nominal model a scratch MjData of its own.
@@ -168,6 +168,26 @@ class Robot:
 
     def set_desired_force(self, axis: str, desired_n: float) -> None:
         self._control[axis]["force"]["desired_n"] = desired_n
+
+    def grip(self, force_n: float, sensor: str = "grip") -> None:
+        """Close the gripper under force control until `sensor` reads force_n (closing presses)."""
+        axis = self.layout.gripper_axis
+        self.set_force_law(axis, sensor, force_n, -1.0)
+        self.set_mode(axis, "force")
+
+    def release(self, open_position: float) -> float:
+        """Open the gripper to open_position under motion control; returns the move's end time [s]."""
+        axis = self.layout.gripper_axis
+        self.set_mode(axis, "motion")
+        return self.move({axis: open_position})
+
+    def check_stops(self, stops) -> list:
+        """The stops a robot's step waits on, checked to be observed quantities (OBSERVED_STOPS)."""
+        for st in stops:
+            if st.kind not in OBSERVED_STOPS:
+                raise ValueError(f"a robot's stop must be one it can observe (time, an encoder, a force sensor): "
+                                 f"kind {st.kind} ({st.reason!r}) is the world's")
+        return list(stops)
 
     def tare(self, sensor: str) -> None:
         """Zero force sensor `sensor` at its next sample."""

@@ -244,7 +244,7 @@ class PartCycleTask(Task):
             else:
                 self._fail(str(exc))
             return
-        self._phase_stops = list(stops)
+        self._phase_stops = self.robot.check_stops(stops)
         self._arm()
 
     def _arm(self) -> None:

@@ -138,8 +138,7 @@ def grasp(ctx: Context, axis: str, sensor: str, gap_position: float, close_speed
     fired = yield [Stop(STOP_SENSOR_ABOVE, index=index, value=touch_n, reason="touch"), deadline(t0 + timeout_s)]
     if fired.timeout:
         raise PhaseFailed(f"{ctx.phase}: the fingers did not touch the part within {timeout_s:g} s")
-    robot.set_force_law(axis, sensor, force_n, -1.0)
-    robot.set_mode(axis, "force")
+    robot.grip(force_n, sensor)
     fired = yield [Stop(STOP_SENSOR_ABOVE, index=index, value=0.95 * force_n, reason="grip force"),
                    deadline(t0 + timeout_s)]
     if fired.timeout:
