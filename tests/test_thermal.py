@@ -1,6 +1,11 @@
-"""Thermal drift (physics/thermal.py): the tip's drift against the wafer is the structural loop's sum of
-alpha * dT * L, with the lengths read here from the compiled model's geoms (not from the builder's
-bookkeeping), linear in dT, zero at dT = 0; bad input is a one-line error naming the key."""
+"""Thermal drift (physics/thermal.py): the drift is prescribed (the chains' roots translated by the sum of
+alpha * dT * L over each chain's members); these tests check what MuJoCo makes of it against a sum written
+here, with the lengths read from the compiled model's geoms and the alphas from the layout's thermal
+section (not from the builder's bookkeeping, plant/structure.py thermal_members, or physics/thermal.py's
+functions), and the temperature history from its closed form written here: the shipped scenarios' drift
+per kelvin, linear in dT, zero at dT = 0, a single member's ramp; bad input is a one-line error naming
+the key."""
+import json
 import math
 
 import mujoco
@@ -57,15 +62,37 @@ def _geom_box(m, d, name: str) -> tuple[np.ndarray, np.ndarray]:
     return d.geom_xpos[g].copy(), size
 
 
-def _loop_from_geometry(layout: str, lt: thermal.LayoutThermalParams) -> tuple[np.ndarray, float]:
-    """sum of side * alpha * L over the loop from the compiled model's geoms [m/K], and the tip's height
-    above the wafer that the z lengths add up to."""
-    s = scenario.from_raw(_raw(layout, 0.0), "<test>")
+def _alpha(lt, member: str) -> float:
+    """The member's expansion coefficient [1/K] read off the layout's thermal section: its material's
+    alpha_<material>_per_k (the section's fields, not LayoutThermalParams.alpha)."""
+    return getattr(lt, f"alpha_{getattr(lt, member)}_per_k")
+
+
+def _first_order(t: float, delta: float, start: float, ramp: float, tau: float) -> float:
+    """dT(t) [K] of tau * y' = u - y, y(start) = 0, for u a ramp from 0 to delta over [start, start + ramp]
+    then held (ramp > 0, tau > 0), solved by hand: during the ramp y = r * (s - tau * (1 - exp(-s/tau)))
+    with r = delta / ramp and s = t - start; after it y relaxes from its value at the ramp's end to delta."""
+    r, s = delta / ramp, t - start
+    if s <= 0.0:
+        return 0.0
+    if s <= ramp:
+        return r * (s - tau * (1.0 - math.exp(-s / tau)))
+    y_end = r * (ramp - tau * (1.0 - math.exp(-ramp / tau)))
+    return delta - (delta - y_end) * math.exp(-(s - ramp) / tau)
+
+
+def _loop_from_geometry(layout: str, s=None) -> tuple[np.ndarray, float, dict]:
+    """sum of side * alpha * L over the loop from the compiled model's geoms [m/K] (alpha: _alpha, from
+    the layout's thermal section), the tip's height above the wafer that the z lengths add up to, and
+    the z lengths themselves ({member: [(side, L)]}, side +1 tool chain, -1 work chain). s: the scenario
+    whose layout is built (default: this file's, on `layout`)."""
+    s = s if s is not None else scenario.from_raw(_raw(layout, 0.0), "<test>")
+    lt = s.layout.thermal
     m = model.build(s.layout, s.dt_s).model
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     box = lambda n: _geom_box(m, d, n)  # noqa: E731
-    a = lt.alpha
+    a = lambda member: _alpha(lt, member)  # noqa: E731
     tip_c, _ = box("tip")
     tip_low = tip_c[2] - s.layout.tool.tip_radius_m
     hanger_c, hanger_h = box("hanger")
@@ -99,13 +126,47 @@ def _loop_from_geometry(layout: str, lt: thermal.LayoutThermalParams) -> tuple[n
     # The loop closes: the z lengths carry the base top to the tip, and to the wafer surface.
     assert base_top + sum(L for _, L in lengths_z) == pytest.approx(tip_low, abs=1e-12)
     assert base_top + sum(L for _, L in work_z) == pytest.approx(wafer_c[2] + wafer_h[2], abs=1e-12)
-    return total, tip_low - (wafer_c[2] + wafer_h[2])
+    z = {}
+    for side, lengths in ((1, lengths_z), (-1, work_z)):
+        for n, L in lengths:
+            z.setdefault(n, []).append((side, L))
+    return total, tip_low - (wafer_c[2] + wafer_h[2]), z
+
+
+@pytest.mark.parametrize("name, layout", [("thermal_drift_gantry", "gantry"),
+                                          ("thermal_drift_wafer_stage", "wafer_stage")])
+def test_shipped_drift_per_kelvin_is_the_sum_over_the_compiled_geometry(run_scenario, name, layout):
+    """`microrobot run thermal_drift_<layout>`: metrics.json's drift per kelvin (MuJoCo's displacement of
+    the tool chain's root minus the work chain's, over the machine's dT at the end) equals the sum of
+    side * alpha * L over the members, lengths from the compiled geoms, alphas from the layout's thermal
+    section. Its tolerance, 1e-4 relative (0.12 nm/K in z; measured 1.2e-5 at most): the joint equalities
+    lag their target by their sag, ~1e-11 m (physics/thermal.py SOLIMP); a length 10 um of aluminium off
+    (0.23 nm/K), or any member but the 0.5 mm wafer in another material, is more than that."""
+    r = run_scenario(name)
+    assert r.status == "ok", r.message
+    record = json.loads((r.out_dir / "metrics.json").read_text())
+    block = record["thermal"]
+    assert set(block) == {"model", "delta_t_k", *(f"tip_wafer_drift_{a}_m" for a in "xyz"),
+                          *(f"drift_per_k_{a}_m_per_k" for a in "xyz")}  # no self-agreement (loop_drift_*)
+    assert block["model"].startswith("prescribed: rigid translations of the tool and work chain roots")
+    s = scenario.load(name)
+    per_kelvin, _, _ = _loop_from_geometry(layout, s)
+    measured = np.array([block[f"drift_per_k_{a}_m_per_k"] for a in "xyz"])
+    big = np.abs(per_kelvin) > 1e-9
+    assert big[2] and (layout == "gantry") != big[1]  # the wafer stage's arm drifts in y too
+    np.testing.assert_allclose(measured[big], per_kelvin[big], rtol=1e-4)
+    assert np.all(np.abs(measured[~big]) < 1e-12)
+    # per kelvin of the machine's dT at the run's end, the first-order response to its step (written here)
+    h = s.thermal
+    assert h.ramp_s == 0.0 and not h.members
+    dT = h.delta_t_k * (1.0 - math.exp(-(record["t_end_s"] - h.start_s) / h.time_constant_s))
+    assert block["delta_t_k"] == pytest.approx(dT, rel=1e-12)
+    np.testing.assert_allclose([block[f"tip_wafer_drift_{a}_m"] / dT for a in "xyz"], measured, rtol=1e-12)
 
 
 @pytest.mark.parametrize("layout", ["gantry", "wafer_stage"])
 def test_drift_is_the_loop_sum_and_linear_in_delta_t(layout):
-    lt = scenario.from_raw(_raw(layout, 0.0), "<test>").layout.thermal
-    per_kelvin, gap = _loop_from_geometry(layout, lt)
+    per_kelvin, gap, _ = _loop_from_geometry(layout)
     assert gap == pytest.approx(5e-3, rel=1e-9)  # the clearance: what the tool side does not span
     settled = -math.expm1(-DURATION / TAU)  # each member's dT / step at the run's end
     cold = _tip_against_wafer(_held(layout, 0.0))
@@ -141,14 +202,20 @@ def test_zero_delta_t_is_zero_drift_and_nothing_built():
 
 
 def test_per_member_history_moves_only_that_member():
-    """Only the posts (column) warm, by a ramp: the drift is alpha_posts * dT(t) * L_posts alone."""
-    sim = _held("wafer_stage", 0.0, members={"posts": {"delta_t_k": 2.0, "ramp_s": 0.1, "time_constant_s": TAU}})
-    lt = sim.scenario.layout.thermal
-    L = next(L for m, side, L in sim.built.thermal_loop if m == "posts")
-    dT = thermal.member_temperature(sim.time_s, 2.0, 0.0, 0.1, TAU)
+    """Only the posts (column) warm, by a ramp: the drift is alpha_posts * dT(t) * L_posts alone, with the
+    column's height read from its compiled geom, the alpha from the layout's thermal section and dT(t)
+    the first-order ramp response solved in this file (_first_order). The ramp ends 2 tau before the
+    run does: dT is then 2.3 % short of the step's (a step, or a ramp without the lag, would fail)."""
+    sim = _held("wafer_stage", 0.0, members={"posts": {"delta_t_k": 2.0, "ramp_s": 0.3, "time_constant_s": TAU}})
+    (side, L), = _loop_from_geometry("wafer_stage")[2]["posts"]
+    assert side == 1 and L > 0  # the column stands up from the base's top
+    dT = _first_order(sim.time_s, 2.0, 0.0, 0.3, TAU)
+    assert dT < 0.98 * 2.0
     stats = sim.thermal_stats()
-    assert stats["tip_wafer_drift_z_m"] == pytest.approx(lt.alpha("posts") * dT * L[2], rel=1e-3)
+    assert stats["tip_wafer_drift_z_m"] == pytest.approx(_alpha(sim.scenario.layout.thermal, "posts") * dT * L,
+                                                         rel=1e-3)
     assert abs(stats["tip_wafer_drift_y_m"]) < 1e-12
+    assert all(stats[f"drift_per_k_{a}_m_per_k"] is None for a in "xyz")  # a member has its own history
 
 
 def test_member_temperature_is_the_first_order_response():
@@ -162,6 +229,8 @@ def test_member_temperature_is_the_first_order_response():
             if k % 10000 == 0:
                 assert thermal.member_temperature(t, 1.5, start, ramp, tau) == pytest.approx(
                     u if tau == 0 else y, abs=2e-4)
+                if ramp > 0 and tau > 0:  # this file's own closed form (the per-member test's reference)
+                    assert _first_order(t, 1.5, start, ramp, tau) == pytest.approx(y, abs=2e-4)
             y += dt / tau * (u - y) if tau > 0 else 0.0
 
 

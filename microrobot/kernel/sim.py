@@ -203,25 +203,25 @@ class Simulation:
         mujoco.mj_kinematics(self.model, d)
         return np.array([d.xpos[self.built.thermal_bodies[0]], d.xpos[self.built.thermal_bodies[1]]])
 
-    def thermal_stats(self) -> dict[str, float] | None:
-        """Thermal drift (physics/thermal.py), None without a [thermal] history: the tip's drift against the
-        wafer from MuJoCo's poses, the tool chain root's displacement minus the work chain root's since the
-        start (every stage sits above these roots: the stages' own motion is not in it), world x, y, z [m];
-        and the loop's sum of side * alpha * dT(t) * L at the same time (loop_drift_*), with the machine's
-        temperature change then and, where every member follows the machine's history, the drift per
-        kelvin of it (drift_per_k_*; else None)."""
+    def thermal_stats(self) -> dict[str, float | str | None] | None:
+        """Thermal drift (physics/thermal.py), None without a [thermal] history. The drift is prescribed
+        (`model`: physics/thermal.py MODEL): the kernel translates the tool and work chains' roots rigidly by
+        the sum of alpha * dT(t) * L over each chain's members. Reported is MuJoCo's result of it: the tip's
+        drift against the wafer from MuJoCo's poses, the tool chain root's displacement minus the work chain
+        root's since the start (every stage sits above these roots, so the stages' own motion is not in it),
+        world x, y, z [m]; the machine's temperature change then; and, where every member follows the
+        machine's history, the drift per kelvin of it (drift_per_k_*; else None)."""
         if not self.built.thermal_joints:
             return None
         s, t = self.scenario, self.time_s
         now = self._root_positions()
         drift = (now[0] - self._thermal_home[0]) - (now[1] - self._thermal_home[1])
-        loop = thermal.expected_drift(s.thermal, s.layout.thermal, self.built.thermal_loop, t)
         h = s.thermal
-        out = {"delta_t_k": float(thermal.member_temperature(t, h.delta_t_k, h.start_s, h.ramp_s, h.time_constant_s))}
+        out: dict[str, float | str | None] = {
+            "model": thermal.MODEL,
+            "delta_t_k": float(thermal.member_temperature(t, h.delta_t_k, h.start_s, h.ramp_s, h.time_constant_s))}
         for i, axis in enumerate("xyz"):
             out[f"tip_wafer_drift_{axis}_m"] = float(drift[i])
-        for i, axis in enumerate("xyz"):
-            out[f"loop_drift_{axis}_m"] = float(loop[i])
         whole = not h.members and out["delta_t_k"] != 0.0  # one history for every member: drift per kelvin
         for i, axis in enumerate("xyz"):
             out[f"drift_per_k_{axis}_m_per_k"] = float(drift[i]) / out["delta_t_k"] if whole else None

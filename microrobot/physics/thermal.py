@@ -22,11 +22,16 @@ chain sits) moves by the sum of its members' expansions,
 
 and the tip's drift against the wafer is s_tool - s_work. The model (plant/model.py) builds it as
 MuJoCo slide joints at the two chain roots (one per world axis the side's members reach along), whose
-positions follow the targets the kernel sets (below): the change is in MuJoCo's geometry, so
-contacts, grasps and placements see it; the encoders, which read the stages' joints, do not. Translations commute with the chains' linear stages, so lumping a side's
-members at its root is exact for them; a member below a rotary stage (the hanger and the tool under
-the gantry's theta) expands along the rotation axis (z), where it commutes too. The planner's nominal
-kinematics (robot/nominal.py) has these joints at 0, like the geometric errors: it knows no drift.
+positions follow the targets the kernel sets (below): the drift is prescribed, two rigid translations
+of the chain roots, not a structural simulation (no member's geom grows, no temperature gradient bends
+a member; metrics.json's thermal.model says so, MODEL). The roots' displacements are in MuJoCo's
+geometry, so contacts, grasps and placements see them; the encoders, which read the stages' joints, do
+not. metrics.json's thermal block reports MuJoCo's displacements (kernel/sim.py thermal_stats), which
+tests/test_thermal.py checks against a sum of its own over lengths read from the compiled geoms.
+Translations commute with the chains' linear stages, so lumping a side's members at its root is exact
+for them; a member below a rotary stage (the hanger and the tool under the gantry's theta) expands
+along the rotation axis (z), where it commutes too. The planner's nominal kinematics
+(robot/nominal.py) has these joints at 0, like the geometric errors: it knows no drift.
 
 Each joint is held by a joint equality (a single joint: q = q0 + c0) whose constant c0 the kernel sets
 to the target before every physics step (`apply`); stiff (solref 2*dt) and near-hard (SOLIMP), it
@@ -59,13 +64,17 @@ import dataclasses
 import math
 
 import numba
-import numpy as np
 
 from microrobot.schema.params import ScenarioError, param
 
 MATERIALS = ("steel", "aluminium", "granite", "invar", "silicon")
 MEMBERS = ("base", "posts", "beam", "stages", "hanger", "tool", "pedestal", "chuck", "wafer")
 AXES = "xyz"
+# metrics.json thermal.model (kernel/sim.py thermal_stats): what the reported drift is.
+MODEL = ("prescribed: rigid translations of the tool and work chain roots by the sum of alpha*dT(t)*L over "
+         "each chain's members (physics/thermal.py; L from the layout's drawn geometry, dT first-order in "
+         "closed form); the drift reported is MuJoCo's displacement of the tool root minus the work root; "
+         "no member's geometry expands, none bends")
 # The thermal joints' equality: stiff (solref 2*dt) and near-hard (d = 0.9999), so that the weight they
 # carry sags them by ~1e-11 m (the default 0.9 would let it sag ~4e-8 m).
 SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
@@ -195,14 +204,3 @@ def apply(history, coef, eq_ids, eq_data, t: float) -> None:
         dT = member_temperature(t, history[m, 0], history[m, 1], history[m, 2], history[m, 3])
         for j in range(eq_ids.shape[0]):
             eq_data[eq_ids[j], 0] += coef[j, m] * dT
-
-
-def expected_drift(params: ThermalParams, layout_thermal: LayoutThermalParams, loop, t: float) -> np.ndarray:
-    """The loop's tip-wafer drift at time t, sum of side * alpha_m * dT_m(t) * L_m [m] (world x, y, z).
-    loop: plant/structure.py thermal_members, (member, side +1 tool / -1 work, L vector [m])."""
-    out = np.zeros(3)
-    for member, side, L in loop:
-        h = params.history(member)
-        dT = member_temperature(t, h.delta_t_k, h.start_s, h.ramp_s, h.time_constant_s)
-        out += side * layout_thermal.alpha(member) * dT * np.asarray(L)
-    return out
