@@ -10,7 +10,8 @@ from microrobot.results.output import read_timeseries
 BAD_INPUT = [
     # (arguments, words the one-line message must contain)
     (["run", "no_such_dir/missing.toml"], ["missing.toml", "existing scenario file"]),
-    (["run", "no_such_scenario"], ["no_such_scenario", "shipped scenarios"]),
+    (["run", "no_such_scenario"], ["no_such_scenario", "shipped scenarios", "`microrobot list` shows all"]),
+    (["run", "pick_and_place_gantri"], ["pick_and_place_gantri", "did you mean pick_and_place_gantry"]),
     (["run", "openloop_stickslip", "--set", "layout.axes.x.friction.bogus=1"], ["--set", "layout.axes.x.friction.bogus",
                                                                                "known keys"]),
     (["run", "openloop_stickslip", "--set", "axes.x.mass_kg=1"], ["--set", "axes.x.mass_kg",
@@ -222,3 +223,13 @@ def test_bench_times_a_pick_and_place_cycle_on_a_tray_of_n_parts(tmp_path):
     for bad, what in ((["--parts", "0"], "at least 1 part"), (["--set", "layout.parts.wake_distance_m=-1"], "wake_distance_m")):
         r = cli_in_process("bench", "--model", "pick_and_place", *bad, cwd=tmp_path)
         assert r.returncode == 2 and what in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_version_names_the_package_and_what_its_numbers_depend_on(tmp_path):
+    from importlib import metadata
+
+    r = cli("--version", cwd=tmp_path)
+    assert r.returncode == 0
+    out = " ".join(r.stdout.split())
+    for dist in ("microrobot", "mujoco", "rerun-sdk", "numba", "numpy"):
+        assert f"{dist} {metadata.version(dist)}" in out, (dist, out)

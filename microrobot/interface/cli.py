@@ -547,8 +547,24 @@ def _cmd_keys(args) -> int:
     return 0
 
 
+def _versions() -> str:
+    """microrobot's version and what a run's numbers depend on (installed distributions; nothing imported)."""
+    import platform
+    from importlib import metadata
+
+    def v(dist: str) -> str:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+    return (f"microrobot {v('microrobot')} (mujoco {v('mujoco')}, rerun-sdk {v('rerun-sdk')}, numba {v('numba')}, "
+            f"numpy {v('numpy')}, Python {platform.python_version()})")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="microrobot", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=_versions(),
+                        help="the package's version and those of MuJoCo, Rerun, numba and Python, then exit")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("run", help="run a scenario (default: %s)" % scenario_mod.DEFAULT_SCENARIO)

@@ -15,6 +15,8 @@ builds a scenario on another: the file then holds only the keys that differ
 """
 from __future__ import annotations
 
+import difflib
+
 import dataclasses
 import math
 import re
@@ -215,8 +217,15 @@ def resolve_path(name_or_path: str | None) -> Path:
         return shipped[name_or_path]
     if path.suffix == ".toml" or path.name != name_or_path:
         raise ScenarioError(str(path), "<file>", "an existing scenario file")
-    raise ScenarioError(name_or_path, "<scenario>",
-                        f"a scenario file or one of the shipped scenarios ({', '.join(shipped)})")
+    raise ScenarioError(name_or_path, "<scenario>", f"a scenario file or one of the shipped scenarios "
+                        f"({_did_you_mean(name_or_path, shipped)})")
+
+
+def _did_you_mean(name: str, shipped) -> str:
+    """The closest shipped names to a misspelled one, or where to find them all."""
+    close = difflib.get_close_matches(name, list(shipped), n=3, cutoff=0.6)
+    every = f"`microrobot list` shows all {len(shipped)}"
+    return f"did you mean {' or '.join(close)}? {every}" if close else every
 
 
 def load(name_or_path: str | None = None, overrides: dict[str, Any] | None = None,
@@ -264,8 +273,8 @@ def resolve_base(base: str, here: Path, source: str) -> Path:
     shipped = shipped_scenarios()
     if path.suffix != ".toml" and path.name == base and base in shipped:
         return shipped[base]
-    raise ScenarioError(source, "base", f"a shipped scenario ({', '.join(shipped)}) or a scenario file (a relative "
-                        f"path from {here.absolute()})", base)
+    raise ScenarioError(source, "base", f"a shipped scenario ({_did_you_mean(base, shipped)}) or a scenario file (a "
+                        f"relative path from {here.absolute()})", base)
 
 
 def read_with_bases(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict[str, Any], dict[str, str]]:
