@@ -233,3 +233,13 @@ def test_version_names_the_package_and_what_its_numbers_depend_on(tmp_path):
     out = " ".join(r.stdout.split())
     for dist in ("microrobot", "mujoco", "rerun-sdk", "numba", "numpy"):
         assert f"{dist} {metadata.version(dist)}" in out, (dist, out)
+
+
+def test_a_thermal_run_prints_its_drift_beside_the_metrics(tmp_path):
+    r = cli_in_process("run", "thermal_drift_gantry", "--no-record", "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())["thermal"]
+    for key in ("delta_t_k", "tip_wafer_drift_z_m", "drift_per_k_z_m_per_k"):
+        line = next(ln for ln in r.stdout.splitlines() if ln.strip().startswith(f"thermal.{key} = "))
+        assert float(line.split("=")[1]) == pytest.approx(m[key], rel=1e-5)
+    assert " = never" not in r.stdout

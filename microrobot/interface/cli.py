@@ -103,9 +103,33 @@ def _cmd_run(args) -> int:
     if result.table:
         print(result.table)
         return 0
+    metrics = json.loads((out_dir / "metrics.json").read_text())
     for key, value in result.metrics.items():
-        print(f"  {key} = {_fmt(value)}")
+        print(f"  {key} = {_fmt(value, none='none (not reached in the run)')}")
+    for line in _headlines(metrics):
+        print(f"  {line}")
     return 0
+
+
+# The numbers a run of these features is for, printed beside the metrics (metrics.json keeps them all).
+HEADLINE_CONTACT_KEYS = ("snap_in_gap_m", "pull_off_force_n")
+HEADLINE_THERMAL_KEYS = ("delta_t_k", "tip_wafer_drift_x_m", "tip_wafer_drift_y_m", "tip_wafer_drift_z_m",
+                         "drift_per_k_x_m_per_k", "drift_per_k_y_m_per_k", "drift_per_k_z_m_per_k")
+
+
+def _headlines(metrics: dict) -> list[str]:
+    """The adhesion pairs' snap-in and pull-off (contacts.<pair>) and the thermal drift (thermal.*) of a run
+    that has them, as `key = value` lines."""
+    out = []
+    for pair, stats in (metrics.get("contacts") or {}).items():
+        for key in HEADLINE_CONTACT_KEYS:
+            if isinstance(stats, dict) and key in stats:
+                out.append(f"contacts.{pair}.{key} = {_fmt(stats[key], none='none (not seen in the run)')}")
+    thermal = metrics.get("thermal") or {}
+    for key in HEADLINE_THERMAL_KEYS:
+        if key in thermal:
+            out.append(f"thermal.{key} = {_fmt(thermal[key], none='none (members with their own histories)')}")
+    return out
 
 
 def _cmd_columns(args) -> int:
