@@ -20,6 +20,14 @@ sequence of references can be given to a real stage's servo and its position and
 Each experiment starts and ends with `settle_s` of holding still. The stage moves away from the
 wafer first where its axis runs along the tool's approach, else towards the side with more travel.
 Units: the axis's (m, m/s; rad, rad/s on a rotary stage).
+
+Short strokes (`fit_to_travel`, on by default): the experiment fits the travel it has, from home to the
+end stop it moves towards less a margin (MARGIN, or a tenth of the travel where that is less). A
+Stribeck plateau keeps its duration and the speeds whose plateau does not fit are left out (at least
+MIN_SPEEDS of them must remain, or all that were given: the curve has four parameters); the ripple run shortens to the travel at a speed
+scaled with it, so that it lasts as long (under two magnet pitches the fit holds omega at the layout's
+value: identification/ripple.py). A refusal says
+the stroke needed and the stroke available, in mm (mrad on a rotary stage).
 """
 from __future__ import annotations
 
@@ -32,7 +40,8 @@ from microrobot.tasks.registry import DEFAULT_KIND
 
 EXPERIMENTS = ("", "stribeck", "presliding", "ripple")
 DEFAULT_SPEEDS = [2e-4, 4e-4, 7e-4, 1e-3, 1.5e-3, 2.5e-3, 4e-3, 7e-3, 0.015, 0.03, 0.06, 0.1]
-MARGIN = 1e-3  # m (rad): kept between an experiment's stroke and the end stops
+MARGIN = 1e-3  # m (rad): kept between an experiment's stroke and the end stops (a tenth of a shorter travel)
+MIN_SPEEDS = 4  # stribeck: plateaus needed for F_c, F_s, v_s and sigma_2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +65,10 @@ class IdentifyParams:
                                                    "frequencies, in order", "positive")
     presliding_cycles: int = param(6, "-", "presliding: cycles at each frequency", "positive")
     settle_s: float = param(0.05, "s", "holding still before and after", "nonnegative")
+    fit_to_travel: bool = param(True, "-", "fit the experiment to the stage's travel: leave out the Stribeck "
+                                "speeds whose plateau does not fit and shorten the ripple run, its speed scaled "
+                                "with it (module doc of "
+                                "identification/experiment.py); false: refuse a stroke that does not fit")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,12 +108,44 @@ def direction(layout, axis: str) -> float:
     return 1.0 if st.max_pos - st.home >= st.home - st.min_pos else -1.0
 
 
-def stroke(p: IdentifyParams) -> float:
-    """How far from home the experiment takes its axis [m or rad]."""
-    if p.experiment == "stribeck":
-        return max(v * plateau_s(p, v) for v in p.speeds)
-    if p.experiment == "ripple":
+def room(layout, axis: str) -> tuple[float, float]:
+    """(the travel from home towards the experiment's first direction, the margin kept from that end stop)."""
+    st = layout.axes[axis]
+    travel = (st.max_pos - st.home) if direction(layout, axis) > 0 else (st.home - st.min_pos)
+    return travel, min(MARGIN, 0.1 * travel)
+
+
+def _usable(p: IdentifyParams, layout) -> float:
+    travel, margin = room(layout, p.axis)
+    return travel - margin
+
+
+def speeds(p: IdentifyParams, layout=None) -> list[float]:
+    """stribeck: the plateau speeds the experiment runs (those that fit the travel, with fit_to_travel)."""
+    if layout is None or not p.fit_to_travel:
+        return list(p.speeds)
+    reach = _usable(p, layout)
+    return [v for v in p.speeds if v * plateau_s(p, v) <= reach]
+
+
+def ripple_stroke(p: IdentifyParams, layout=None) -> float:
+    """ripple: how far the run goes each way (shortened to the travel, with fit_to_travel)."""
+    if layout is None or not p.fit_to_travel:
         return p.ripple_stroke
+    return min(p.ripple_stroke, _usable(p, layout))
+
+
+def ripple_speed(p: IdentifyParams, layout=None) -> float:
+    """ripple: its speed, scaled with a shortened run so that the run lasts as long (enough rows to fit)."""
+    return p.ripple_speed * ripple_stroke(p, layout) / p.ripple_stroke
+
+
+def stroke(p: IdentifyParams, layout=None) -> float:
+    """How far from home the experiment takes its axis [m or rad] (layout: fitted to its travel)."""
+    if p.experiment == "stribeck":
+        return max((v * plateau_s(p, v) for v in speeds(p, layout)), default=0.0)
+    if p.experiment == "ripple":
+        return ripple_stroke(p, layout)
     return p.presliding_amplitude
 
 
@@ -111,16 +156,16 @@ def plan(p: IdentifyParams, layout) -> tuple[list[Phase], float]:
     phases = [Phase(0.0, f"identify {p.experiment} on {p.axis}: hold", "hold", home)]
     t = p.settle_s
     if p.experiment == "stribeck":
-        for v in p.speeds:
+        for v in speeds(p, layout):
             T = plateau_s(p, v)
             phases.append(Phase(t, f"plateau {d * v:+g} for {T:g} s", "ramp", home, d * v))
             phases.append(Phase(t + T, f"plateau {-d * v:+g} for {T:g} s", "ramp", home + d * v * T, -d * v))
             t += 2 * T
     elif p.experiment == "ripple":
-        T = p.ripple_stroke / p.ripple_speed
-        phases.append(Phase(t, f"ripple run {d * p.ripple_speed:+g} for {T:g} s", "ramp", home, d * p.ripple_speed))
-        phases.append(Phase(t + T, f"ripple run {-d * p.ripple_speed:+g} for {T:g} s", "ramp",
-                            home + d * p.ripple_stroke, -d * p.ripple_speed))
+        run, speed = ripple_stroke(p, layout), ripple_speed(p, layout)
+        T = run / speed
+        phases.append(Phase(t, f"ripple run {d * speed:+g} for {T:g} s", "ramp", home, d * speed))
+        phases.append(Phase(t + T, f"ripple run {-d * speed:+g} for {T:g} s", "ramp", home + d * run, -d * speed))
         t += 2 * T
     else:
         for f in p.presliding_frequencies_hz:
@@ -149,15 +194,25 @@ def check(s, layout, origin) -> None:
         raise ScenarioError(origin(key), key, f"no [[moves]] and task.kind = \"{DEFAULT_KIND}\" with identify.experiment "
                             "(the experiment plans the moves)")
     st = layout.axes[p.axis]
-    d, reach = direction(layout, p.axis), stroke(p)
-    room = (st.max_pos - st.home) if d > 0 else (st.home - st.min_pos)
-    if reach > room - MARGIN:
-        key = {"stribeck": "identify.speeds", "ripple": "identify.ripple_stroke"}.get(p.experiment,
-                                                                                     "identify.presliding_amplitude")
-        hint = {"stribeck": "; lower the fastest speed or identify.plateau_min_s"}.get(p.experiment, "")
-        raise ScenarioError(origin(key), key, f"a stroke of at most {room - MARGIN:g} from home towards "
-                            f"{'+' if d > 0 else '-'} on {p.axis} (end stops {st.min_pos:g}, {st.max_pos:g}, "
-                            f"{MARGIN:g} kept{hint}), it would reach {reach:g}",
+    d = direction(layout, p.axis)
+    travel, margin = room(layout, p.axis)
+    key = {"stribeck": "identify.speeds", "ripple": "identify.ripple_stroke"}.get(p.experiment,
+                                                                                 "identify.presliding_amplitude")
+    unit, scale = ("mrad", 1e3) if layout.kind(p.axis).rotary else ("mm", 1e3)
+    where = (f"from home towards {'+' if d > 0 else '-'} on {p.axis} (end stops {st.min_pos * scale:g} and "
+             f"{st.max_pos * scale:g} {unit}, {margin * scale:g} {unit} kept)")
+    if p.experiment == "stribeck" and p.fit_to_travel and len(speeds(p, layout)) < min(MIN_SPEEDS, len(p.speeds)):
+        need = sorted(v * plateau_s(p, v) for v in p.speeds)[MIN_SPEEDS - 1] if len(p.speeds) >= MIN_SPEEDS else 0.0
+        raise ScenarioError(origin(key), key, f"at least {MIN_SPEEDS} plateau speeds that fit the travel: "
+                            f"{len(speeds(p, layout))} of {len(p.speeds)} do; {MIN_SPEEDS} need a stroke of "
+                            f"{need * scale:.4g} {unit} and {(travel - margin) * scale:.4g} {unit} are available "
+                            f"{where} (lower the speeds or identify.plateau_min_s)", p.speeds)
+    reach = stroke(p, layout)
+    if reach > travel - margin:
+        hint = {"stribeck": "; lower the fastest speed or identify.plateau_min_s, or set identify.fit_to_travel = "
+                            "true"}.get(p.experiment, "")
+        raise ScenarioError(origin(key), key, f"a stroke that fits: it needs {reach * scale:.4g} {unit} and "
+                            f"{(travel - margin) * scale:.4g} {unit} are available {where}{hint}",
                             getattr(s.identify, key.split('.')[1]))
     if p.experiment == "presliding":
         fastest = max(p.presliding_frequencies_hz)
