@@ -266,7 +266,7 @@ def test_a_short_stroke_fine_stage_is_identified_from_its_fitted_experiments(tmp
         s = scenario_mod.load(name, fine)
         assert run(s, tmp_path / name, record=False, progress=False).status == "ok"
         dirs.append(str(tmp_path / name))
-    rc, got, err = _identify(*dirs, "--axis", "zf")
+    rc, got, err = _identify(*dirs, "--axis", "zf", "--figure", str(tmp_path / "zf.png"))
     assert rc == 0, err
     lay = scenario_mod.load(EXPERIMENTS[0], fine).layout.axes["zf"]
     for key in ("F_c", "F_s", "v_s"):
