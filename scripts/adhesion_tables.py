@@ -17,16 +17,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import numpy as np  # noqa: E402
 
 from microrobot.physics import adhesion as ad  # noqa: E402
-from test_adhesion import R_TIP, _axis_quat, approach_and_retract, part_force, spring_tip  # noqa: E402
+from test_adhesion import R_TIP, _axis_quat, approach_and_retract, part_force, slow_approach, spring_tip  # noqa: E402
 
 
 def main() -> None:
-    print("snap-in (tip R = 50 um on a spring k, rest position closing at 0.2 um/s):")
+    print("snap-in (tip R = 50 um on a spring k, its support closing at 2 nm/s: quasi-static; measured from the "
+          "motion, physics/adhesion.py):")
     print("| A [J] | k [N/m] | snap_in_gap_m measured | (A*R/(3k))^(1/3) | ratio |")
     print("|---|---|---|---|---|")
     for A, k in ((1e-19, 50.0), (4e-19, 20.0), (1e-19, 200.0)):
-        rec, _ = spring_tip(-2e-7 * np.arange(0.0, 20e-9 / 2e-7, 2e-6), k, hamaker_j=A)
-        f = ad.vdw_snap_in_gap(A, R_TIP, k)
+        z0 = 16e-9 if k < 50.0 else 12e-9
+        rec, _ = spring_tip(slow_approach(2e-9, 1e-5, z0=z0), k, dt=1e-5, z0=z0, hamaker_j=A)
+        f = (A * R_TIP / (3 * k)) ** (1 / 3)  # SPEC sec. 8, written here
         print(f"| {A:g} | {k:g} | {rec['snap_in_gap_m']:.4g} | {f:.4g} | {rec['snap_in_gap_m'] / f:.4f} |")
     print("\npull-off (k = 1000 N/m, pressed 5 nm, retracted at 0.5 um/s):")
     print("| law | pull_off_force_n | largest spring tension | formula | ratio |")
@@ -35,11 +37,12 @@ def main() -> None:
     f = 1e-19 * R_TIP / (6 * 0.4e-9 ** 2)
     print(f"| vdW A = 1e-19 J, D0 = 0.4 nm | {rec['pull_off_force_n']:.4g} | {out[:, 1].max():.4g} | A*R/(6*D0^2) = "
           f"{f:.4g} | {rec['pull_off_force_n'] / f:.4f} |")
-    rec, out = spring_tip(approach_and_retract(speed=5e-7, retract_m=250e-9), 1000.0, rh=0.6,
+    rec, out = spring_tip(approach_and_retract(speed=5e-7, retract_m=250e-9), 1000.0, rh=0.6, hamaker_j=1e-19,
                           surface_tension_n_per_m=0.073, contact_angle_rad=0.3)
-    f = 4 * math.pi * 0.073 * R_TIP * math.cos(0.3)
-    print(f"| capillary RH 0.6, gamma 0.073 N/m, theta 0.3 | {rec['pull_off_force_n']:.4g} | {out[:, 1].max():.4g} "
-          f"| 4*pi*gamma*R*cos(theta) = {f:.4g} | {rec['pull_off_force_n'] / f:.4f} |")
+    f = 1e-19 * R_TIP / (6 * 0.4e-9 ** 2) + 4 * math.pi * 0.073 * R_TIP * math.cos(0.3)
+    print(f"| vdW + capillary RH 0.6, gamma 0.073 N/m, theta 0.3 | {rec['pull_off_force_n']:.4g} | "
+          f"{out[:, 1].max():.4g} | A*R/(6*D0^2) + 4*pi*gamma*R*cos(theta) = {f:.4g} | "
+          f"{rec['pull_off_force_n'] / f:.4f} |")
     print(f"  (meniscus: condenses below {rec['condensation_m']:.3g} m, ruptures at {rec['rupture_m']:.3g} m)")
     print("\nelectrostatic (U = 10 V, held by a 1e5 N/m spring):")
     print("| gap [m] | spring tension [N] | pi*eps0*R*U^2/d [N] | ratio |")

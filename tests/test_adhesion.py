@@ -1,6 +1,8 @@
-"""The gap-dependent adhesion laws (physics/adhesion.py, issue 18): each checked against its formula
-through MuJoCo's dynamics, a tip on a linear spring (a small model: a sphere on a slide joint whose
-spring's rest position the test moves), a box part on a plane, and the robot through the kernel."""
+"""The gap-dependent adhesion laws (physics/adhesion.py, issues 18 and 29): each checked against the
+textbook formula, written here, through MuJoCo's dynamics: a tip on a linear spring (a small model: a
+sphere on a sprung slide joint under a support body the test drives), a box part on a plane, and the
+robot through the kernel. Snap-in and pull-off are measured (from the motion, from the spring's tension),
+never computed from the laws."""
 from __future__ import annotations
 
 import json
@@ -23,13 +25,20 @@ from microrobot.schema.params import ScenarioError
 
 R_TIP = 50e-6
 MASS = 4e-5  # kg on the spring (the gantry's flexure carries about this)
+# The bench: a support body driven along z (the test sets its position and velocity every step: what a stage
+# imposes), the tip's body hanging from it on a slide joint with a spring of stiffness k (its positive
+# direction towards the wafer, read by a jointpos sensor: the force path physics/adhesion.py finds).
 SPRING_XML = """<mujoco><option timestep="{dt}" gravity="0 0 0"/>
 <worldbody>
  <body name="plane"><geom name="wafer" type="box" size="1e-3 1e-3 1e-4" pos="0 0 -1e-4" contype="0" conaffinity="0"/>
  </body>
- <body name="tipbody" pos="0 0 {z0}">
-  <joint name="z" type="slide" axis="0 0 1" stiffness="{k}" damping="{c}" springref="0"/>
-  <geom name="tip" type="sphere" size="{R}" pos="0 0 {R}" mass="{m}" contype="0" conaffinity="0"/>
+ <body name="support" pos="0 0 {z0}">
+  <joint name="drive" type="slide" axis="0 0 1"/>
+  <inertial pos="0 0 0" mass="1" diaginertia="1e-4 1e-4 1e-4"/>
+  <body name="tipbody">
+   <joint name="spring" type="slide" axis="0 0 -1" stiffness="{k}" damping="{c}"/>
+   <geom name="tip" type="sphere" size="{R}" pos="0 0 {R}" mass="{m}" contype="0" conaffinity="0"/>
+  </body>
  </body>
 </worldbody>
 <contact><pair name="tw" geom1="tip" geom2="wafer" condim="1" solref="0.0002 1"/></contact>
@@ -37,83 +46,133 @@ SPRING_XML = """<mujoco><option timestep="{dt}" gravity="0 0 0"/>
  <distance name="gap" geom1="tip" geom2="wafer" cutoff="0.01"/>
  <normal name="normal" geom1="tip" geom2="wafer" cutoff="0.01"/>
  <contact name="contact" geom1="tip" geom2="wafer" data="found force dist linvel" reduce="mindist" num="1"/>
+ <jointpos name="deflection" joint="spring"/>
 </sensor></mujoco>"""
 
 
 @numba.njit(cache=True)
-def _spring_run(pairs, mon, sensordata, xfrc, geom_xpos, geom_xmat, geom_size, xipos, qpos_spring, qpos, adr,
-                m_addr, d_addr, dt, path, k, out):
-    """The adhesion, the step and the monitor, as the kernel orders them, with the spring's rest
-    position path[i] at step i; out[i] = (gap, spring tension k*(rest - q), law force)."""
-    for i in range(path.shape[0]):
-        qpos_spring[adr] = path[i]
+def _spring_run(pairs, mon, sensordata, xfrc, geom_xpos, geom_xmat, geom_size, xipos, qpos, qvel, drive_adr,
+                drive_dof, spring_adr, m_addr, d_addr, dt, path, k, out):
+    """The adhesion, the step and the monitor, as the kernel orders them, with the support at path[i] (moving
+    at the path's rate) at step i; out[i] = (gap, the spring's tension k*deflection after the step: > 0
+    pulls the tip away from the wafer, law force)."""
+    n = path.shape[0]
+    for i in range(n):
+        qpos[drive_adr] = path[i]
+        qvel[drive_dof] = ((path[i + 1] - path[i]) if i + 1 < n else (path[i] - path[i - 1])) / dt
         ad.apply(pairs, sensordata, mon, xfrc, geom_xpos, geom_xmat, geom_size, xipos, i * dt, dt)
         mj_step(m_addr, d_addr)
         update_monitor(mon[0], sensordata, i * dt)
         out[i, 0] = pairs[0].gap_m
-        out[i, 1] = k * (path[i] - qpos[adr])
+        out[i, 1] = k * qpos[spring_adr]
         out[i, 2] = pairs[0].f_total_n
 
 
-def spring_tip(path, k, dt=2e-6, z0=15e-9, zeta=0.7, rh=0.0, **law):
+def spring_tip(path, k, dt=2e-6, z0=15e-9, zeta=0.7, rh=0.0, declared_k=0.0, **law):
     """A tip of radius R_TIP on a spring of stiffness k [N/m] with the tip-wafer laws `law`
-    (AdhesionPairParams keys), its rest position following path(t) [m]. Returns (record, out)."""
+    (AdhesionPairParams keys), its support following path(t) [m] from z0 (the tip's gap with the spring at
+    rest). declared_k: the stiffness handed to pair_record as declared (it must not matter). Returns (record,
+    out)."""
     model = mujoco.MjModel.from_xml_string(SPRING_XML.format(dt=dt, z0=z0, k=k, c=2 * zeta * math.sqrt(k * MASS),
                                                              R=R_TIP, m=MASS))
     data = mujoco.MjData(model)
     rec = ad.pair_record("tip_wafer", ad.AdhesionPairParams(**law), ad.AdhesionParams(relative_humidity=rh), model,
-                         ["tip_wafer"], R_TIP, int(model.sensor("gap").adr[0]), int(model.sensor("normal").adr[0]), k)
+                         ["tip_wafer"], R_TIP, int(model.sensor("gap").adr[0]), int(model.sensor("normal").adr[0]),
+                         declared_k)
     pairs = records.array_of(ad.AdhesionPairRecord, [rec])
     mon = records.array_of(ContactMonitorRecord, [ContactMonitorRecord(adr=int(model.sensor("contact").adr[0]))])
     mujoco.mj_forward(model, data)
     out = np.zeros((len(path), 3))
     _spring_run(pairs, mon, data.sensordata, data.xfrc_applied, data.geom_xpos, data.geom_xmat,
-                np.ascontiguousarray(model.geom_size), data.xipos, model.qpos_spring, data.qpos,
-                int(model.jnt_qposadr[0]), model._address, data._address, dt, np.asarray(path, dtype=float), k, out)
+                np.ascontiguousarray(model.geom_size), data.xipos, data.qpos, data.qvel,
+                int(model.joint("drive").qposadr[0]), int(model.joint("drive").dofadr[0]),
+                int(model.joint("spring").qposadr[0]), model._address, data._address, dt,
+                np.asarray(path, dtype=float), k, out)
     return pairs[0], out
 
 
 def approach_and_retract(speed=2e-7, dt=2e-6, z0=15e-9, hold_s=0.02, retract_m=60e-9):
-    """The spring's rest position: down at `speed` to 5 nm below the surface, held, back up by retract_m."""
+    """The support's path: down at `speed` to 5 nm below the surface, held, back up by retract_m."""
     t_down = (z0 + 5e-9) / speed
     t = np.arange(0.0, t_down + hold_s + retract_m / speed, dt)
     return np.where(t < t_down, -speed * t, np.where(t < t_down + hold_s, -speed * t_down,
                                                      -speed * t_down + speed * (t - t_down - hold_s)))
 
 
-@pytest.mark.parametrize("A, k", [(1e-19, 50.0), (4e-19, 20.0)])
-def test_vdw_snap_in_gap_is_where_the_gradient_meets_the_spring(A, k):
-    path = -2e-7 * np.arange(0.0, 20e-9 / 2e-7, 2e-6)  # 0.2 um/s from 15 nm to 5 nm below the surface
-    rec, out = spring_tip(path, k, hamaker_j=A)
-    expected = (A * R_TIP / (3 * k)) ** (1 / 3)
+def slow_approach(speed, dt=1e-5, z0=12e-9, below_m=2e-9):
+    """The support's path: down at `speed` from z0 to below_m past touching (the spring at rest)."""
+    return -speed * np.arange(0.0, (z0 + below_m) / speed, dt)
+
+
+@pytest.mark.parametrize("A", [1e-19, 4e-19])
+@pytest.mark.parametrize("k", [50.0, 200.0])
+def test_vdw_snap_in_is_measured_where_the_tip_jumps_ahead_of_its_support(A, k):
+    """A quasi-static approach (the support at 2 nm/s): snap_in_gap_m is read from the motion (the gap closing
+    10 times as fast as the support: physics/adhesion.py), against the textbook's (A*R/(3*k))^(1/3)."""
+    v, dt = 2e-9, 1e-5
+    rec, out = spring_tip(slow_approach(v, dt), k, dt=dt, z0=12e-9, hamaker_j=A)
+    expected = (A * R_TIP / (3 * k)) ** (1 / 3)  # SPEC sec. 8
     assert abs(rec["snap_in_gap_m"] / expected - 1) < 0.05, (rec["snap_in_gap_m"], expected)
-    # ... and the tip did jump: from that gap to contact far faster than its rest position moved
+    assert abs(rec["snap_in_support_speed_m_per_s"] / v - 1) < 1e-6  # judged against the support's own speed
+    # ... and the tip did jump: from that gap to contact while its support moved a tenth of that gap at most
     i = int(np.argmax(out[:, 0] <= rec["snap_in_gap_m"]))
     j = int(np.argmax(out[:, 0] <= rec["cutoff_m"]))
-    assert (out[i, 0] - out[j, 0]) / ((j - i) * 2e-6) > 5 * 2e-7
+    assert 0 < (j - i) * dt * v < 0.1 * rec["snap_in_gap_m"]
+    assert rec["snaps"] == 1 and rec["releases"] == 0
 
 
-def test_vdw_pull_off_is_the_contact_value():
+def test_a_fast_approach_shows_no_jump_and_the_declared_stiffness_does_not_matter():
+    """At 33 um/s (the force-controlled touch-down's speed) the tip reaches the wafer no faster than its
+    support drives it: no snap-in is seen (null), not the law's gap. A declared path stiffness does not enter
+    the measurement (the bench's run is the same step for step)."""
+    v, dt = 33e-6, 1e-6
+    rec, out = spring_tip(slow_approach(v, dt, z0=100e-9), 50.0, dt=dt, z0=100e-9, hamaker_j=1e-19)
+    assert rec["snap_in_gap_m"] == -1.0 and rec["snaps"] == 0
+    j = int(np.argmax(out[:, 0] <= rec["cutoff_m"]))
+    closing = -np.diff(out[: j + 1, 0]) / dt
+    assert 0.9 * v < closing[-50:].min() and closing[-50:].max() < 1.5 * v  # it arrives at the support's speed
+    slow = slow_approach(2e-9)
+    a, _ = spring_tip(slow, 50.0, dt=1e-5, z0=12e-9, hamaker_j=1e-19)
+    b, _ = spring_tip(slow, 50.0, dt=1e-5, z0=12e-9, hamaker_j=1e-19, declared_k=1000.0)
+    assert a["snap_in_gap_m"] > 0 and a["snap_in_gap_m"] == b["snap_in_gap_m"]
+
+
+def test_vdw_pull_off_is_the_spring_s_tension_in_contact():
     A, D0 = 1e-19, 0.4e-9
     # (pressed 5 nm into the surface first: the pull acts towards the wafer in penetration too, where
     # MuJoCo's geom normal turns round; the tip rests there instead of chattering)
     rec, out = spring_tip(approach_and_retract(speed=5e-7, retract_m=100e-9), 1000.0, hamaker_j=A, cutoff_m=D0)
-    assert rec["releases"] >= 1 and out[-1, 0] > 50e-9
+    assert rec["releases"] == 1 and out[-1, 0] > 50e-9  # it let go, and the tip left
     assert abs(rec["pull_off_force_n"] / (A * R_TIP / (6 * D0 ** 2)) - 1) < 0.02
-    # the spring held that tension, and a little more while the tip accelerated out of the cut-off's
-    # 0.4 nm (its inertia: ~3 % at 0.5 um/s on 1000 N/m), when it let go
-    assert 0.0 <= out[:, 1].max() / (A * R_TIP / (6 * D0 ** 2)) - 1 < 0.05
+    # the record's value is the spring's own tension (its largest over the run: after the release it relaxes)
+    assert abs(rec["pull_off_force_n"] / out[:, 1].max() - 1) < 1e-3
+
+
+def test_a_fast_pull_off_is_what_the_spring_carried_not_the_law_s_contact_value():
+    """Retracted at 10 um/s the tip leaves the wafer with the momentum of the contact's spring-back before the
+    spring has reached the law's contact value: pull_off_force_n is the spring's largest tension in contact
+    (d <= D0, read here from the trace), well below A*R/(6*D0^2), as a measurement must be."""
+    A, D0 = 1e-19, 0.4e-9
+    rec, out = spring_tip(approach_and_retract(speed=1e-5, retract_m=100e-9, hold_s=0.005), 1000.0, hamaker_j=A,
+                          cutoff_m=D0)
+    in_contact = out[:, 0] <= D0
+    assert rec["releases"] == 1 and not in_contact[-1]
+    assert abs(rec["pull_off_force_n"] / out[in_contact, 1].max() - 1) < 0.01
+    assert rec["pull_off_force_n"] / (A * R_TIP / (6 * D0 ** 2)) < 0.95
 
 
 def test_capillary_pull_off_and_the_humidity_threshold():
-    gamma, theta = 0.073, 0.3
-    rec, out = spring_tip(approach_and_retract(speed=5e-7, retract_m=250e-9), 1000.0, rh=0.6,
-                          surface_tension_n_per_m=gamma, contact_angle_rad=theta)
-    f0 = 4 * math.pi * gamma * R_TIP * math.cos(theta)
+    """A meniscus on top of van der Waals: the spring's largest tension in contact is both contact values."""
+    A, D0, gamma, theta = 1e-19, 0.4e-9, 0.073, 0.3
+    rec, out = spring_tip(approach_and_retract(speed=5e-7, retract_m=250e-9), 1000.0, rh=0.6, hamaker_j=A,
+                          cutoff_m=D0, surface_tension_n_per_m=gamma, contact_angle_rad=theta)
+    f0 = A * R_TIP / (6 * D0 ** 2) + 4 * math.pi * gamma * R_TIP * math.cos(theta)
     assert abs(rec["pull_off_force_n"] / f0 - 1) < 0.02 and abs(out[:, 1].max() / f0 - 1) < 0.02
-    assert rec["meniscus"][0] == 0.0 and out[-1, 0] > rec["rupture_m"] and rec["releases"] >= 1  # broke at the rupture distance
+    # broke at the rupture distance
+    assert rec["meniscus"][0] == 0.0 and out[-1, 0] > rec["rupture_m"] and rec["releases"] == 1
     assert 0 < rec["condensation_m"] < rec["rupture_m"] < 200e-9
-    dry, _ = spring_tip(approach_and_retract(speed=5e-7), 1000.0, rh=0.1, surface_tension_n_per_m=gamma, contact_angle_rad=theta)
+    dry, _ = spring_tip(approach_and_retract(speed=5e-7), 1000.0, rh=0.1, surface_tension_n_per_m=gamma,
+                        contact_angle_rad=theta)
     assert dry["condensation_m"] == 0.0 and dry["pull_off_force_n"] < 0  # below the threshold RH: no meniscus
 
 
@@ -222,21 +281,47 @@ def test_adhesion_off_builds_the_same_model():
         assert "tip_wafer_normal" not in [sim.model.sensor(i).name for i in range(sim.model.nsensor)]
 
 
-def test_robot_touchdown_snaps_in_at_the_formula(run_scenario):
+def test_robot_touchdown_under_force_control_shows_no_jump(run_scenario):
     """The compliant gantry's force-controlled touch-down with van der Waals on the tip: the kernel applies
-    it (the flexure's 50 N/m force path), the snap-in gap and the pull-off of its bounces are the formulas'."""
+    it, but the approach closes at 33 um/s, far faster than the jump develops: no snap-in is seen (null); the
+    landing's bounce lets go while the flexure pushes the tip down, so it is no pull-off either."""
     A = 1e-19
     r = run_scenario("robot_touchdown_compliant_gantry", **{"layout.adhesion.tip_wafer.hamaker_j": A,
                                                             "duration_s": 0.7})
     assert r.status == "ok", r.message
     m = json.loads((Path(r.out_dir) / "metrics.json").read_text())["contacts"]["tip_wafer"]
-    assert abs(m["snap_in_gap_m"] / ad.vdw_snap_in_gap(A, R_TIP, 50.0) - 1) < 0.05
-    if m["pull_off_force_n"] is not None:
-        assert abs(m["pull_off_force_n"] / (A * R_TIP / (6 * 0.4e-9 ** 2)) - 1) < 0.02
+    assert m["snap_in_gap_m"] is None and m["snap_in_support_speed_m_per_s"] is None
+    assert m["releases"] >= 1 and m["pull_off_force_n"] is None
     from microrobot.results.output import read_timeseries
     cols, rows = read_timeseries(r.out_dir)
     f = rows[:, cols.index("f_adh_tip_wafer_vdw")]
-    assert abs(f.max() / (A * R_TIP / (6 * 0.4e-9 ** 2)) - 1) < 1e-9
+    assert abs(f.max() / (A * R_TIP / (6 * 0.4e-9 ** 2)) - 1) < 1e-9  # the law's contact value, applied
+    t, gap, fm = rows[:, cols.index("t")], rows[:, cols.index("tip_gap")], rows[:, cols.index("f_measured")]
+    first = int(np.argmax(rows[:, cols.index("f_contact")] > 0))
+    left = first + int(np.argmax(gap[first:] > 1.8e-9))  # the bounce's release (the law below 5 % of contact)
+    assert t[left] < 0.46 and fm[left] > 0  # the flexure pushed (a pull reads negative)
+
+
+# adhesion_snapin_vdw_compliant through its snap-in (3.5 s; 4.1 s on a 200 N/m flexure), before force control
+SNAP = {"duration_s": 5.0}
+
+
+def test_the_robot_s_snap_in_is_measured_against_its_flexure(run_scenario):
+    """adhesion_snapin_vdw_compliant's 3 nm/s approach: the jump, read from the motion, is at the textbook's
+    (A*R/(3*k))^(1/3) for the layout's 50 N/m flexure, and for a 200 N/m one; a declared stiffness
+    (path_stiffness_n_per_m, what `microrobot analyze` predicts with) changes nothing."""
+    A = 1e-19
+    runs = {}
+    for label, over in (("shipped", {}), ("declared", {"layout.adhesion.tip_wafer.path_stiffness_n_per_m": 1000.0}),
+                        ("stiff", {"layout.tool.stiffness_n_per_m": 200.0})):
+        r = run_scenario("adhesion_snapin_vdw_compliant", **SNAP, **over)
+        assert r.status == "ok", r.message
+        runs[label] = json.loads((Path(r.out_dir) / "metrics.json").read_text())["contacts"]["tip_wafer"]
+    for label, k in (("shipped", 50.0), ("stiff", 200.0)):
+        m = runs[label]
+        assert abs(m["snap_in_gap_m"] / (A * R_TIP / (3 * k)) ** (1 / 3) - 1) < 0.05, (label, m)
+        assert 1e-9 < m["snap_in_support_speed_m_per_s"] <= 3e-9  # the gripper moved at the move's pace
+    assert runs["declared"] == runs["shipped"]
 
 
 def test_analyze_reports_the_snap_in_as_a_negative_stiffness():
@@ -247,7 +332,7 @@ def test_analyze_reports_the_snap_in_as_a_negative_stiffness():
     s = scenario.load("adhesion_snapin_vdw_compliant")
     (head, line), = [adhesion_lines(s)]
     gap = float(line.split("unstable at a gap of ")[1].split(" m")[0])
-    assert abs(gap / ad.vdw_snap_in_gap(1e-19, R_TIP, 50.0) - 1) < 1e-3
+    assert abs(gap / (1e-19 * R_TIP / (3 * 50.0)) ** (1 / 3) - 1) < 1e-3  # the prediction: where dF/dd = k
     stiff = scenario.load("adhesion_snapin_vdw_compliant", {"layout.adhesion.tip_wafer.path_stiffness_n_per_m": 1e5})
     assert "stable down to contact" in adhesion_lines(stiff)[1]
     assert adhesion_lines(scenario.load("robot_touchdown_compliant_gantry")) == []
@@ -255,8 +340,9 @@ def test_analyze_reports_the_snap_in_as_a_negative_stiffness():
 
 def test_pick_lifts_the_part_off_the_tray_against_its_face_pull_off(run_scenario):
     """The face model through the kernel: the gantry demo with van der Waals between the part and the tray;
-    each pick lifts a face off the tray, the tension held before it lets go is the face's 100 asperities'
-    pull-off, and the demo still places every part."""
+    each pick lifts a face off the tray and the demo still places every part. The part hangs from no spring
+    of its own, so its pull-off is the laws' side (the adhesion minus MuJoCo's contact force: physics/
+    adhesion.py): it counts the asperities that touched, the face's 100, not a measured tension."""
     r = run_scenario("pick_and_place_gantry", **{"layout.adhesion.part_tray.hamaker_j": 1e-19})
     assert r.status == "ok" and r.summary["successes"] == 4, r.message
     c = json.loads((Path(r.out_dir) / "metrics.json").read_text())["contacts"]["part_tray"]

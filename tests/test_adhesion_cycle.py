@@ -1,9 +1,10 @@
-"""The full adhesion cycle on the compliant gripper (issue 18): approach (snap-in), hold, and a force ramp
-down into a pull until the contact snaps off. Short variants of the shipped adhesion_cycle_* scenarios
-(the hold and the ramp shortened). Checked against the laws' formulas (pull-off A*R/(6*D0^2) and
-4*pi*gamma*R*cos(theta)), the release (the tip leaves the wafer) and the loop's boundedness: after the
-release the force law's integral retracts Z at the rate K_i*|f_d|/(phi*lambda) the law itself gives,
-far from any current limit."""
+"""The full adhesion cycle on the compliant gripper (issues 18 and 29): the quasi-static approach (snap-in,
+read from the motion), hold, and a force ramp down into a pull until the contact snaps off. Short variants
+of the shipped adhesion_cycle_* scenarios (the hold and the ramp shortened). The measured snap-in gap and
+pull-off (the flexure's largest tension in contact) against the textbook formulas written here ((A*R/(3*k))^(1/3),
+A*R/(6*D0^2) and 4*pi*gamma*R*cos(theta)), the release (the tip leaves the wafer) and the loop's
+boundedness: after the release the force law's integral retracts Z at the rate K_i*|f_d|/(phi*lambda) the
+law itself gives, far from any current limit."""
 from __future__ import annotations
 
 import json
@@ -13,7 +14,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from microrobot.physics import adhesion as ad
 from microrobot.results.output import read_timeseries
 from microrobot.schema import scenario
 from microrobot.schema.params import ScenarioError
@@ -22,7 +22,9 @@ R_TIP = 50e-6
 A, D0 = 1e-19, 0.4e-9
 VDW_PULL_OFF = A * R_TIP / (6 * D0 ** 2)
 CAPILLARY_PULL_OFF = 4 * math.pi * 0.073 * R_TIP * math.cos(0.3)
-SHORT = {"force.profile.start_s": 0.9, "force.profile.duration_s": 0.6, "duration_s": 1.7}
+SNAP_IN = (A * R_TIP / (3 * 50.0)) ** (1 / 3)  # the layout's 50 N/m flexure (SPEC sec. 8)
+T0 = 7.2  # the shipped cycles' times are 7.2 s later than before issue 29: the 3 nm/s approach
+SHORT = {"force.profile.start_s": T0 + 0.9, "force.profile.duration_s": 0.6, "duration_s": T0 + 1.7}
 CASES = {"vdw": ("adhesion_cycle_vdw_compliant", VDW_PULL_OFF, -10e-6),
          "capillary": ("adhesion_cycle_capillary_compliant", VDW_PULL_OFF + CAPILLARY_PULL_OFF, -70e-6)}
 
@@ -36,28 +38,29 @@ def test_the_cycle_snaps_in_holds_and_snaps_off_at_the_law_s_pull_off(run_scenar
     tw = m["contacts"]["tip_wafer"]
     s = scenario.load(name, SHORT)
     assert s.force.profile.to_n == to_n and s.layout.adhesion.tip_wafer.on
-    # snap-in on the approach at the vdW formula (the meniscus condenses inside that gap: 2 nm at 60 % RH)
-    assert abs(tw["snap_in_gap_m"] / ad.vdw_snap_in_gap(A, R_TIP, 50.0) - 1) < 0.05
-    # the largest tension the contact held before it let go: the law's pull-off
-    assert abs(tw["pull_off_force_n"] / pull_off - 1) < 0.02
+    # snap-in on the approach, seen in the motion, at the vdW formula (the meniscus condenses inside that gap:
+    # 2 nm at 60 % RH)
+    assert abs(tw["snap_in_gap_m"] / SNAP_IN - 1) < 0.05
+    # the largest tension the flexure carried in contact before it let go: the laws' pull-off
+    assert abs(tw["pull_off_force_n"] / pull_off - 1) < 0.02 and tw["releases"] == 1
     cols, rows = read_timeseries(r.out_dir)
     col = {c: rows[:, i] for i, c in enumerate(cols)}
     t, fc, gap = col["t"], col["f_contact"], col["tip_gap"]
-    hold = (t > 0.85) & (t < 0.9)
+    hold = (t > T0 + 0.85) & (t < T0 + 0.9)
     assert np.all(np.abs(col["f_measured"][hold] - 50e-6) < 0.5e-6)  # the hold at 50 uN after the snap-in
     last = np.nonzero(fc > 0)[0][-1]
     # released during the pull: the sensor read the law's tension then (the contact let go at f_d = -pull-off)
-    assert 0.9 < t[last] < 1.5
+    assert T0 + 0.9 < t[last] < T0 + 1.5
     assert abs(-col["f_desired"][last] / pull_off - 1) < 0.05
     assert abs(-col["f_measured"][last] / pull_off - 1) < 0.05
     assert np.all(fc[last + 1:] == 0) and gap[-1] > 1e-6  # the tip left: a micrometre off the wafer
     # bounded: a steady retraction at the law's own rate, the current far from its limit
     g = s.control.gains
     rate = s.control.gains.K_i * abs(to_n) / (g.phi * g.lambda_)
-    end = t > 1.6
+    end = t > T0 + 1.6
     assert np.all(np.abs(col["z.vel"][end] / rate - 1) < 0.05)
     limit = s.layout.axes["z"].motor.current_limit_a
-    assert np.abs(col["z.current"][t > 0.9]).max() < 0.5 * limit
+    assert np.abs(col["z.current"][t > T0 + 0.9]).max() < 0.5 * limit
     assert m["metrics"]["max_current_a"] < 0.5 * limit
 
 

@@ -53,23 +53,53 @@ tip's nearest) point: loop.py calls apply() before each physics step, which writ
 xfrc_applied (force and torque about each body's centre of mass) from the geometry MuJoCo computed
 for the step before (the same state the contact monitors read). No force acts beyond max_range_m.
 
-Snap-in and pull-off (metrics contacts.<pair>.snap_in_gap_m, .pull_off_force_n): the approach
-jumps to contact where the adhesion's gradient exceeds the force path's stiffness k (the
-equilibrium F(d) = k*deflection turns unstable there; SPEC sec. 8). The record takes the gradient
-from the force it applied, step to step, (F - F_before)/(d_before - d) while the gap closes (the
-gradient at about the step's middle gap), and keeps the gap where it first exceeds k (interpolated
-between the two steps' middles); that gap becomes snap_in_gap_m when the
-approach then reaches contact (d <= D0) without opening again (an approach that stops short has no
-snap-in). k is path_stiffness_n_per_m, or from the layout (pair_stiffness). The
-tension a contact holds is the adhesion minus the pair's contact force; pull_off_force_n is the
-largest tension a contact held before it let go (the adhesion fell below LET_GO_FRACTION of its
-contact value).
+Snap-in and pull-off (metrics contacts.<pair>.snap_in_gap_m, .pull_off_force_n) are read from the
+simulated motion and from the force path's own spring, never from the laws (issue 29). The force path
+(pair_record, force_path) is the sprung slide joint of the body that carries the tip, the one along the
+approach (the compliant gripper's flexure; tests/test_adhesion.py's bench spring): MuJoCo's stiffness of
+that joint, its position from a jointpos sensor on it, and the body it hangs from (the support: what the
+drive moves). A pair whose first body has no such joint (a rigid tool, the handled part's faces, which
+hang from no spring of their own) has no snap-in (null), and its pull-off falls back to the laws' side
+(below).
+
+- Snap-in. A tip on a path of stiffness k follows its support quasi-statically, its gap closing
+  k/(k - G(d)) times as fast as the support's (G = -dF/dd, the adhesion's gradient): where G reaches k
+  the equilibrium is lost and the tip jumps to contact ahead of its support (SPEC sec. 8). The kernel
+  measures, every step, the gap's closing speed (the gap sensor's change) and the support's closing
+  speed towards the other body (its position relative to the other body along the pair's normal, from
+  MuJoCo's body positions), both over the same step. The jump starts where the tip closes more than
+  SNAP_RATIO (10) times as fast as its support while the support closes (interpolated between the two
+  steps' middle gaps); it counts when the tip then reaches contact (d <= D0) with the ratio above
+  SNAP_RATIO all the way (it fell back: no jump, the candidate is dropped). snap_in_gap_m is the first
+  such gap. Why 10: quasi-statically the ratio is k/(k - G), so 10 is where the path's net stiffness
+  k - G has fallen to a tenth of k: for van der Waals (1 - 1/10)^(-1/3) = 1.036 times the gap where
+  G = k, the criterion's own bias (5 would read 7.7 % early). A finite approach speed reads later: the
+  tip lags its equilibrium near the fold, by an amount that grows with the speed (docs/adhesion.md
+  gives the bench's gaps against the speed on the gantry's flexure, 50 N/m and 40 mg: +1.3 % at
+  1 nm/s, -1.6 % at 3 nm/s, -8 % at 10 nm/s, -40 % at 0.1 um/s, and no jump at all from 1 um/s on,
+  as at the 33 um/s of a force-controlled touch-down, whose tip closes only ~3 % faster than its
+  support: there snap_in_gap_m is null). snap_in_support_speed_m_per_s is the support's speed where
+  the jump began. A declared stiffness (path_stiffness_n_per_m) does not enter: it is the
+  prediction's (snap_in, `microrobot analyze`).
+- Pull-off. The path's tension pulling the tip away from the other body, stiffness x (position - its
+  rest position with nothing touching: the springref plus the weight it carries over k), every step.
+  A contact episode begins at d <= D0 and ends when the pair's adhesion fell below LET_GO_FRACTION of
+  its largest (a release, counted in releases); its pull-off is the largest tension the path carried
+  while the tip was in contact (d <= D0: within the cut-off, where MuJoCo's contact or the adhesion
+  alone holds it), counted only if the path was in tension at the last such step (the contact opened
+  under a pull; a bounce opens under the path's push and is no pull-off). Quasi-static it is the
+  contact value of the laws, exceeded by the force that accelerates the tip out of the cut-off (0.2 %
+  on the bench's 1000 N/m at 0.5 um/s); pulled fast the tip leaves with the momentum of the contact's
+  spring-back before the path gets there (11 % below at 10 um/s). pull_off_force_n is the largest of
+  the run. Without a force path
+  the pull-off is the laws' side: the largest adhesion minus MuJoCo's contact force of the episode.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 
+import mujoco
 import numba
 import numpy as np
 
@@ -82,6 +112,7 @@ MAX_SIDE = 32  # asperities per side of a face grid at most
 MAX_ASPERITIES = MAX_SIDE * MAX_SIDE
 SPHERE, FACE = 0, 1  # AdhesionPairRecord.mode
 SNAP_RANGE_M = 1e-5  # a jump starting farther than this is no snap-in (a move)
+SNAP_RATIO = 10.0  # snap-in: the tip closes more than this many times as fast as its support (module doc)
 LET_GO_FRACTION = 0.05
 
 # Pair name -> (mode, geom on the first body, geom on the second, contact monitor whose force is the
@@ -194,7 +225,8 @@ def approach_gradient(d: float, rec: AdhesionPairRecord, asperities: float = 1.0
 
 
 def snap_in(rec: AdhesionPairRecord, stiffness_n_per_m: float, asperities: float = 1.0) -> tuple[float | None, str]:
-    """Where an approach on a force path of stiffness k jumps to contact, from the laws (pure): the largest gap
+    """Where an approach on a force path of stiffness k would jump to contact, predicted from the laws (pure;
+    `microrobot analyze`; the metric snap_in_gap_m is measured from the motion instead, module doc): the largest gap
     at which approach_gradient reaches k, or the condensation distance if a meniscus forms first (its force
     appears at once: an infinite gradient). Returns (gap [m] or None: the path is stiffer than every
     gradient down to D0, what sets it)."""
@@ -239,10 +271,10 @@ class AdhesionPairParams:
     contact_angle_rad: float = param(0.0, "rad", "liquid contact angle on the surfaces (below pi/2: wetting)",
                                      "nonnegative")
     potential_v: float = param(0.0, "V", "potential difference between the two bodies (electrostatic; 0: none)")
-    path_stiffness_n_per_m: float = param(0.0, "N/m", "the stiffness of the force path that carries the tip or "
-                                          "part, which the snap-in is judged against (0: from the layout: the "
-                                          "gripper's flexure along the approach, a fingertip's flexure for a finger "
-                                          "pair, else the tip contact's stiffness)", "nonnegative")
+    path_stiffness_n_per_m: float = param(0.0, "N/m", "the stiffness `microrobot analyze` predicts the snap-in "
+                                          "with (0: from the layout: the gripper's flexure along the approach, a "
+                                          "fingertip's flexure for a finger pair, else the tip contact's stiffness); "
+                                          "the measured snap_in_gap_m does not use it", "nonnegative")
 
     @property
     def on(self) -> bool:
@@ -329,22 +361,37 @@ class AdhesionPairRecord:
     f_capillary_n: float = 0.0
     f_electrostatic_n: float = 0.0
     f_total_n: float = 0.0
-    tension_n: float = 0.0  # adhesion - contact force (> 0: the contact is pulled on)
+    tension_n: float = 0.0  # the force path's tension (> 0: pulls the tip away; no path: adhesion - contact force)
     asperities: float = 0.0  # FACE: asperities facing the other surface
     menisci: float = 0.0
-    # snap-in and pull-off
-    path_stiffness_n_per_m: float = 0.0  # the force path's stiffness the snap-in is judged against
-    gap_prev_m: float = -1.0
-    f_prev_n: float = 0.0
-    snap_candidate_m: float = -1.0  # the gap where the gradient passed the path's stiffness on this approach
-    grad_prev_n_per_m: float = 0.0  # the step before's secant gradient, at the gap mid_prev_m
+    # the force path (module doc; force_path): -1, none
+    support_body: int = -1  # the body the path hangs from (what the drive moves)
+    path_adr: int = -1  # sensordata address of the jointpos sensor of the path's joint
+    path_k: float = 0.0  # MuJoCo's stiffness of that joint [N/m]
+    path_sign: float = 1.0  # +1: the joint's positive direction points at the other body
+    path_rest: float = 0.0  # the joint's position at rest with nothing touching
+    # snap-in, measured from the motion
+    gap_prev_m: float = -1.0  # the gap the step before (-1: none yet)
+    h1_s: float = 0.0  # the step lengths of the last two calls (the state read spans the older one)
+    h2_s: float = 0.0
+    support_prev: np.ndarray = array_field((3,), "the support minus the other body's position, the step before [m]")
+    v_tip_m_per_s: float = 0.0  # the gap's closing speed
+    v_support_m_per_s: float = 0.0  # the support's closing speed towards the other body, along the normal
+    ratio_prev: float = 0.0  # v_tip / v_support the step before (0: none), at the gap mid_prev_m
     mid_prev_m: float = -1.0
+    snap_candidate_m: float = -1.0  # where the ratio passed SNAP_RATIO on this approach (-1: none)
+    candidate_speed_m_per_s: float = 0.0  # the support's closing speed there
     snap_in_gap_m: float = -1.0  # the first snap-in's (-1: none)
+    snap_in_support_speed_m_per_s: float = -1.0  # the support's closing speed where it began
     snaps: float = 0.0
+    # pull-off, the path's tension
     in_episode: int = 0
-    episode_tension_n: float = 0.0
-    episode_force_n: float = 0.0
-    pull_off_force_n: float = -1.0  # the largest of the run (-1: no contact let go)
+    episode_tension_n: float = 0.0  # no path: the largest adhesion - contact force of the episode
+    episode_force_n: float = 0.0  # the largest adhesion of the episode (the let-go test)
+    held: int = 0  # the episode has a step in contact (d <= D0) with the path's tension read
+    held_max_n: float = 0.0  # the largest path tension in contact
+    held_last_n: float = 0.0  # the path tension at the latest step in contact
+    pull_off_force_n: float = -1.0  # the largest of the run (-1: none)
     releases: float = 0.0
     meniscus: np.ndarray = array_field((MAX_ASPERITIES,), "1 where an asperity's (the sphere's: [0]) meniscus stands")
 
@@ -372,9 +419,51 @@ def pair_stiffness(name: str, layout) -> float:
     return layout.contact.stiffness_n_per_m
 
 
+def force_path(model, geom1: int, geom2: int) -> tuple[int, int, float, float]:
+    """The force path that carries geom1 towards geom2 (module doc): on the first body from geom1's up that has
+    joints (a body without joints is welded to its parent), the sprung slide joint most nearly along the
+    direction from geom1 to geom2 (within 25 degrees), and the body it hangs from. Returns (joint id, support
+    body, sign: +1 where the joint's positive direction points at geom2, rest position: springref + the
+    subtree's weight along the axis / k); joint -1 where there is none (that body's joints have no such slide,
+    or it is free: the handled part)."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    fromto = np.zeros(6)
+    dist = mujoco.mj_geomDistance(model, data, geom1, geom2, 10.0, fromto)
+    n = fromto[3:] - fromto[:3]
+    if dist < 0:
+        n = -n
+    norm = float(np.linalg.norm(n))
+    if norm == 0.0:
+        return -1, -1, 1.0, 0.0
+    n = n / norm
+    b = int(model.geom_bodyid[geom1])
+    while b > 0 and model.body_jntnum[b] == 0:
+        b = int(model.body_parentid[b])
+    if b <= 0:
+        return -1, -1, 1.0, 0.0
+    best, best_dot = -1, math.cos(math.radians(25.0))
+    for j in range(int(model.body_jntadr[b]), int(model.body_jntadr[b] + model.body_jntnum[b])):
+        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            return -1, -1, 1.0, 0.0
+        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE and model.jnt_stiffness[j] > 0:
+            dot = float(np.dot(data.xaxis[j], n))
+            if abs(dot) > best_dot:
+                best, best_dot, sign = j, abs(dot), (1.0 if dot > 0 else -1.0)
+    if best < 0:
+        return -1, -1, 1.0, 0.0
+    k = float(model.jnt_stiffness[best])
+    rest = float(model.qpos_spring[model.jnt_qposadr[best]]) + float(model.body_subtreemass[b]) * float(
+        np.dot(model.opt.gravity, data.xaxis[best])) / k
+    return best, int(model.body_parentid[b]), sign, rest
+
+
 def pair_record(name: str, p: AdhesionPairParams, a: AdhesionParams, model, monitor_names, tip_radius_m: float,
                 gap_adr: int, normal_adr: int, path_stiffness_n_per_m: float = 0.0) -> AdhesionPairRecord:
-    """Pair `name`'s kernel record in compiled `model` (geom and body ids, the capillary's constants)."""
+    """Pair `name`'s kernel record in compiled `model` (geom and body ids, the capillary's constants, the force
+    path of a sphere pair: force_path, read through a jointpos sensor on its joint). path_stiffness_n_per_m, a
+    declared stiffness, is not used: the metrics are measured (module doc; callers pass it for the prediction,
+    snap_in)."""
     mode, g1, g2, monitor = PAIRS[name]
     r = (p.radius_m or tip_radius_m) if mode == SPHERE else p.asperity_radius_m
     rec = AdhesionPairRecord(
@@ -383,8 +472,15 @@ def pair_record(name: str, p: AdhesionPairParams, a: AdhesionParams, model, moni
         cutoff_m=p.cutoff_m, radius_m=r, cell_area_m2=1.0 / p.asperity_density_per_m2,
         sqrt_density=math.sqrt(p.asperity_density_per_m2), gamma=p.surface_tension_n_per_m,
         theta=p.contact_angle_rad, cos_theta=math.cos(p.contact_angle_rad), potential_v=p.potential_v,
-        max_range_m=a.max_range_m, path_stiffness_n_per_m=p.path_stiffness_n_per_m or path_stiffness_n_per_m)
+        max_range_m=a.max_range_m)
     rec.body1, rec.body2 = int(model.geom_bodyid[rec.geom1]), int(model.geom_bodyid[rec.geom2])
+    if mode == SPHERE:
+        joint, support, sign, rest = force_path(model, rec.geom1, rec.geom2)
+        adr = [int(model.sensor_adr[i]) for i in range(model.nsensor)
+               if model.sensor_type[i] == mujoco.mjtSensor.mjSENS_JOINTPOS and model.sensor_objid[i] == joint]
+        if joint >= 0 and adr:
+            rec.support_body, rec.path_adr, rec.path_k = support, adr[0], float(model.jnt_stiffness[joint])
+            rec.path_sign, rec.path_rest = sign, rest
     if p.surface_tension_n_per_m > 0 and a.relative_humidity >= a.capillary_min_relative_humidity \
             and a.relative_humidity > 0:
         rk = kelvin_radius(a.relative_humidity, p.surface_tension_n_per_m, a.molar_volume_m3_per_mol,
@@ -534,6 +630,7 @@ def apply(pairs, sensordata, contacts, xfrc, geom_xpos, geom_xmat, geom_size, xi
             xfrc[pairs[p].body2, q] = 0.0
     for p in range(n):
         c = pairs[p]
+        nx, ny, nz = 0.0, 0.0, 0.0
         if c.mode == SPHERE:
             d = sensordata[c.gap_adr]
             nx, ny, nz = sensordata[c.normal_adr], sensordata[c.normal_adr + 1], sensordata[c.normal_adr + 2]
@@ -553,53 +650,86 @@ def apply(pairs, sensordata, contacts, xfrc, geom_xpos, geom_xmat, geom_size, xi
         f = fv + fc + fe
         c.f_total_n = f
         fcontact = contacts[c.monitor].force_n if c.monitor >= 0 else 0.0
-        c.tension_n = f - fcontact
-        _statistics(c, t, h)
+        if c.path_adr >= 0:  # the path's spring: stiffness x deflection from its rest, pulling away > 0
+            c.tension_n = c.path_sign * c.path_k * (sensordata[c.path_adr] - c.path_rest)
+        else:
+            c.tension_n = f - fcontact
+        _snap_in(c, xipos, nx, ny, nz, h)
+        _pull_off(c)
 
 
 @numba.njit(cache=True, inline="always")
-def _statistics(c, t: float, h: float) -> None:
-    """Snap-in (the first jump to contact) and pull-off (the largest tension a contact held) (module doc)."""
-    d, f = c.gap_m, c.f_total_n
-    if c.gap_prev_m != -1.0:
-        closing = d < c.gap_prev_m
-        if closing and c.gap_prev_m > c.cutoff_m:
-            grad = (f - c.f_prev_n) / (c.gap_prev_m - d)  # the secant: the gradient near the step's middle
-            mid = 0.5 * (c.gap_prev_m + d)
-            if c.snap_candidate_m < 0.0 and grad > c.path_stiffness_n_per_m and c.gap_prev_m < SNAP_RANGE_M:
-                # the gradient has passed the path's stiffness: where, between this secant and the one before
-                x = mid
-                if c.grad_prev_n_per_m < c.path_stiffness_n_per_m and c.mid_prev_m > mid:
-                    x = mid + (c.mid_prev_m - mid) * (grad - c.path_stiffness_n_per_m) / (grad - c.grad_prev_n_per_m)
-                c.snap_candidate_m = x
-            c.grad_prev_n_per_m, c.mid_prev_m = grad, mid
+def _snap_in(c, xipos, nx: float, ny: float, nz: float, h: float) -> None:
+    """The jump to contact, from the motion (module doc): the gap's closing speed against the support's."""
+    d = c.gap_m
+    if c.support_body < 0:
+        return
+    s, b = c.support_body, c.body2
+    sx, sy, sz = xipos[s, 0] - xipos[b, 0], xipos[s, 1] - xipos[b, 1], xipos[s, 2] - xipos[b, 2]
+    # The state read now and the one read before are one step apart: the step of two calls ago.
+    dt = c.h2_s
+    if c.gap_prev_m != -1.0 and dt > 0.0:
+        v_tip = (c.gap_prev_m - d) / dt
+        v_sup = ((sx - c.support_prev[0]) * nx + (sy - c.support_prev[1]) * ny + (sz - c.support_prev[2]) * nz) / dt
+        c.v_tip_m_per_s, c.v_support_m_per_s = v_tip, v_sup
+        if d > c.cutoff_m:
+            if v_sup > 0.0 and c.gap_prev_m < SNAP_RANGE_M:
+                r = v_tip / v_sup
+                mid = 0.5 * (c.gap_prev_m + d)
+                if r > SNAP_RATIO:
+                    if c.snap_candidate_m < 0.0:
+                        x = mid  # where the ratio passed SNAP_RATIO, between this step's middle and the one before
+                        if c.mid_prev_m > mid and c.ratio_prev < SNAP_RATIO:
+                            x = mid + (c.mid_prev_m - mid) * (r - SNAP_RATIO) / (r - c.ratio_prev)
+                        c.snap_candidate_m, c.candidate_speed_m_per_s = x, v_sup
+                else:
+                    c.snap_candidate_m = -1.0  # the tip follows its support again: no jump
+                c.ratio_prev, c.mid_prev_m = r, mid
+            else:  # the support does not close: no jump judged against it
+                c.snap_candidate_m, c.ratio_prev, c.mid_prev_m = -1.0, 0.0, -1.0
         else:
-            c.grad_prev_n_per_m, c.mid_prev_m = 0.0, -1.0
-            if d > c.gap_prev_m and c.snap_candidate_m >= 0.0 and d > c.snap_candidate_m:
-                c.snap_candidate_m = -1.0  # it opened again before touching: no jump
-        if d <= c.cutoff_m and c.snap_candidate_m >= 0.0:
-            if c.snap_in_gap_m < 0.0:
-                c.snap_in_gap_m = c.snap_candidate_m
-            c.snaps += 1.0
-            c.snap_candidate_m = -1.0
-    c.gap_prev_m, c.f_prev_n = d, f
+            if c.snap_candidate_m >= 0.0:  # the jump reached contact
+                if c.snap_in_gap_m < 0.0:
+                    c.snap_in_gap_m = c.snap_candidate_m
+                    c.snap_in_support_speed_m_per_s = c.candidate_speed_m_per_s
+                c.snaps += 1.0
+            c.snap_candidate_m, c.ratio_prev, c.mid_prev_m = -1.0, 0.0, -1.0
+    c.gap_prev_m = d
+    c.support_prev[0], c.support_prev[1], c.support_prev[2] = sx, sy, sz
+    c.h2_s, c.h1_s = c.h1_s, h
+
+
+@numba.njit(cache=True, inline="always")
+def _pull_off(c) -> None:
+    """The largest tension the path carried while the contact held, per episode (module doc)."""
+    d, f = c.gap_m, c.f_total_n
     if d <= c.cutoff_m:
         if c.in_episode == 0:
-            c.in_episode, c.episode_tension_n, c.episode_force_n = 1, 0.0, 0.0
+            c.in_episode, c.episode_tension_n, c.episode_force_n, c.held = 1, 0.0, 0.0, 0
         if f > c.episode_force_n:
             c.episode_force_n = f
+        if c.path_adr >= 0:
+            if c.held == 0 or c.tension_n > c.held_max_n:
+                c.held_max_n = c.tension_n
+            c.held, c.held_last_n = 1, c.tension_n
     if c.in_episode != 0:
-        if c.tension_n > c.episode_tension_n:
+        if c.path_adr < 0 and c.tension_n > c.episode_tension_n:
             c.episode_tension_n = c.tension_n
         if d > c.cutoff_m and f < LET_GO_FRACTION * c.episode_force_n:
-            if c.episode_tension_n > c.pull_off_force_n:
-                c.pull_off_force_n = c.episode_tension_n
+            if c.path_adr < 0:
+                if c.episode_tension_n > c.pull_off_force_n:
+                    c.pull_off_force_n = c.episode_tension_n
+            elif c.held != 0 and c.held_last_n > 0.0 and c.held_max_n > c.pull_off_force_n:
+                c.pull_off_force_n = c.held_max_n
             c.releases += 1.0
             c.in_episode = 0
 
 
 def summary(c) -> dict[str, float | None]:
-    """A pair's metrics (metrics.json contacts.<pair>): snap-in gap, pull-off force (None: none)."""
+    """A pair's metrics (metrics.json contacts.<pair>): snap-in gap and the support's closing speed where the
+    jump began, pull-off force (None: none), releases."""
     return {"snap_in_gap_m": float(c["snap_in_gap_m"]) if c["snap_in_gap_m"] >= 0 else None,
+            "snap_in_support_speed_m_per_s": float(c["snap_in_support_speed_m_per_s"]) if c["snap_in_gap_m"] >= 0
+            else None,
             "pull_off_force_n": float(c["pull_off_force_n"]) if c["pull_off_force_n"] >= 0 else None,
             "releases": float(c["releases"])}
