@@ -67,7 +67,8 @@ def test_a_bad_key_in_a_base_is_reported_against_the_base_file(tmp_path):
 
 
 @pytest.mark.parametrize("files, words", [
-    ({"t.toml": 'base = "no_such_scenario"\n'}, ["t.toml: base:", "no_such_scenario", "pick_and_place_gantry"]),
+    ({"t.toml": 'base = "no_such_scenario"\n'}, ["t.toml: base:", "no_such_scenario", "`microrobot list` shows all"]),
+    ({"t.toml": 'base = "pick_and_place_gantri"\n'}, ["t.toml: base:", "did you mean pick_and_place_gantry"]),
     ({"t.toml": 'base = "missing.toml"\n'}, ["t.toml: base:", "missing.toml", "a scenario file"]),
     ({"t.toml": 'base = 3\n'}, ["t.toml: base:", "a shipped scenario name"]),
     ({"t.toml": 'base = "t.toml"\n'}, ["t.toml: base:", "cycle"]),

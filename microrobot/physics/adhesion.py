@@ -99,7 +99,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import mujoco
 import numba
 import numpy as np
 
@@ -426,6 +425,8 @@ def force_path(model, geom1: int, geom2: int) -> tuple[int, int, float, float]:
     body, sign: +1 where the joint's positive direction points at geom2, rest position: springref + the
     subtree's weight along the axis / k); joint -1 where there is none (that body's joints have no such slide,
     or it is free: the handled part)."""
+    import mujoco  # here: validating a scenario reads this module's parameters without loading MuJoCo
+
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     fromto = np.zeros(6)
@@ -464,6 +465,8 @@ def pair_record(name: str, p: AdhesionPairParams, a: AdhesionParams, model, moni
     path of a sphere pair: force_path, read through a jointpos sensor on its joint). path_stiffness_n_per_m, a
     declared stiffness, is not used: the metrics are measured (module doc; callers pass it for the prediction,
     snap_in)."""
+    import mujoco  # (as force_path)
+
     mode, g1, g2, monitor = PAIRS[name]
     r = (p.radius_m or tip_radius_m) if mode == SPHERE else p.asperity_radius_m
     rec = AdhesionPairRecord(
