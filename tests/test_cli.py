@@ -243,3 +243,16 @@ def test_a_thermal_run_prints_its_drift_beside_the_metrics(tmp_path):
         line = next(ln for ln in r.stdout.splitlines() if ln.strip().startswith(f"thermal.{key} = "))
         assert float(line.split("=")[1]) == pytest.approx(m[key], rel=1e-5)
     assert " = never" not in r.stdout
+
+
+@pytest.mark.parametrize("name, largest", [("robot_touchdown_gantry", "33.32 N (axis z's motor"),
+                                           ("robot_touchdown_compliant_gantry", "0.05 N (the gripper's flexure")])
+def test_a_force_beyond_what_the_force_path_can_produce_is_refused_before_the_run(tmp_path, name, largest):
+    """force.desired_n = 50 meant as 50 uN: the rigid tool's Z can press at most K_f * I_limit + its weight
+    (6 N/A x 4 A + 9.32 N), the compliant gripper's flexure at most 50 N/m x 1 mm; one line naming the key and
+    the largest possible value, exit 2, nothing written."""
+    out = tmp_path / "out"
+    r = cli_in_process("run", name, "--no-record", "--set", "force.desired_n=50", "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 2 and not out.exists()
+    line = r.stderr.strip()
+    assert len(line.splitlines()) == 1 and "force.desired_n" in line and f"at most {largest}" in line, line

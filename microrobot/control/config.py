@@ -57,7 +57,9 @@ class ControlParams:
 class ForceParams:
     """The force-control task."""
 
-    desired_n: float = param(50e-6, "N", "desired contact force f_cd", "nonnegative")
+    desired_n: float = param(50e-6, "N", "desired contact force f_cd (at most what the force path can produce: "
+                             "the motor's K_f x current limit + the load it carries, and through a compliant "
+                             "gripper its flexure's stiffness x travel; checked before the run)", "nonnegative")
     axis: str = param("", "-", "the force-controlled axis (empty: the linear stage of the tool chain that moves "
                       "along the tool's approach)")
     start_s: float = param(0.0, "s", "the axis tracks its moves until then, then switches to force control",

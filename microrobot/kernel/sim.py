@@ -81,6 +81,8 @@ class Simulation:
         self.axis_names = self.built.axis_names
         force_axis = s.force_axis or (s.layout.force_axis() if kind.handles_parts else None)
         self.force_axis = self.axis_names.index(force_axis) if force_axis else None
+        if s.control.mode == "force" and force_axis:
+            check_force_range(s, self.built, force_axis)
         self.axes = records.array_of(AxisRecord, [self._axis(a) for a in self.built.axes])
         self.monitor_names = [name for name, _, _ in self.built.monitors]
         self.contacts = records.array_of(ContactMonitorRecord, [
@@ -584,6 +586,39 @@ class Simulation:
             return (f"joint limit at t = {t:.6g} s: {where} position {value:.6g} {unit} "
                     f"reached its end stop (range [{a.range_lo:.6g}, {a.range_hi:.6g}] {unit})")
         return f"non-finite value at t = {t:.6g} s: {where} {WHAT[what]} = {value}"
+
+
+def check_force_range(s: Scenario, built: BuiltModel, axis: str) -> None:
+    """A desired force (or the largest of its profile) beyond what the force path can produce is refused
+    before the run, naming the key and the largest possible value: the motor's K_f * current limit plus the
+    static load it carries (the most the motor and the weight can press with together), and through a
+    compliant gripper's flexure at most its stiffness times its travel (FLEXURE_RANGE_M). (A force given in
+    uN as if in N, 50 for 50e-6, would otherwise press with the current at its limit.)"""
+    from microrobot.plant.tool_kinds import FLEXURE_RANGE_M
+    from microrobot.schema.params import ScenarioError
+
+    f, p = s.force, s.force.profile
+    peaks = [("force.desired_n", f.desired_n)]
+    if p.kind == "ramp":
+        peaks.append(("force.profile.to_n", p.to_n))
+    elif p.kind == "steps":
+        peaks += [("force.profile.forces_n", v) for v in p.forces_n]
+    elif p.kind == "sine":
+        peaks.append(("force.profile.amplitude_n", abs(f.desired_n) + abs(p.amplitude_n)))
+    st = s.layout.axes[axis]
+    motor = st.motor.K_f * st.motor.current_limit_a + abs(built.axis(axis).load)
+    largest, why = motor, (f"axis {axis}'s motor: K_f {st.motor.K_f:g} N/A x current limit "
+                           f"{st.motor.current_limit_a:g} A + the {abs(built.axis(axis).load):.4g} N it carries")
+    tool = s.layout.tool
+    if tool.kind == "gripper" and tool.stiffness_n_per_m > 0:
+        path = tool.stiffness_n_per_m * FLEXURE_RANGE_M
+        if path < largest:
+            largest, why = path, (f"the gripper's flexure: {tool.stiffness_n_per_m:g} N/m x its "
+                                  f"{FLEXURE_RANGE_M * 1e3:g} mm travel")
+    for key, value in peaks:
+        if abs(value) > largest:
+            raise ScenarioError(f"scenario {s.name}", key, f"a force of at most {largest:.4g} N ({why}); "
+                                "forces are in N (50 uN is 50e-6)", value)
 
 
 def multiples_in(start: int, count: int, every: int) -> int:
