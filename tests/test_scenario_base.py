@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from conftest import cli
+from conftest import cli, cli_in_process
 from microrobot.schema import scenario
 from microrobot.schema.resources import scenarios_dir
 
@@ -18,7 +18,8 @@ def test_a_two_line_file_equals_the_shipped_scenario_with_that_set(tmp_path):
     long_form = scenario.load("pick_and_place_gantry", {"layout.parts.friction": 0.55})
     assert derived.name == "softer_parts"  # its own file's name, not the base's
     assert derived != long_form
-    assert dataclasses.replace(derived, name=long_form.name) == long_form
+    assert derived.base == "pick_and_place_gantry" and long_form.base == ""  # scenario.json says what it built on
+    assert dataclasses.replace(derived, name=long_form.name, base="") == long_form
     assert derived.layout.parts.friction == 0.55 != scenario.load("pick_and_place_gantry").layout.parts.friction
 
 
@@ -56,6 +57,7 @@ def test_a_chain_of_bases_with_a_layout_file_beside_the_first(tmp_path):
     written = json.loads((out / "scenario.json").read_text())
     assert written["name"] == "top" and written["duration_s"] == 0.04 and written["control"]["mode"] == "motion"
     assert written["moves"][0]["to"] == {"y": 0.002} and written["layout"]["parts"]["rows"] == 0
+    assert written["base"] == "middle.toml"  # the base as top.toml names it (middle's own base is middle's)
 
 
 def test_a_bad_key_in_a_base_is_reported_against_the_base_file(tmp_path):
@@ -79,7 +81,7 @@ def test_a_missing_base_or_a_cycle_is_one_line_exit_2_nothing_written(tmp_path, 
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     before = set(tmp_path.iterdir())
-    r = cli("run", str(tmp_path / "t.toml"), "--no-record", cwd=tmp_path)
+    r = cli_in_process("run", str(tmp_path / "t.toml"), "--no-record", cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in r.stderr, r.stderr
@@ -88,7 +90,7 @@ def test_a_missing_base_or_a_cycle_is_one_line_exit_2_nothing_written(tmp_path, 
 
 
 def test_base_is_a_file_key_not_a_set_override(tmp_path):
-    r = cli("run", "openloop_stickslip", "--set", 'base="pick_and_place_gantry"', "--out", str(tmp_path / "o"),
+    r = cli_in_process("run", "openloop_stickslip", "--set", 'base="pick_and_place_gantry"', "--out", str(tmp_path / "o"),
             cwd=tmp_path)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "--set: base:" in r.stderr and "scenario file" in r.stderr and not any(tmp_path.iterdir())
@@ -108,7 +110,7 @@ def test_a_bad_common_gain_names_the_file_and_key_that_wrote_it(tmp_path, top, k
     with pytest.raises(scenario.ScenarioError) as exc:
         scenario.load(str(tmp_path / "t.toml"))
     assert (exc.value.source, exc.value.key) == (str(tmp_path / "t.toml"), key), str(exc.value)
-    r = cli("run", str(tmp_path / "t.toml"), "--no-record", cwd=tmp_path) if "stiffness" in key and "axes" not in key \
+    r = cli_in_process("run", str(tmp_path / "t.toml"), "--no-record", cwd=tmp_path) if "stiffness" in key and "axes" not in key \
         else None
     if r is not None:  # as the user sees it: one line, exit 2
         assert r.returncode == 2 and r.stderr.strip() == f"error: {tmp_path / 't.toml'}: {key}: expected a finite " \

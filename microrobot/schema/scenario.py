@@ -115,6 +115,8 @@ class Scenario:
     """A complete, validated run description (SI units throughout)."""
 
     name: str = param("scenario", "-", "scenario name, a plain file name: it names runs/<name>/ (default: the file name without .toml)")
+    base: str = param("", "-", "the scenario this file builds on: a shipped scenario's name or a file path (its keys "
+                      "underneath this file's; recorded in scenario.json; \"\": none). Not an override")
     description: str = param("", "-", "one line shown by `microrobot list`")
     duration_s: float = param(5.0, "s", "simulated time", "positive")
     dt_s: float = param(1e-5, "s", "physics time step", "positive")
@@ -299,13 +301,14 @@ def read_with_bases(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict[str,
         raise ScenarioError(src, "base", f"a base that does not lead back to this file (a cycle: {loop})", base)
     base_raw, sources = read_with_bases(base_path, chain)
     base_raw.pop("name", None)
+    base_raw.pop("base", None)  # the base's own base is its business: this file records the one it names
     layout = base_raw.get("layout")
     if isinstance(layout, dict) and isinstance(layout.get("file"), str):
         file = Path(layout["file"])
         if not file.is_absolute() and _is_file(base_path.parent / file):  # the base's own layout file
             base_raw["layout"] = {**layout, "file": str(base_path.parent / file)}
     sources = {k: v for k, v in sources.items() if k != "name"}
-    return _deep_merge(base_raw, raw), {**sources, **own}
+    return {**_deep_merge(base_raw, raw), "base": base}, {**sources, **own, "base": src}
 
 
 def read_toml(path: Path) -> dict[str, Any]:
