@@ -350,10 +350,13 @@ def _cmd_sweep(args) -> int:
         print(f"error: {args.scenario}: expected a sweep file (a .toml with scenarios = [...]) or a scenario with "
               "--vary KEY=V1,V2,...", file=sys.stderr)
         return 2
-    if args.jobs is not None or args.executor != "local" or args.scheduler or any(
-            getattr(args, attr) for attr, _ in TLS_OPTIONS):
-        print("error: --jobs/--executor/--scheduler/--tls-*: go with a sweep file (the --vary grid runs in this "
-              "process)", file=sys.stderr)
+    if args.executor != "local" or args.scheduler or any(getattr(args, attr) for attr, _ in TLS_OPTIONS):
+        print("error: --executor/--scheduler/--tls-*: go with a sweep file (the --vary grid runs on this machine, "
+              "--jobs N in N processes; a sweep file's [grid] runs on a Dask cluster: docs/sweeps.md)",
+              file=sys.stderr)
+        return 2
+    if args.jobs is not None and not 1 <= args.jobs <= 256:
+        print(f"error: --jobs: expected an integer in [1, 256], got {args.jobs}", file=sys.stderr)
         return 2
     try:
         vary = parse_vary(args.vary)
@@ -364,7 +367,7 @@ def _cmd_sweep(args) -> int:
         return 2
     out_dir = Path(args.out) if args.out else Path("runs") / f"sweep_{name}"
     try:
-        sweep(args.scenario, vary, base, out_dir)
+        sweep(args.scenario, vary, base, out_dir, jobs=args.jobs or 1)
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -628,7 +631,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("scenario", help="a sweep file (scenarios/sweeps/), or a scenario file path or shipped name")
     p.add_argument("--vary", action="append", metavar="KEY=V1,V2,...",
                    help="with a scenario: a grid axis, dotted key and comma-separated values (repeatable)")
-    p.add_argument("--jobs", type=int, help="sweep file: worker processes (default: 2, or the CPU count if smaller)")
+    p.add_argument("--jobs", type=int, help="worker processes: a sweep file's (default: 2, or the CPU count if "
+                   "smaller), a --vary grid's (default: 1)")
     p.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="sweep file: local processes, or a Dask cluster (pip install -e '.[distributed]')")
     p.add_argument("--scheduler", metavar="ADDRESS", help="with --executor dask: a running scheduler, e.g. "

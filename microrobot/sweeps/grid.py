@@ -5,7 +5,9 @@ every combination is validated like a --set and run without a recording. For
 force-control scenarios each row also carries the linearized verdict of
 `microrobot analyze`, so prediction and simulation sit side by side.
 Output: sweep.csv in the output directory (one row per run: the varied values,
-status, analysis verdict, metrics) and the same table on stdout.
+status, analysis verdict, metrics) and the same table on stdout. jobs > 1 runs the
+combinations in that many worker processes (forkserver, as a sweep file's local
+executor); the rows keep the grid's order whatever order they finish in.
 """
 from __future__ import annotations
 
@@ -32,30 +34,37 @@ def parse_vary(items: list[str]) -> list[tuple[str, list]]:
     return axes
 
 
-def sweep(name_or_path: str, vary: list[tuple[str, list]], base: dict, out_dir: Path) -> list[dict]:
+def sweep(name_or_path: str, vary: list[tuple[str, list]], base: dict, out_dir: Path, jobs: int = 1) -> list[dict]:
     """Run every combination; returns one dict per run (also written to out_dir/sweep.csv)."""
     keys = [k for k, _ in vary]
     combos = list(itertools.product(*[v for _, v in vary]))
     # Validate everything before running anything.
     labels = {k: "--vary" for k in keys}
-    scenarios = [scenario_mod.load(name_or_path, {**base, **dict(zip(keys, combo))}, labels) for combo in combos]
+    for combo in combos:
+        scenario_mod.load(name_or_path, {**base, **dict(zip(keys, combo))}, labels)
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows = []
+    cases = [(name_or_path, {**base, **dict(zip(keys, combo))}, labels, dict(zip(keys, combo)), out_dir / f"run{i:03d}")
+             for i, combo in enumerate(combos)]
+    rows: list[dict | None] = [None] * len(cases)
     bar = tqdm(total=len(combos), desc="sweep", unit="run", disable=None, dynamic_ncols=True)
-    for i, (combo, s) in enumerate(zip(combos, scenarios)):
-        row = dict(zip(keys, combo))
-        if s.control.mode == "force":
-            from microrobot.control.analysis import analyze
 
-            a = analyze(s)
-            row["analysis"] = "stable" if a.stable else "unstable"
-            row["spectral_radius"] = a.spectral_radius
-        result = run(s, out_dir / f"run{i:03d}", record=False, progress=False)
-        row["status"] = result.status
-        row.update(result.metrics)
-        rows.append(row)
+    def done(i: int, row: dict) -> None:
+        rows[i] = row
         tqdm.write(", ".join(f"{k}={_fmt(v)}" for k, v in row.items()))
         bar.update(1)
+
+    if jobs <= 1:
+        for i, case in enumerate(cases):
+            done(i, _run_case(*case))
+    else:
+        import concurrent.futures
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("forkserver")
+        with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(cases)), mp_context=ctx) as pool:
+            futures = {pool.submit(_run_case, *case): i for i, case in enumerate(cases)}
+            for fut in concurrent.futures.as_completed(futures):
+                done(futures[fut], fut.result())
     bar.close()
     columns = list(dict.fromkeys(k for row in rows for k in row))
     with open(out_dir / "sweep.csv", "w", newline="") as f:
@@ -64,6 +73,22 @@ def sweep(name_or_path: str, vary: list[tuple[str, list]], base: dict, out_dir: 
         for row in rows:
             w.writerow({k: ("" if v is None else v) for k, v in row.items()})
     return rows
+
+
+def _run_case(name_or_path: str, overrides: dict, labels: dict, varied: dict, out: Path) -> dict:
+    """One combination's row: the varied values, the analysis of a force scenario, the status, the metrics."""
+    s = scenario_mod.load(name_or_path, overrides, labels)
+    row = dict(varied)
+    if s.control.mode == "force":
+        from microrobot.control.analysis import analyze
+
+        a = analyze(s)
+        row["analysis"] = "stable" if a.stable else "unstable"
+        row["spectral_radius"] = a.spectral_radius
+    result = run(s, out, record=False, progress=False)
+    row["status"] = result.status
+    row.update(result.metrics)
+    return row
 
 
 def _fmt(v) -> str:
