@@ -49,7 +49,7 @@ def test_a_one_key_sweep_reports_each_metric_against_the_keys_values(tmp_path):
     assert "vs_drive.amplitude_n.png" in section and (tmp_path / "out" / "vs_drive.amplitude_n.png").is_file()
     table = [_cells(line) for line in section.splitlines() if line.startswith("| ") and "---" not in line]
     head, body = table[0], table[1:]
-    assert head[:4] == ["variant", "`drive.amplitude_n`", "cases", "passed"]
+    assert head[:4] == ["variant", "`drive.amplitude_n` [N]", "cases", "passed"]  # SI: 1 N is no micro-force
     assert len(body) == 4  # 2 variants x 2 values
     col = head.index("`x.peak_abs_pos_m` [um] mean [min, max]")
     for variant in ("openloop_presliding", "my_presliding"):
@@ -207,3 +207,40 @@ seed = 5
     path.write_text(text.replace("{seed = true}", "{seed = 1}"))
     with pytest.raises(spec_mod.ScenarioError, match="seed = true"):
         spec_mod.load(path)
+
+
+def test_a_micro_force_knob_is_shown_in_uN_and_a_value_that_never_touched_says_so(tmp_path):
+    """A grid over force.desired_n (tens of uN) beside force metrics in uN: the knob in uN too; the cases of
+    one value never touched (first_contact_s None, status ok): their cell says why instead of a bare dash,
+    in the grid table and the per-variant table, and the figure is still drawn."""
+    text = """
+name = "knob"
+scenarios = ["v"]
+[grid]
+"force.desired_n" = [2e-5, 5e-5]
+"""
+    out = tmp_path / "knob"
+    out.mkdir()
+    store = Store(out)
+    try:
+        store.set_info(name="knob", file="knob.toml", text=text)
+        for k, f in enumerate((2e-5, 2e-5, 5e-5, 5e-5)):
+            case = spec_mod.Case(f"case{k:04d}", k, "v", -1, {"force.desired_n": f})
+            touched = f > 3e-5
+            store.add(case, {"status": "ok", "message": "", "wall_s": 0.0,
+                             "metrics": {"first_contact_s": 0.3 + 0.01 * k if touched else None,
+                                         "peak_force_n": 2 * f if touched else 0.0}}, None)
+    finally:
+        store.close()
+    md = report.write_report([out]).read_text()
+    section = md.split("### `force.desired_n`")[1].split("\n## ")[0]
+    rows = [_cells(line) for line in section.splitlines() if line.startswith("| ") and "---" not in line]
+    head, body = rows[0], rows[1:]
+    assert head[1] == "`force.desired_n` [uN]"
+    assert [c[1] for c in body] == ["20", "50"]
+    col = head.index("`first_contact_s` [ms] mean [min, max]")
+    assert body[0][col] == "– (none in 2/2: not reached in the run)", body[0]
+    assert body[1][col] == "325 [320, 330]", body[1]  # 0.32 and 0.33 s
+    per_variant = md.split("## Per variant")[1].split("\n## ")[0]
+    assert "(none in 2/4: not reached in the run)" in per_variant
+    assert (out / "vs_force.desired_n.png").is_file()

@@ -194,8 +194,9 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
             scale, unit = _display(m)
             vals = _values(vr, m) * scale
             std = vals.std(ddof=1) if len(vals) > 1 else 0.0  # the sample standard deviation
-            cells.append(f"{_fmt(vals.mean())} ± {std:.2g} [{_fmt(vals.min())}, {_fmt(vals.max())}] {unit}"
-                         if len(vals) else "–")
+            missing = _missing(vr, m)
+            cells.append((f"{_fmt(vals.mean())} ± {std:.2g} [{_fmt(vals.min())}, {_fmt(vals.max())}] {unit}"
+                          + (f" ({missing})" if missing else "")) if len(vals) else f"– ({missing})")
         rate = f"{k / n:.0%} ({lo:.0%}–{hi:.0%})" if criteria else "–"
         lines.append(f"| {v} | {n} | {failed} | {k if criteria else '–'} | {rate} |" + "".join(f" {c} |" for c in cells))
     fails = [r for r in rows if r["status"] != "ok"]
@@ -262,12 +263,36 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
     return path
 
 
-def _key_value(v):
-    """A parameter's stored value -> (a sortable number or NaN, its label)."""
-    x = _num(v)
+def _key_value(v, scale: float = 1.0):
+    """A parameter's stored value -> (a sortable number or NaN, its label), the number times scale (the
+    key's display unit: _key_display)."""
+    x = _num(v) * scale
     if np.isfinite(x):
         return x, f"{x:g}"
     return x, str(v)
+
+
+def _key_display(key: str, rows) -> tuple[float, str]:
+    """A swept key's display unit: the metrics' (_display: uN, um, ms, mrad) where its values are that
+    small (every |value| below 1e-2 SI units: 50e-6 N is shown as 50 uN beside forces in uN), else SI."""
+    scale, unit = _display(key)
+    xs = [abs(_num(r["params"].get(key))) for r in rows if key in r["params"]]
+    xs = [x for x in xs if np.isfinite(x)]
+    if not unit or not xs or max(xs) >= 1e-2:
+        si = next((u for end, u in (("_m", "m"), ("_n", "N"), ("_s", "s"), ("_rad", "rad")) if key.endswith(end)), "")
+        return 1.0, si
+    return scale, unit
+
+
+def _missing(rs, m: str) -> str:
+    """Why a metric has no value in some of the cases rs: their status, or that the run ended without
+    reaching it (a first contact that never came, a settle that never happened)."""
+    none = [r for r in rs if not (isinstance(r["metrics"].get(m), (int, float)) and math.isfinite(r["metrics"][m]))]
+    if not none:
+        return ""
+    ended = sorted({r["status"] for r in none})
+    why = "not reached in the run" if ended == ["ok"] else "runs that ended " + "/".join(ended)
+    return f"none in {len(none)}/{len(rs)}: {why}"
 
 
 def grid_key_lines(rows, variants, g: str, metrics_shown, bounds, sweeps, out: Path, plt) -> list[str]:
@@ -284,7 +309,8 @@ def grid_key_lines(rows, variants, g: str, metrics_shown, bounds, sweeps, out: P
                  "how many of the cases meet its bound (`within`); `passed`: the cases that pass every "
                  "criterion and end ok." + (f" The values are factors {scaled[0]} on each variant's own value, "
                                              "shown as the values they give." if scaled else ""))
-    head = f"| variant | `{g}` | cases | passed |"
+    key_scale, key_unit = _key_display(g, rows)
+    head = f"| variant | `{g}`{f' [{key_unit}]' if key_unit else ''} | cases | passed |"
     for m in metrics_shown:
         unit = _display(m)[1]
         head += f" `{m}`{f' [{unit}]' if unit else ''} mean [min, max] |" + (" within |" if m in bounds else "")
@@ -294,7 +320,7 @@ def grid_key_lines(rows, variants, g: str, metrics_shown, bounds, sweeps, out: P
         vr = [r for r in rows if r["variant"] == v and g in r["params"]]
         groups = {}
         for r in vr:
-            x, label = _key_value(r["params"][g])
+            x, label = _key_value(r["params"][g], key_scale)
             groups.setdefault(label, (x, []))[1].append(r)
         order = sorted(groups.items(), key=lambda kv: (not np.isfinite(kv[1][0]), kv[1][0], kv[0]))
         series[v] = [(x, label, rs) for label, (x, rs) in order]
@@ -304,18 +330,23 @@ def grid_key_lines(rows, variants, g: str, metrics_shown, bounds, sweeps, out: P
             for m in metrics_shown:
                 scale, _ = _display(m)
                 vals = _values(rs, m) * scale
-                cells += (f" {_fmt(vals.mean())} [{_fmt(vals.min())}, {_fmt(vals.max())}] |" if len(vals) else " – |")
+                missing = _missing(rs, m)
+                if len(vals):
+                    cells += f" {_fmt(vals.mean())} [{_fmt(vals.min())}, {_fmt(vals.max())}]" + (
+                        f" ({missing})" if missing else "") + " |"
+                else:
+                    cells += f" – ({missing}) |"
                 if m in bounds:
                     kin = sum(_within(r["metrics"].get(m), *bounds[m]) for r in rs)
                     cells += f" {_mark(kin, len(rs))} |"
             lines.append(cells)
     name = f"vs_{_safe(g)}.png"
-    _grid_key_plot(series, g, metrics_shown, bounds, out / name, plt)
+    _grid_key_plot(series, g, key_unit, metrics_shown, bounds, out / name, plt)
     lines += ["", f"![{g}]({name})"]
     return lines
 
 
-def _grid_key_plot(series, g: str, metrics_shown, bounds, path: Path, plt) -> None:
+def _grid_key_plot(series, g: str, key_unit: str, metrics_shown, bounds, path: Path, plt) -> None:
     """Each metric against the key's values: per variant the mean (line), the range over the samples
     (bar), every case (o: passes every criterion, x: fails), the bounds dashed."""
     numeric = all(np.isfinite(x) for pts in series.values() for x, _, _ in pts)
@@ -326,6 +357,7 @@ def _grid_key_plot(series, g: str, metrics_shown, bounds, path: Path, plt) -> No
                              squeeze=False)
     for ax, m in zip(axes[:, 0], metrics_shown):
         scale, unit = _display(m)
+        kinds = set()
         for j, (v, pts) in enumerate(series.items()):
             colour = f"C{j % 10}"
             xs, means, lows, highs = [], [], [], []
@@ -341,18 +373,28 @@ def _grid_key_plot(series, g: str, metrics_shown, bounds, path: Path, plt) -> No
                 for r in rs:
                     val = r["metrics"].get(m)
                     if isinstance(val, (int, float)) and math.isfinite(val):
-                        ok = r["passed"] == 1
-                        ax.plot(pos, val * scale, "o" if ok else "x", ms=3.5, alpha=0.45, color=colour,
-                                mfc=colour if ok else "none")
+                        # above the mean's square (zorder), which would hide them; no criteria: a plain dot
+                        kind = {1: "o", 0: "x"}.get(r["passed"], ".")
+                        kinds.add(kind)
+                        ax.plot(pos, val * scale, kind, ms=4, alpha=0.8, color="k" if kind == "x" else colour,
+                                mfc="none", zorder=4)
             if xs:
-                ax.errorbar(xs, means, yerr=[lows, highs], color=colour, marker="s", ms=5, capsize=4, lw=1.2,
-                            label=f"{v}: mean, [min, max]")
+                ax.errorbar(xs, means, yerr=[lows, highs], color=colour, marker="s", ms=5, mfc="none", capsize=4,
+                            lw=1.2, zorder=3, label=f"{v}: mean, [min, max]")
+            for x, label, rs in pts:  # a value whose cases have no number: said at the foot of the axis
+                if not len(_values(rs, m)):
+                    pos = x if numeric else labels.index(label)
+                    ax.annotate("none: " + _missing(rs, m).split(": ", 1)[1], (pos, 0), xycoords=("data", "axes fraction"),
+                                xytext=(0, 4), textcoords="offset points", ha="center", va="bottom", fontsize=7,
+                                color=colour, rotation=90)
         if m in bounds:
             for b in bounds[m]:
                 if b is not None:
                     ax.axhline(b * scale, color="k", ls="--", lw=0.9, label="pass bound")
-        ax.plot([], [], "o", color="grey", ms=3.5, label="a case that passes")
-        ax.plot([], [], "x", color="grey", ms=3.5, label="a case that fails")
+        for kind, what in (("o", "a case that passes"), ("x", "a case that fails"), (".", "a case")):
+            if kind in kinds:
+                ax.plot([], [], kind, color="grey", ms=4, label=what)
+        ax.margins(x=0.08)
         ax.set_ylabel(f"{m} [{unit}]" if unit else m, fontsize=8)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
@@ -364,7 +406,7 @@ def _grid_key_plot(series, g: str, metrics_shown, bounds, path: Path, plt) -> No
         last.minorticks_off()
     else:
         last.set_xticks(range(len(labels)), labels, rotation=30 if len(labels) > 6 else 0)
-    last.set_xlabel(g)
+    last.set_xlabel(f"{g} [{key_unit}]" if key_unit else g)
     axes[0, 0].set_title(f"against {g}", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
