@@ -1,6 +1,7 @@
 """microrobot identify: the shipped experiments simulated with drawn parameters, identified, and compared
 with the parameters they were simulated with (issue 20)."""
 import contextlib
+import importlib.util
 import io
 import json
 import tomllib
@@ -10,7 +11,7 @@ import pyarrow as pa
 import pyarrow.csv as pa_csv
 import pytest
 
-from conftest import cli
+from conftest import REPO, cli
 from microrobot.schema import scenario as scenario_mod
 from microrobot.interface.cli import main
 from microrobot.results.output import read_timeseries
@@ -100,7 +101,44 @@ def test_round_trip_with_ideal_sensors_recovers_the_parameters(truth, identified
         tolerance = 0.10 if name in ("v_s", "sigma_1") else 0.03
         assert got[name] == pytest.approx(truth[name], rel=tolerance), (name, got[name], truth[name])
         lo, hi = got[f"{name}_ci95"]
-        assert lo < got[name] < hi
+        assert hi - lo < tolerance * truth[name], (name, lo, hi)  # noise-free data pin each parameter down
+
+
+def test_the_95_percent_intervals_cover_the_truth_95_percent_of_the_time():
+    """confidence.intervals against the statistics it claims: a straight line and an exponential decay
+    fitted (scipy least_squares) to 400 draws of independent Gaussian noise each; the true parameters lie
+    in their intervals in 95 % of the draws (binomial 99.9 % band for 400: 91.3-98.0 %). Autocorrelated
+    noise (AR(1), rho = 0.8): the (1 + rho) / (1 - rho) widening, rho estimated from the 60 residuals,
+    covers the line's intercept and slope in 89 % and 90 % of the draws (an unwidened interval, a third
+    as wide, would cover ~50 % by the normal law): short of 95 %, because the lag-1 estimate of rho from few residuals is
+    biased low. The check is that it stays above 85 %."""
+    from scipy.optimize import least_squares
+
+    from microrobot.identification.confidence import intervals
+
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 1.0, 60)
+    models = {"line": (lambda p: p[0] + p[1] * t, np.array([0.3, -1.2])),
+              "decay": (lambda p: p[0] * np.exp(-p[1] * t), np.array([2.0, 3.0]))}
+    for name, (f, truth) in models.items():
+        hits = np.zeros(2)
+        for _ in range(400):
+            y = f(truth) + rng.normal(0.0, 0.05, t.size)
+            fit = least_squares(lambda p: f(p) - y, truth * 1.3)
+            ci = intervals(fit)
+            hits += (ci[:, 0] <= truth) & (truth <= ci[:, 1])
+        assert np.all((hits / 400 > 0.913) & (hits / 400 < 0.980)), (name, hits / 400)
+    f, truth = models["line"]
+    hits = np.zeros(2)
+    for _ in range(400):
+        e = np.zeros(t.size)
+        w = rng.normal(0.0, 0.05 * np.sqrt(1 - 0.8 ** 2), t.size)
+        for k in range(1, t.size):
+            e[k] = 0.8 * e[k - 1] + w[k]
+        y = f(truth) + e
+        ci = intervals(least_squares(lambda p: f(p) - y, truth * 1.3))
+        hits += (ci[:, 0] <= truth) & (truth <= ci[:, 1])
+    assert np.all(hits / 400 >= 0.85), hits / 400
 
 
 def test_with_a_20nm_encoder_and_current_noise_the_true_values_lie_in_the_intervals(truth, identified):
@@ -274,3 +312,32 @@ def test_a_short_stroke_fine_stage_is_identified_from_its_fitted_experiments(tmp
     for key in ("A_r1", "A_r2"):
         assert got[key] == pytest.approx(getattr(lay.ripple, key), rel=0.01), key
     assert got["sigma_0"] == pytest.approx(lay.friction.sigma_0, rel=0.02)
+
+
+def test_a_plant_it_does_not_model_is_biased_and_its_residuals_say_so(truth, identified, tmp_path):
+    """scripts/identify_mismatch.py's independent plant (a PID servo on one axis, written apart from the
+    simulator) on the references of the fixture's ideal runs: with the fitted model's own form (Stribeck
+    exponent 2) the fit recovers the drawn parameters within 2 % (sigma_1, v_s: 10 %); with exponent 1
+    the Stribeck parameters move (v_s by more than 5 %) and the plateaus' residual, relative to F_c,
+    grows more than tenfold: the diagnostic identify prints flags what the intervals do not."""
+    spec = importlib.util.spec_from_file_location("identify_mismatch", REPO / "scripts" / "identify_mismatch.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    from microrobot.identification.identify import axis_model
+    from microrobot.results.output import read_timeseries
+
+    refs = {}
+    for name in EXPERIMENTS:
+        cols, rows = read_timeseries(identified["dir"] / name)
+        refs[name] = tuple(rows[:, cols.index(c)].copy() for c in ("t", "x.pos_des", "x.vel_des", "x.acc_des"))
+    _, _, mass, _, _ = axis_model("x", "single_stage", [])
+    K_f = scenario_mod.load(EXPERIMENTS[0]).layout.axes["x"].motor.K_f
+    study.CASES["test_exponent_1"] = {"exponent": 1.0}
+    matched = study.run_case("matched", refs, truth, mass, K_f, tmp_path)
+    off = study.run_case("test_exponent_1", refs, truth, mass, K_f, tmp_path)
+    assert "error" not in matched and "error" not in off, (matched, off)
+    for name in FRICTION + RIPPLE:
+        assert abs(matched["bias"][name]) < (0.10 if name in ("v_s", "sigma_1") else 0.02), (name, matched["bias"])
+    assert abs(off["bias"]["v_s"]) > 0.05, off["bias"]
+    rel = {k: r["residuals"]["stribeck"]["relative_rms"] for k, r in (("matched", matched), ("off", off))}
+    assert rel["off"] > 10 * rel["matched"], rel

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -56,14 +57,19 @@ class Result:
             out[f"{name}_ci95"] = list(self.ci95[name]) if self.ci95[name] is not None else None
         residuals = {}
         if self.ripple_fit:
-            residuals["ripple"] = {"rms": self.ripple_fit.rms, "unit": force, "bins": len(self.ripple_fit.x)}
+            fit = self.ripple_fit
+            residuals["ripple"] = {"rms": fit.rms, "unit": force, "bins": len(fit.x),
+                                   **_diagnostics(fit.f - fit.force(fit.x), math.hypot(fit.A_r1, fit.A_r2))}
         if self.stribeck_fit:
-            residuals["stribeck"] = {"rms": self.stribeck_fit.rms, "unit": force,
-                                     "plateaus": len(self.stribeck_fit.v)}
+            fit = self.stribeck_fit
+            residuals["stribeck"] = {"rms": fit.rms, "unit": force, "plateaus": len(fit.v),
+                                     **_diagnostics(fit.f - fit.force(fit.v), fit.F_c)}
         if self.presliding_fit:
-            residuals["presliding"] = {"rms": self.presliding_fit.rms, "unit": self.unit,
+            fit = self.presliding_fit
+            residuals["presliding"] = {"rms": fit.rms, "unit": self.unit,
                                        "rows": int(sum(len(d.t) for d in self.records
-                                                       if d.experiment == "presliding"))}
+                                                       if d.experiment == "presliding")),
+                                       **_diagnostics(fit.x - fit.x_model, 0.5 * float(np.ptp(fit.x)))}
         out["residuals"] = residuals
         out["from_layout"] = self.from_layout
         out["data"] = [{"source": d.source, "experiment": d.experiment, "rows": len(d.t)} for d in self.records]
@@ -82,6 +88,18 @@ class Result:
         lines += ["", f"[axes.{self.axis}.ripple]", "enabled = true"]
         lines += [f"{n} = {self.values[n]!r}" for n in RIPPLE]
         return "\n".join(lines) + "\n"
+
+
+def _diagnostics(residual: np.ndarray, scale: float) -> dict:
+    """What says a fit's model misses something (docs/identify.md, scripts/identify_mismatch.py): the rms of
+    the residuals relative to the stage's own scale (F_c for the Stribeck plateaus, the ripple's amplitude,
+    the presliding motion's half-stroke), and their lag-1 autocorrelation in the fit's order (plateau by
+    speed, bin by position, sample by time): near 0 for a noise-like misfit, near 1 for a structured one."""
+    r = np.asarray(residual, dtype=float)
+    ss = float(r @ r)
+    rho = float(np.dot(r[1:], r[:-1]) / ss) if r.size > 2 and ss > 0 else 0.0
+    rms = math.sqrt(ss / r.size) if r.size else 0.0
+    return {"relative_rms": rms / scale if scale > 0 else None, "lag1_autocorrelation": rho}
 
 
 def axis_model(axis: str, layout_file: str | None, records_dirs: list[Path]):
