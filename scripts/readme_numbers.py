@@ -52,6 +52,12 @@ class Claim:
     min: float | None = None
     is_null: bool = False  # or: the metric is null (e.g. never settled)
     fast: bool = False  # checked by the test suite
+    status: str = "ok"  # a run's claim holds only if the run ended so (metrics.json status): a crashed or
+    # stopped run's numbers reproduce nothing (a sweep's cases: their `passed`/statistics say it)
+
+    def judge_run(self, status: str, got) -> bool:
+        """A run's claim: the run ended with the claimed status and the metric is as quoted."""
+        return status == self.status and self.judge(got)
 
     def judge(self, got) -> bool:
         if self.is_null:
@@ -182,10 +188,12 @@ def check(claims: list[Claim], out_dir: Path, log=print, sweeps_in: Path | None 
             if key not in runs:
                 runs[key] = run_scenario(c.scenario, c.set, out_dir / f"run_{len(runs)}_{c.scenario}")
             got = _lookup(runs[key], c.metric)
-        ok = c.judge(got)
+        status = runs[(c.scenario, c.set)].get("status") if not c.sweep else None
+        ok = c.judge(got) if c.sweep else c.judge_run(status, got)
         results.append((c, got, ok))
+        ended = "" if c.sweep or status == c.status else f" (the run ended {status!r}, claimed {c.status!r})"
         log(f"{'ok  ' if ok else 'FAIL'}  {c.text!r}: {c.sweep or c.scenario} {c.stat} {c.metric} = {got!r} "
-            f"(quoted {c.quoted()})")
+            f"(quoted {c.quoted()}){ended}")
     return results
 
 

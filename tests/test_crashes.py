@@ -97,9 +97,12 @@ def test_a_sigkilled_sweep_is_reported_crashed_and_resumes(tmp_path):
         while time.monotonic() < deadline:
             state = driver.sweep_status(out)
             if state is not None and state["stored"] >= 1:
+                # Paused (--jobs 1 runs the cases in this process) so that it is caught part-way however
+                # fast the machine: the remaining cases cannot finish before the kill.
+                os.kill(p.pid, signal.SIGSTOP)
                 break
             assert p.poll() is None, p.communicate()
-            time.sleep(0.1)
+            time.sleep(0.02)
         live = driver.sweep_status(out)
         assert live["status"] == "running" and live["cases"] == 5
     finally:

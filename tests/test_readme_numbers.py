@@ -28,11 +28,19 @@ def test_claims_say_what_they_check():
         assert c.value is not None or c.max is not None or c.min is not None or c.is_null, c.text
         if c.value is not None:  # a quoted spread, not an exact float from one machine
             assert c.tolerance > 0, c.text
+            if c.value != 0:  # and one that the quoted number's opposite cannot meet
+                assert c.tolerance < abs(c.value), c.text
+        if c.metric == "analysis_stable":  # a mean of 0/1 verdicts: all stable is 1 exactly, none 0
+            assert c.value in (0.0, 1.0) and c.tolerance <= 1e-9, c.text
+        assert c.status in ("ok", "failed"), c.text
 
 
 def test_a_claim_that_the_run_does_not_reproduce_fails():
     c = readme_numbers.Claim(text="x", metric="metrics.a", scenario="s", value=1.0, tolerance=0.1)
     assert c.judge(1.05) and not c.judge(1.2) and not c.judge(None)
+    # A run that crashed or stopped reproduces nothing, whatever its metrics.json says.
+    assert c.judge_run("ok", 1.05) and not c.judge_run("failed", 1.05) and not c.judge_run("crashed", 1.05)
+    assert not readme_numbers.Claim(text="x", metric="m", scenario="s", is_null=True).judge_run("crashed", None)
     assert readme_numbers.Claim(text="x", metric="m", scenario="s", is_null=True).judge(None)
     assert not readme_numbers.Claim(text="x", metric="m", scenario="s", max=1.0).judge(1.5)
 
@@ -51,4 +59,5 @@ def test_fast_claim_is_reproduced(run_scenario, claim):
 
         record = json.loads((r.out_dir / "metrics.json").read_text())
     got = readme_numbers._lookup(record, claim.metric)
-    assert claim.judge(got), f"{claim.text!r}: {claim.metric} = {got!r}, quoted {claim.quoted()}"
+    assert claim.judge_run(r.status, got), (f"{claim.text!r}: {claim.metric} = {got!r}, quoted {claim.quoted()}; "
+                                            f"the run ended {r.status!r} ({r.message}), claimed {claim.status!r}")

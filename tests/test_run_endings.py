@@ -13,7 +13,7 @@ import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import REPO, cli
+from conftest import REPO, cli, cli_in_process
 from microrobot.interface import cli as cli_mod
 from microrobot.results import output
 
@@ -88,8 +88,15 @@ def test_a_second_run_into_a_busy_directory_is_refused_and_the_first_is_unharmed
     try:
         deadline = time.monotonic() + 60
         while not (out / "timeseries.csv").exists() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        second = cli("run", "openloop_stickslip", *SHORT, "--out", str(out), cwd=tmp_path)
+            time.sleep(0.01)
+        # Paused while the second command tries (SIGSTOP): the first is mid-run however fast the machine,
+        # not racing the second to its end. It goes on afterwards (SIGCONT) and must end as if never paused.
+        first.send_signal(signal.SIGSTOP)
+        assert first.poll() is None, "the first run ended before it could be paused mid-run"
+        try:
+            second = cli("run", "openloop_stickslip", *SHORT, "--out", str(out), cwd=tmp_path)
+        finally:
+            first.send_signal(signal.SIGCONT)
     finally:
         _, err = first.communicate(timeout=300)
     assert second.returncode == 2 and "another run is writing" in second.stderr
@@ -150,7 +157,7 @@ def test_a_full_disk_fails_the_run_with_whole_rows_and_metrics(tmp_path, monkeyp
 
 
 def test_a_mujoco_instability_names_the_axis_and_writes_no_log_file(tmp_path):
-    r = cli("run", "force_fast_estimator_bounce", "--no-record", "--set", "duration_s=0.01",
+    r = cli_in_process("run", "force_fast_estimator_bounce", "--no-record", "--set", "duration_s=0.01",
             "--set", "layout.axes.x.carriage_mass_kg=1e-6", "--out", str(tmp_path / "run"), cwd=tmp_path)
     assert r.returncode == 1
     m = _metrics(tmp_path / "run")
@@ -161,7 +168,7 @@ def test_a_mujoco_instability_names_the_axis_and_writes_no_log_file(tmp_path):
 
 def test_a_crash_under_motion_control_fails_the_run(tmp_path):
     # 1 mm of clearance and a 10 mm move: the tip drives into the wafer.
-    r = cli("run", "motion_point_to_point", "--no-record", "--set", "layout.tool.clearance_m=0.001",
+    r = cli_in_process("run", "motion_point_to_point", "--no-record", "--set", "layout.tool.clearance_m=0.001",
             "--out", str(tmp_path / "run"), cwd=tmp_path)
     assert r.returncode == 1 and "collision" in r.stderr
     m = _metrics(tmp_path / "run")
