@@ -138,7 +138,7 @@ def run_case(name: str, refs, truth, mass, K_f, tmp: Path) -> dict:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         rc = main(["identify", *files, "--axis", "x", "--layout", "single_stage", "--columns",
-                   "t=time_s,pos=encoder_m,current=iq_a"])
+                   "t=time_s,pos=encoder_m,current=iq_a", "--figure", str(tmp / f"{name}.png")])
     if rc != 0:
         return {"case": name, "error": err.getvalue().strip()}
     got = json.loads(out.getvalue())

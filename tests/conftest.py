@@ -66,10 +66,13 @@ def cli_in_process(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 # and tests below hold the longest simulations (measured with --durations, a minute and more on the
 # 2-core machine): they are handed out first, longest first, so that the workers finish together.
 LONG_FIRST = [
-    "control_minus5",  # force_sliding_minus5: 18.5 s at dt = 1e-6
+    "control_minus5",  # force_sliding_minus5 from 60 um: 11.5 s at dt = 1e-6
+    "insertion",  # two insertion runs of 4 pins
+    "test_robot.py",  # the corners runs, one plotted (tests/test_cli.py)
+    "test_adhesion.py",
     "control_plus5",
-    "openloop_stickslip",  # 5 s at dt = 1e-6 (time-step convergence)
-    "pick_and_place_ideal",  # three demo runs: ideal sensors, at dt / 2, with a pitch of X
+    "openloop_stickslip",  # 2 s at dt = 1e-6 (time-step convergence)
+    "pick_and_place_ideal",  # two demo runs (ideal sensors, with a pitch of X) and one cycle at dt and dt / 2
     # sweeps of tens of cases, two processes each (first rather than last: the workers end together)
     "tests/test_sweeps.py::test_the_report_has_pass_rates_distributions_a_pass_map_and_a_ranking",
     "tests/test_sweeps.py::test_the_dask_executor_gives_the_same_table_as_local_processes",
@@ -77,7 +80,6 @@ LONG_FIRST = [
     "test_pick_and_place.py",
     "openloop_presliding",
     "openloop_ripple",
-    "test_robot.py",
 ]
 
 

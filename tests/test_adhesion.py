@@ -343,9 +343,10 @@ def test_pick_lifts_the_part_off_the_tray_against_its_face_pull_off(run_scenario
     each pick lifts a face off the tray and the demo still places every part. The part hangs from no spring
     of its own, so its pull-off is the laws' side (the adhesion minus MuJoCo's contact force: physics/
     adhesion.py): it counts the asperities that touched, the face's 100, not a measured tension."""
-    r = run_scenario("pick_and_place_gantry", **{"layout.adhesion.part_tray.hamaker_j": 1e-19})
-    assert r.status == "ok" and r.summary["successes"] == 4, r.message
+    two = [{"slot": "0_0", "site": "a"}, {"slot": "0_2", "site": "c"}]  # two cycles: each lifts a face off
+    r = run_scenario("pick_and_place_gantry", **{"layout.adhesion.part_tray.hamaker_j": 1e-19, "task.parts": two})
+    assert r.status == "ok" and r.summary["successes"] == 2, r.message
     c = json.loads((Path(r.out_dir) / "metrics.json").read_text())["contacts"]["part_tray"]
     n = ad.grid_side(300e-6, 1e9) ** 2
-    assert c["releases"] >= 4
+    assert c["releases"] >= 2
     assert abs(c["pull_off_force_n"] / (n * 1e-19 * 1e-6 / (6 * 0.4e-9 ** 2)) - 1) < 0.02

@@ -121,7 +121,7 @@ def test_a_shipped_scenario_runs_from_any_directory(tmp_path):
 
 
 def test_scenario_by_path_and_list(tmp_path):
-    r = cli("list", cwd=tmp_path)
+    r = cli_in_process("list", cwd=tmp_path)
     assert r.returncode == 0
     names = [line.split()[0] for line in r.stdout.splitlines()]
     assert {"openloop_presliding", "openloop_ripple", "openloop_stickslip"} <= set(names)
@@ -151,11 +151,11 @@ def test_plot_writes_figures(tmp_path, run_scenario):
     png = r.out_dir / "openloop.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     r = run_scenario("force_servo_10khz", **{"duration_s": 5.5})
-    out = cli("plot", str(r.out_dir), cwd=tmp_path)
+    out = cli_in_process("plot", str(r.out_dir), cwd=tmp_path)  # the command as a user starts it: above
     assert out.returncode == 0, out.stderr
     assert (r.out_dir / "force.png").stat().st_size > 10_000
     assert (r.out_dir / "first_contact.png").stat().st_size > 10_000
-    assert cli("plot", str(tmp_path / "nowhere"), cwd=tmp_path).returncode == 2
+    assert cli_in_process("plot", str(tmp_path / "nowhere"), cwd=tmp_path).returncode == 2
 
 
 def _png_size(path) -> tuple[int, int]:
@@ -164,14 +164,15 @@ def _png_size(path) -> tuple[int, int]:
     return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
 
 
+@pytest.mark.xdist_group("test_robot.py")  # the corners run of tests/test_robot.py, cached on its worker
 def test_plot_of_the_robot_shows_the_force_axis_and_every_moving_axis(tmp_path, run_scenario):
-    r = run_scenario("robot_corners_gantry", **{"duration_s": 8.0})  # x, y, z and theta have all moved
-    out = cli("plot", str(r.out_dir), cwd=tmp_path)
+    r = run_scenario("robot_corners_gantry", **{"layout.parts.rows": 0})  # x, y, z and theta have all moved
+    out = cli_in_process("plot", str(r.out_dir), cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     width, height = _png_size(r.out_dir / "motion.png")
     assert height >= 5 * 2.2 * 110 * 0.95, "one row per moving axis (x, y, z, theta and the gripper's drift)"
     r = run_scenario("robot_touchdown_wafer_stage", **{"duration_s": 0.5})
-    out = cli("plot", str(r.out_dir), cwd=tmp_path)
+    out = cli_in_process("plot", str(r.out_dir), cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert _png_size(r.out_dir / "force.png")[1] >= 3 * 2.6 * 110 * 0.95, "force, z position, tip-wafer gap"
 

@@ -10,17 +10,27 @@ from microrobot.control.sliding_mode import boundary_layer_bound
 from microrobot.results.output import read_timeseries
 
 F_D = 50e-6
-PAPER = ["force_presliding_plus5", "force_presliding_minus5", "force_sliding_plus5", "force_sliding_minus5"]
+# Figs. 7-8 with both plant errors (+-5 %); Fig. 9's sliding approach with one (the settling under each error
+# is the presliding runs'; the sliding regime is the approach's, whatever the plant's scale).
+PAPER = ["force_presliding_plus5", "force_presliding_minus5", "force_sliding_minus5"]
 
 
 def _by_sign(names):
-    """The runs of one plant sign (+5 % or -5 %) on one worker: the 100 um tests reuse them (xdist_group)."""
+    """The runs of one plant sign (+5 % or -5 %) on one worker: the far-away tests reuse them (xdist_group)."""
     return [pytest.param(n, marks=pytest.mark.xdist_group("control_" + n.rsplit("_", 1)[-1])) for n in names]
 
 
-# Settle times we state (README): within +-5 % of 50 uN and staying there.
+# The sliding experiments (Fig. 9) start 100 um away and creep in for 15.6 s (18.5 M steps at the paper's
+# 1 MHz): the suite starts them 60 um away, 3.75 bristle ranges (F_s/sigma_0 = 16 um), enough for the
+# bristles to reach 1 - exp(-3.75) = 97.6 % of their steady deflection before contact, which is the
+# regime the figure shows. They touch at 9.2 s and settle by 10.4 s (both signs). The full runs' first
+# contact and settle time are README claims (scripts/readme_numbers.py).
+SLIDING = {"layout.tool.clearance_m": 60e-6, "duration_s": 11.5}
+SETS = {"force_sliding_minus5": SLIDING}
+
+# Settle times we state (README): within +-5 % of 50 uN and staying there (the sliding ones from 60 um).
 SETTLE_BY_S = {"force_presliding_plus5": 2.0, "force_presliding_minus5": 2.0,
-               "force_sliding_plus5": 17.5, "force_sliding_minus5": 17.5,
+               "force_sliding_minus5": 11.0,
                "force_servo_10khz": 6.0, "force_servo_1khz": 18.0}
 
 
@@ -50,7 +60,7 @@ def test_motion_tracking_within_boundary_layer_and_observer_tracks_friction(run_
 
 @pytest.mark.parametrize("name", _by_sign(PAPER))
 def test_paper_force_experiments_settle_at_50_uN(run_scenario, name):
-    r = run_scenario(name)
+    r = run_scenario(name, **SETS.get(name, {}))
     m = r.metrics
     assert r.status == "ok"
     assert m["steady_force_mean_n"] == pytest.approx(F_D, rel=0.01)
@@ -59,10 +69,10 @@ def test_paper_force_experiments_settle_at_50_uN(run_scenario, name):
     assert m["contact_losses"] >= 1  # the paper's Fig. 8: intermittent contacts before it settles
 
 
-@pytest.mark.parametrize("sign", _by_sign(["plus5", "minus5"]))
-def test_from_100_um_contact_comes_later_and_after_sliding(run_scenario, sign):
+@pytest.mark.parametrize("sign", _by_sign(["minus5"]))
+def test_from_far_away_contact_comes_later_and_after_sliding(run_scenario, sign):
     near = run_scenario(f"force_presliding_{sign}")
-    far = run_scenario(f"force_sliding_{sign}")
+    far = run_scenario(f"force_sliding_{sign}", **SLIDING)
     assert far.metrics["first_contact_s"] > near.metrics["first_contact_s"] + 5.0
     s = scenario_mod.load(f"force_sliding_{sign}")
     # Steady bristle deflection at creeping speed: g(v -> 0) = F_s/sigma_0 (scale cancels).
@@ -146,10 +156,10 @@ def test_bad_controller_parameters(tmp_path, args, words):
 
 
 def test_analyze_command(tmp_path):
-    r = cli("analyze", "force_servo_10khz", cwd=tmp_path)
+    r = cli_in_process("analyze", "force_servo_10khz", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "verdict: STABLE" in r.stdout and "largest stable sample period" in r.stdout
-    r = cli("analyze", "force_paper_gains_100khz", cwd=tmp_path)
+    r = cli_in_process("analyze", "force_paper_gains_100khz", cwd=tmp_path)
     assert "verdict: UNSTABLE" in r.stdout
-    r = cli("analyze", "openloop_stickslip", cwd=tmp_path)
+    r = cli_in_process("analyze", "openloop_stickslip", cwd=tmp_path)
     assert r.returncode == 2

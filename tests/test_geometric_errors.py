@@ -78,8 +78,11 @@ def test_placement_error_follows_a_pitch_of_x_by_its_abbe_arm(run_scenario):
     know the error, as a real one would not."""
     base = run_scenario("pick_and_place_gantry", **{"sensors.ideal": True})
     theta = 5e-6
-    tilted = run_scenario("pick_and_place_gantry", **{"sensors.ideal": True,
-                                                       "layout.axes.x.errors.angle_y_rad": [theta]})
+    # The first two of the demo's cycles (a straight and a 30-degree site): each cycle is the same sequence
+    # with the other parts resting on the tray as in the 4-part run, so base's first two parts compare.
+    tilted = run_scenario("pick_and_place_gantry", **{"sensors.ideal": True, "task.parts": [
+        {"slot": "0_0", "site": "a"}, {"slot": "0_1", "site": "b"}], "layout.axes.x.errors.angle_y_rad": [theta]})
+    assert len(tilted.parts) == 2
     s = scenario.load("pick_and_place_gantry")
     built = model.build(s.layout, s.dt_s)
     d = mujoco.MjData(built.model)

@@ -4,9 +4,10 @@ pin-hole force, lateral compliance deciding success, the search, and bad input.
 Runs (one per configuration, pins on the tray exactly in their slots, each pin sent off its hole by a
 deliberate offset along x, the chamfer 30 um wide):
   wedge45  gamma = pi/4, mu = 0.3, lateral admittance: 15 um (on the chamfer), 60 um (outside it: the
-           search), 150 um (beyond the 100 um search area: fails)
-  wedge60  gamma = pi/3, mu = 0.2: 15 um
+           search), 150 um (beyond a 50 um search area, half the default: its whole spiral, a quarter of
+           the default's, is searched and it fails)
   rigid    gamma = pi/4, mu = 0.3, the lateral axes held in position: 15 um
+Other chamfer angles and frictions are the pin-plate bench's (tests/test_chamfer.py: 45 and 60 degrees).
 """
 from __future__ import annotations
 
@@ -38,8 +39,8 @@ def _pins(*offsets: float) -> str:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     cases = {
-        "wedge45": "[task.hole]\nchamfer_angle_rad = 0.7853981633974483\nfriction = 0.3\n" + _pins(15e-6, 60e-6, 150e-6),
-        "wedge60": "[task.hole]\nchamfer_angle_rad = 1.0471975511965976\nfriction = 0.2\n" + _pins(15e-6),
+        "wedge45": ("[task.hole]\nchamfer_angle_rad = 0.7853981633974483\nfriction = 0.3\n"
+                    "[task.search]\nradius_m = 50e-6\n" + _pins(15e-6, 60e-6, 150e-6)),
         "rigid": "[task.insert]\nlateral = \"motion\"\n" + _pins(15e-6),
     }
     out = {}
@@ -59,11 +60,10 @@ def _wedge(gamma, mu):
     return math.tan(gamma - math.atan(mu))
 
 
-@pytest.mark.parametrize("case, gamma, mu", [("wedge45", math.pi / 4, 0.3), ("wedge60", math.pi / 3, 0.2)])
-def test_chamfer_force_ratio_is_the_wedge_relation(runs, case, gamma, mu):
-    pin = _parts(runs[case])[0]
+def test_chamfer_force_ratio_is_the_wedge_relation(runs):
+    pin = _parts(runs["wedge45"])[0]
     assert pin["inserted"], pin["failure_reason"]
-    assert pin["chamfer_force_ratio"] == pytest.approx(_wedge(gamma, mu), rel=0.05)
+    assert pin["chamfer_force_ratio"] == pytest.approx(_wedge(math.pi / 4, 0.3), rel=0.05)
 
 
 def test_lateral_compliance_decides_success(runs):

@@ -146,9 +146,17 @@ def test_a_site_beside_a_placed_part_fails_and_the_placed_part_is_touched_and_mo
     assert first["placement_error_x_m"] == pytest.approx(entry.pose[0] - a.x_m, abs=1e-15)
 
 
-def test_the_demo_places_every_part_with_no_resting_part_touched():
-    s = scenario.load(DEMO, {"sensors.ideal": True})
-    sim, task, res = _run(s)
+@pytest.mark.xdist_group("pick_and_place_ideal")  # the demo's ideal-sensor run, shared with test_pick_and_place.py
+def test_the_demo_places_every_part_with_no_resting_part_touched(run_scenario):
+    """Read from the run's outputs: every obstacle body's two monitors (the tool, the part in play) carried
+    no force in the whole run, so no resting part was touched (and an untouched one is not moved: its
+    pose stays the stored one), and no placed part's result says it was disturbed."""
+    import json
+
+    r = run_scenario(DEMO, **{"sensors.ideal": True})
+    res = json.loads((r.out_dir / "metrics.json").read_text())
     assert res["summary"]["successes"] == 4
-    assert not any(e.moved or e.touched for e in task.obstacles.resting.values())
+    monitors = {k: c for k, c in res["contacts"].items() if k.startswith("obstacle_")}
+    assert len(monitors) >= 2 and all(c["max_force_n"] == 0.0 and c["first_contact_s"] is None
+                                      for c in monitors.values()), monitors
     assert all("disturbed_by" not in p for p in res["parts"])

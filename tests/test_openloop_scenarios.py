@@ -5,7 +5,10 @@ import pytest
 from microrobot.schema import scenario
 from microrobot.results.output import read_timeseries
 
-FINE = {"dt_s": 1e-6, "record.every_n_steps": 100}  # 10x smaller step, same sample times
+# The convergence check runs two of the five drive cycles (every metric compared is per cycle or the
+# last cycle's): the 10x smaller step, same sample times, against the scenario's own step.
+TWO_CYCLES = {"duration_s": 2.0}
+FINE = {**TWO_CYCLES, "dt_s": 1e-6, "record.every_n_steps": 100}
 
 CONVERGED_METRICS = {
     "openloop_presliding": ["x.peak_abs_pos_m", "x.loop_area_last_cycle_j", "x.mean_half_cycle_stroke_m",
@@ -20,7 +23,7 @@ CONVERGED_METRICS = {
 # Each scenario's tests share its runs: one worker each (xdist_group), the fine runs being the long ones.
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xdist_group(n)) for n in sorted(CONVERGED_METRICS)])
 def test_metrics_converged_in_time_step(run_scenario, name):
-    coarse = run_scenario(name)
+    coarse = run_scenario(name, **TWO_CYCLES)
     fine = run_scenario(name, **FINE)
     assert coarse.status == fine.status == "ok"
     for key in CONVERGED_METRICS[name]:

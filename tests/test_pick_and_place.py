@@ -71,9 +71,12 @@ def test_halving_dt_changes_each_placement_by_less_than_a_tenth_of_a_micrometre(
     # Ideal sensors: a 20 nm encoder's limit cycle is not a quantity that converges in dt. (With
     # MuJoCo's default solver tolerance, 1e-8, this failed: the micronewton contact forces on a 63 ug
     # part were left unconverged by enough to slip it a little every step, ~0.1 um per halving.)
-    a = run_scenario(DEMO, **IDEAL).parts
-    b = run_scenario(DEMO, **IDEAL, dt_s=1e-5).parts
-    assert [p["success"] for p in a + b] == [True] * 8
+    # One cycle (the part turned by 90 degrees on the way) at both steps: every cycle of the demo is
+    # the same sequence of phases, and one at dt / 2 costs a whole demo's time at dt.
+    one = {"task.parts": [{"slot": "0_2", "site": "c"}]}
+    a = run_scenario(DEMO, **IDEAL, **one).parts
+    b = run_scenario(DEMO, **IDEAL, **one, dt_s=1e-5).parts
+    assert [p["success"] for p in a + b] == [True] * 2
     for p, q in zip(a, b):
         assert abs(p["placement_error_x_m"] - q["placement_error_x_m"]) < 0.1e-6
         assert abs(p["placement_error_y_m"] - q["placement_error_y_m"]) < 0.1e-6

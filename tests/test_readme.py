@@ -5,7 +5,7 @@ import tomllib
 
 import pytest
 
-from conftest import REPO, cli
+from conftest import REPO, cli, cli_in_process
 from microrobot.interface.cli import keys_reference
 from microrobot.kernel.columns import (AXIS_COLUMNS, CONTACT_COLUMN, CONTROL_COLUMNS, DESIRED_COLUMN, GRIP_COLUMN,
                                 MEASURED_COLUMN, PART_COLUMNS, reference_table)
@@ -83,7 +83,8 @@ def _toml(table: dict, prefix: str = "") -> str:
 def test_the_worked_example_runs_as_written(tmp_path):
     """README's scenario block touches down at 50 uN as written; its layout block builds, and what README
     says of a scenario on it holds (force.axis is required; the paper's gains run the tip into the wafer;
-    its third block, the same layout under control.tuning = "auto", settles at 10 kHz and 1 kHz)."""
+    its third block, the same layout under control.tuning = "auto", settles at 10 kHz and 1 kHz). The first
+    command starts as a user's does; the rest run in this process (the same main())."""
     import json
 
     blocks = re.findall(r"```toml\n(.*?)```", README, re.S)
@@ -96,12 +97,12 @@ def test_the_worked_example_runs_as_written(tmp_path):
 
     gantry = tomllib.loads((REPO / "scenarios" / "layouts" / "gantry.toml").read_text())
     (tmp_path / "my_gantry.toml").write_text(_toml(_merge(gantry, tomllib.loads(layout_patch))))
-    r = cli("model", "my_gantry.toml", cwd=tmp_path)
+    r = cli_in_process("model", "my_gantry.toml", cwd=tmp_path)
     assert r.returncode == 0 and "zf" in r.stdout, r.stderr
     own = ("--set", 'layout.file="my_gantry.toml"')
-    r = cli("run", "my_touchdown.toml", "--no-record", *own, cwd=tmp_path)
+    r = cli_in_process("run", "my_touchdown.toml", "--no-record", *own, cwd=tmp_path)
     assert r.returncode == 2 and "force.axis" in r.stderr  # two stages along the approach
-    r = cli("run", "my_touchdown.toml", "--no-record", *own, "--set", 'force.axis="zf"', cwd=tmp_path)
+    r = cli_in_process("run", "my_touchdown.toml", "--no-record", *own, "--set", 'force.axis="zf"', cwd=tmp_path)
     assert r.returncode == 1 and "collision" in r.stderr and "tip_wafer" in r.stderr, r.stderr
 
     # ... and under control.tuning = "auto" the fine stage touches down first try, at 10 kHz and 1 kHz.
@@ -109,10 +110,10 @@ def test_the_worked_example_runs_as_written(tmp_path):
     assert 'tuning = "auto"' in fine and 'file = "my_gantry.toml"' in fine
     (tmp_path / "my_fine_touchdown.toml").write_text(fine)
     for period in ("1e-4", "1e-3"):
-        r = cli("run", "my_fine_touchdown.toml", "--no-record", "--set", f"control.sample_period_s={period}",
+        r = cli_in_process("run", "my_fine_touchdown.toml", "--no-record", "--set", f"control.sample_period_s={period}",
                 cwd=tmp_path)
         assert r.returncode == 0, r.stderr
         m = json.loads((tmp_path / "runs" / "my_fine_touchdown" / "metrics.json").read_text())["metrics"]
         assert m["settle_time_s"] is not None and abs(m["steady_force_mean_n"] - 50e-6) < 2.5e-6, (period, m)
-    r = cli("analyze", "my_fine_touchdown.toml", cwd=tmp_path)
+    r = cli_in_process("analyze", "my_fine_touchdown.toml", cwd=tmp_path)
     assert r.returncode == 0 and "STABLE" in r.stdout and "gains of zf (from auto)" in r.stdout, r.stdout

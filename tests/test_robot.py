@@ -291,12 +291,12 @@ def test_move_beyond_the_end_stops_is_rejected(tmp_path):
 
 
 def test_set_reaches_layout_values(tmp_path):
-    r = cli("run", "robot_corners_gantry", "--no-record", "--set", "duration_s=0.01", "--set",
+    r = cli_in_process("run", "robot_corners_gantry", "--no-record", "--set", "duration_s=0.01", "--set",
             "layout.axes.z.carriage_mass_kg=1.1", "--out", str(tmp_path / "o"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     saved = json.loads((tmp_path / "o" / "scenario.json").read_text())
     assert saved["layout"]["axes"]["z"]["carriage_mass_kg"] == 1.1
-    r = cli("run", "robot_corners_gantry", "--set", "layout.axes.z.carriage_mass_kg=-1", "--out",
+    r = cli_in_process("run", "robot_corners_gantry", "--set", "layout.axes.z.carriage_mass_kg=-1", "--out",
             str(tmp_path / "p"), cwd=tmp_path)
     assert r.returncode == 2 and "--set: layout.axes.z.carriage_mass_kg" in r.stderr
 

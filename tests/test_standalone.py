@@ -3,7 +3,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import cli
+from conftest import cli, cli_in_process
 from microrobot.plant import model
 from microrobot.interface import standalone
 
@@ -11,7 +11,7 @@ from microrobot.interface import standalone
 @pytest.mark.parametrize("target", ["gantry", "pick_and_place_wafer_stage"])
 def test_the_exported_file_loads_in_plain_mujoco_with_the_same_model(tmp_path, target):
     path = tmp_path / "robot.xml"
-    r = cli("model", target, "--xml", str(path), cwd=tmp_path)
+    r = cli_in_process("model", target, "--xml", str(path), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     plain = mujoco.MjModel.from_xml_path(str(path))  # plain MuJoCo, nothing of this project
     s = standalone.target_scenario(target)
@@ -41,7 +41,7 @@ def test_the_exported_file_loads_in_plain_mujoco_with_the_same_model(tmp_path, t
 
 
 def test_a_summary_without_xml_lists_every_body(tmp_path):
-    r = cli("model", "wafer_stage", cwd=tmp_path)
+    r = cli_in_process("model", "wafer_stage", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     for name in ("x_stage", "y_stage", "theta_stage", "chuck", "z_stage", "gripper"):
         assert name in r.stdout
@@ -53,7 +53,7 @@ def test_a_summary_without_xml_lists_every_body(tmp_path):
     (["model", "gantry", "--set", "layout.axes.x.carriage_mass_kg=1e-30"], ["carriage_mass_kg", "1e-9 kg"]),
 ])
 def test_bad_model_targets_are_one_line_errors(tmp_path, args, words):
-    r = cli(*args, cwd=tmp_path)
+    r = cli_in_process(*args, cwd=tmp_path)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert all(w in r.stderr for w in words), r.stderr
 

@@ -143,18 +143,20 @@ def test_bad_sweep_files_are_one_line_errors_and_nothing_is_written(tmp_path, pa
 
 
 def test_the_report_has_pass_rates_distributions_a_pass_map_and_a_ranking(tmp_path):
-    text = SMALL.replace("count = 2", "count = 5").replace(
+    # 40 cases: 0.3 s of drive each (the report reads the store, whatever the runs' length), count 5 for
+    # the sensitivity ranking (SALib's delta needs >= 30 cases).
+    text = SMALL.replace("duration_s = 1.0", "duration_s = 0.3").replace("count = 2", "count = 5").replace(
         '"drive.amplitude_n" = [0.8, 1.0]', '"drive.amplitude_n" = [0.8, 1.0]\n"layout.axes.x.friction.sigma_1" = [600.0, 700.0]')
     spec = spec_mod.load(_write(tmp_path, text))
     driver.run_sweep(spec, tmp_path / "out", jobs=2, progress=False)
-    r = cli("compare", str(tmp_path / "out"), cwd=tmp_path)
+    r = cli_in_process("compare", str(tmp_path / "out"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     report = (tmp_path / "out" / "report.md").read_text()
     assert "| openloop_presliding | 20 |" in report and "95 % CI" in report
     assert "passmap_openloop_ripple.png" in report and (tmp_path / "out" / "passmap_openloop_ripple.png").is_file()
     assert "dist_x.peak_abs_pos_m.png" in report and (tmp_path / "out" / "dist_x.peak_abs_pos_m.png").is_file()
     assert "`layout.axes.x.friction.sigma_0`" in report and "delta" in report
-    assert cli("compare", str(tmp_path / "nowhere"), cwd=tmp_path).returncode == 2
+    assert cli_in_process("compare", str(tmp_path / "nowhere"), cwd=tmp_path).returncode == 2
 
 
 def test_a_sweep_refuses_a_foreign_directory_and_a_busy_one(tmp_path):
@@ -162,14 +164,14 @@ def test_a_sweep_refuses_a_foreign_directory_and_a_busy_one(tmp_path):
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("mine")
-    r = cli("sweep", str(path), "--out", str(foreign), cwd=tmp_path)
+    r = cli_in_process("sweep", str(path), "--out", str(foreign), cwd=tmp_path)
     assert r.returncode == 2 and "holds no earlier sweep" in r.stderr
     assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
     from microrobot.results.rundir import claim
 
     fd = claim(tmp_path / "busy", driver.MARKER, "sweep")  # another sweep holds it
     try:
-        r = cli("sweep", str(path), "--out", str(tmp_path / "busy"), cwd=tmp_path)
+        r = cli_in_process("sweep", str(path), "--out", str(tmp_path / "busy"), cwd=tmp_path)
         assert r.returncode == 2 and "another sweep is writing" in r.stderr
     finally:
         os.close(fd)
