@@ -43,7 +43,11 @@ def _steps(sim, rows, n):
     sim.run_until(rows, None, n)
 
 
-@pytest.mark.parametrize("sets, limit_nm_per_s", [({}, None), (NOSLIP, 1.0)], ids=["default", "noslip"])
+HOLD_NOSLIP = {"layout.parts.hold_noslip_iterations": 10}  # noslip only while the part is carried (world/cell.py)
+
+
+@pytest.mark.parametrize("sets, limit_nm_per_s", [({}, None), (NOSLIP, 1.0), (HOLD_NOSLIP, 1.0)],
+                         ids=["default", "noslip", "hold_noslip"])
 def test_creep_of_a_held_part_and_its_slip_threshold(sets, limit_nm_per_s):
     sim, task, rows = _held_part(sets)
     s = sim.scenario

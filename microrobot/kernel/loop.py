@@ -108,6 +108,7 @@ STOP_CONTACT_ABOVE = 7  # contact monitor `index` force > value [N] (a guarded m
 # by more than axis_tol[i] from anchor[3 + i]: the tool may have come near a part that is not simulated
 # (world/obstacles.py).
 STOP_TOOL_MOVED = 8
+STOP_CONTACT_BELOW = 9  # contact monitor `index` force <= value [N] (the world's: a held part lifted off its support)
 # (4 and 5 were a second name for STOP_CONTACT_ABOVE and an unused "no contact" kind; the numbers stay free.)
 MAX_STOPS = 32
 
@@ -238,6 +239,8 @@ def _stop_holds(c, t, qpos, axes, sensors, contacts, run, gxpos, gxmat) -> bool:
         return sensors[c.index].measured <= c.value
     if k == STOP_CONTACT_ABOVE:
         return contacts[c.index].force_n > c.value
+    if k == STOP_CONTACT_BELOW:
+        return contacts[c.index].force_n <= c.value
     if k == STOP_BODY_OUTSIDE:
         for i in range(3):
             p = qpos[c.index + i]

@@ -543,6 +543,12 @@ class Simulation:
         bits = self._geom_bits[g] if enabled else (0, 0)
         self.model.geom_contype[g], self.model.geom_conaffinity[g] = bits
 
+    def set_noslip_iterations(self, n: int) -> None:
+        """MuJoCo's noslip solver from the next step on (m.opt.noslip_iterations; 0: off), and the cap the
+        kernel judges a step's solve by (the main solver's iterations and the noslip sweeps together)."""
+        self.model.opt.noslip_iterations = n
+        self.run[0]["solver_cap"] = int(self.model.opt.iterations) + n
+
     def set_pair_enabled(self, name: str, enabled: bool) -> None:
         """Let explicit contact pair `name` make contacts (as compiled) or not, from the next step."""
         p = self.model.pair(name).id

@@ -187,6 +187,10 @@ class PartsParams:
                                    "tolerance 1e-16) holds the demo's part to < 1 nm/s, the demo's run taking ~2.5x "
                                    "as long; it acts on every contact of the model. 0: off (the shipped scenarios)",
                                    "nonnegative")
+    hold_noslip_iterations: int = param(0, "-", "MuJoCo's noslip solver while a part is held: from a task phase "
+                                        "that starts with both fingers on the part in play to the next phase "
+                                        "start without (world/cell.py), up to this many sweeps; 0: never",
+                                        "nonnegative")
     noslip_tolerance: float = param(1e-16, "-", "the noslip solver's tolerance (m.opt.noslip_tolerance). MuJoCo's "
                                     "default, 1e-6, stops it early at these micronewton forces: the held part then "
                                     "climbs and turns in the grip (+0.19 um/s with the backstop touching)",

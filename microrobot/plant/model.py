@@ -342,9 +342,10 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     thermal_drift adds the expanding structure's joints at the chains' roots (_add_thermal)."""
     spec = mujoco.MjSpec.from_file(str(mjcf_dir() / "robot.xml"))
     spec.option.timestep = dt
-    if layout.parts.noslip_iterations > 0:  # opt-in: a grip that does not creep (layout.parts.noslip_*)
-        spec.option.noslip_iterations = layout.parts.noslip_iterations
-        spec.option.noslip_tolerance = layout.parts.noslip_tolerance
+    # The noslip solver (layout.parts.noslip_*): on for the whole run where noslip_iterations asks, else
+    # switched on while a part is held (world/cell.py PartWorld.arm); its tolerance either way.
+    spec.option.noslip_iterations = layout.parts.noslip_iterations
+    spec.option.noslip_tolerance = layout.parts.noslip_tolerance
     n_parts = layout.parts.rows * layout.parts.cols
     approach = np.array(APPROACH_VECTORS[layout.tool.approach])
     tool_chain = [n for n in layout.stack.tool if not KINDS[layout.axes[n].kind].fingers]

@@ -30,7 +30,7 @@ from microrobot.robot.interface import Robot
 from microrobot.schema.params import ScenarioError
 from microrobot.tasks import skills
 from microrobot.tasks.base import PhaseFailed, Task
-from microrobot.world.cell import PartWorld
+from microrobot.world.cell import LIFT_OFF, PartWorld
 
 TOOL, GRIP = "tool", "grip"  # force sensors (Robot.sensor_names)
 TRAVEL_GUARDS = ("tip_wafer", "finger_left", "finger_right")  # no contact above the limit while travelling
@@ -120,6 +120,9 @@ class PartCycleTask(Task):
     scorer: type = None  # (world, scenario) -> the kind's scorer (results.py)
     noun: str = "part"  # the event log's word for a part
     done_word: str = "placed"  # and for a part whose cycle succeeded
+    # Contact monitors, besides the part's own (tray, wafer), that carry the part where the task works it
+    # (insertion: the hole plate): while one touches it, it is not carried (world/cell.py's noslip).
+    part_supports: tuple[str, ...] = ()
     left: str = "the part left the workspace at t = {t:.4g} s, at {pos}"
 
     def __init__(self, scenario, sim, height: float | None = None, **fields):
@@ -131,7 +134,7 @@ class PartCycleTask(Task):
             raise ScenarioError("<task>", "force.axis", "one linear stage along the tool's approach")
         grip = lay.gripper_axis
         self.robot = Robot(sim, lay)
-        self.world = PartWorld(sim, self.part_updates)
+        self.world = PartWorld(sim, self.part_updates, supports=self.part_supports)
         self.part = self.world.part
         self.ctx = self.context(
             robot=self.robot, layout=lay, move_tolerance_m=p.move_tolerance_m, move_tolerance_rad=p.move_tolerance_rad,
@@ -174,7 +177,7 @@ class PartCycleTask(Task):
 
     def on_event(self, sim) -> None:
         stop = self.world.fired
-        if stop.kind == STOP_TOOL_MOVED:  # the resting parts near the tool, again (world/obstacles.py)
+        if stop.kind == STOP_TOOL_MOVED or stop.reason == LIFT_OFF:  # the world's own stops (world/): arm again
             self._arm()
             return
         if stop.guard:

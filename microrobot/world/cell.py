@@ -9,17 +9,26 @@ else a part-handling task needs happens in the world, which reads and writes MuJ
   - the guards watched in every phase: the part leaving the workspace, a collision above the task's
     limit on the contact monitors a phase names, a touch on a resting part (true contact forces: the
     simulator's judgement of the run, not something the robot senses);
-  - arming the kernel with the robot's stops and the guards together.
+  - arming the kernel with the robot's stops and the guards together;
+  - MuJoCo's noslip solver while the part is carried (layout.parts.hold_noslip_iterations): its friction
+    is regularized, so a part in the fingers creeps down them (~0.26 um/s at the demo's 200 uN per
+    finger); noslip removes the creep but costs every contact of the model its sweeps, so it runs only
+    while the part is in the air: from an arming (a phase's start, the tool having moved) that finds
+    both fingers and nothing else on it (tray, wafer, the task's supports such as the hole plate) to
+    the next that does not.
 
 Nothing here decides what the robot does; the scorers (each task's results.py) read the truth the
 world holds to judge the result.
 """
 from __future__ import annotations
 
-from microrobot.kernel.loop import STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE
+from microrobot.kernel.loop import STOP_BODY_OUTSIDE, STOP_CONTACT_ABOVE, STOP_CONTACT_BELOW
 from microrobot.kernel.stop import Stop
 from microrobot.world.frame import ChuckFrame
 from microrobot.world.part import HandledPart
+
+
+LIFT_OFF = "the held part lifted off its support"  # the world's own stop (PartWorld.arm): the task arms again
 
 
 class World:
@@ -71,12 +80,29 @@ class PartWorld(World):
     """The cell of a part-handling task around Simulation `sim` (module doc). updates: the task's
     part_updates list (the recorder's)."""
 
-    def __init__(self, sim, updates: list):
+    def __init__(self, sim, updates: list, supports: tuple[str, ...] = ()):
         super().__init__(sim)
         self.frame = ChuckFrame(sim.model)
         self.part = HandledPart(sim, self.frame)
         self.obstacles = None  # world/obstacles.py Obstacles, where the task's model has obstacle bodies
         self.updates = updates
+        parts = sim.scenario.layout.parts
+        self._noslip = (parts.noslip_iterations, max(parts.noslip_iterations, parts.hold_noslip_iterations))
+        self._supports = supports  # the task's monitors that carry the part where it is worked (cycle.py)
+
+    def arm(self, stops: list) -> None:
+        """As World.arm, with MuJoCo's noslip solver on while the part is carried (module doc); a part in both
+        fingers still on a support gets a stop at its lift-off (STOP_CONTACT_BELOW, LIFT_OFF), where the
+        task arms again."""
+        carried = self.part.carried(self.sim, self._supports)
+        if self._noslip[1] != self._noslip[0]:
+            self.sim.set_noslip_iterations(self._noslip[1] if carried else self._noslip[0])
+            if not carried and self.part.in_fingers(self.sim):
+                names = self.sim.monitor_names
+                stops = stops + [Stop(STOP_CONTACT_BELOW, index=names.index(n), value=0.0, reason=LIFT_OFF)
+                                 for n in ("part_wafer", "part_tray", *self._supports)
+                                 if float(self.sim.contacts[names.index(n)]["force_n"]) > 0.0]
+        super().arm(stops)
 
     def guards(self, monitors, limit_n: float, phase: str, left: str, recovering: bool) -> list:
         """The part in play leaving the workspace (`left`: its message template, {t} and {pos}), a contact

@@ -70,6 +70,20 @@ class HandledPart:
         mid = 0.5 * (d.xpos[left] + d.xpos[right])
         return d.xmat[left].reshape(3, 3).T @ (d.xpos[self.body] - mid)
 
+    def in_fingers(self, sim) -> bool:
+        """Whether it is in play and both fingers touch it now (their monitors' true contact forces)."""
+        return self.active and all(float(sim.contacts[sim.monitor_names.index(n)]["force_n"]) > 0.0
+                                   for n in ("part_finger_left", "part_finger_right"))
+
+    def carried(self, sim, supports: tuple[str, ...] = ()) -> bool:
+        """Whether it is in play, both fingers touch it and nothing else does but the tip (the true contact
+        forces of its monitors now; `supports`: a task's further monitors on it): held in the air."""
+        if not self.active:
+            return False
+        force = [float(sim.contacts[sim.monitor_names.index(n)]["force_n"]) for n in
+                 ("part_finger_left", "part_finger_right", "part_wafer", "part_tray", *supports)]
+        return force[0] > 0.0 and force[1] > 0.0 and not any(force[2:])
+
     def world_text(self, d) -> str:
         p = d.xpos[self.body]
         return f"({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) m"

@@ -41,6 +41,8 @@ class PinResult:
     # How far the pin moved relative to the fingers from the end of the grasp to its landing on the plate
     # (the approach's contact): its slip in the grip while carried [m] (null: it never got there).
     slip_in_grip_m: float | None = None
+    # slip_in_grip_m over the carry's duration (grasp end to touch-down) [m/s]: the grip's mean creep rate.
+    carry_slip_rate_m_per_s: float | None = None
     cycle_time_s: float | None = None
     failure_reason: str = ""
 
@@ -76,11 +78,14 @@ class PinScorer:
 
     def grasped(self) -> None:
         self._in_fingers_at_grasp = self.world.part.true_in_fingers(self.sim)
+        self._grasped_at_s = self.sim.time_s
 
     def landed(self, r) -> None:
         """The approach's landing on the plate: what the pin slid in the grip while carried."""
         if self._in_fingers_at_grasp is not None:
             r.slip_in_grip_m = float(np.linalg.norm(self.world.part.true_in_fingers(self.sim) - self._in_fingers_at_grasp))
+            carried_s = self.sim.time_s - self._grasped_at_s
+            r.carry_slip_rate_m_per_s = r.slip_in_grip_m / carried_s if carried_s > 0 else None
 
     def insert_begins(self) -> None:
         """The chamfer ratio counts while the pin's end is truly within the chamfer."""

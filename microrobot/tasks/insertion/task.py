@@ -23,6 +23,7 @@ class InsertionTask(PartCycleTask):
 
     context, phases, cycle, result, scorer = PinContext, PHASES, CYCLE, PinResult, PinScorer
     noun, done_word = "pin", "inserted"
+    part_supports = ("pin_hole",)
     left = "the pin left the workspace at t = {t:.4g} s, at {pos}"
 
     def __init__(self, scenario, sim):

@@ -37,6 +37,8 @@ class PartResult:
     # How far the part moved relative to the fingers between the end of the grasp (grip force reached,
     # settled) and the place contact (the guarded descent's touch-down): its slip in the grip.
     slip_in_grip_m: float | None = None
+    # slip_in_grip_m over the carry's duration (grasp end to touch-down) [m/s]: the grip's mean creep rate.
+    carry_slip_rate_m_per_s: float | None = None
     cycle_time_s: float | None = None
     # Where the part rested in its pocket off the slot's nominal pose (layout.parts.pocket_tolerance_*;
     # in metrics.json only when a tolerance is set).
@@ -94,6 +96,7 @@ class PickScorer:
     def grasped(self) -> None:
         """The grasp's end: where the part sits in the fingers (slip_in_grip_m's reference)."""
         self._in_fingers_at_grasp = self.world.part.true_in_fingers(self.sim)
+        self._grasped_at_s = self.sim.time_s
 
     def descent_begins(self) -> None:
         """The place's guarded descent begins: the part-wafer monitor's peak starts here."""
@@ -103,6 +106,8 @@ class PickScorer:
         """The place's touch-down: what the part slid in the grip while carried."""
         if self._in_fingers_at_grasp is not None:
             r.slip_in_grip_m = float(np.linalg.norm(self.world.part.true_in_fingers(self.sim) - self._in_fingers_at_grasp))
+            carried_s = self.sim.time_s - self._grasped_at_s
+            r.carry_slip_rate_m_per_s = r.slip_in_grip_m / carried_s if carried_s > 0 else None
 
     def dwell_end(self, r, site) -> None:
         """The dwell's end, the part still gripped: its force on the wafer, its error, the place's peak."""
