@@ -113,6 +113,10 @@ def _toml_value(v) -> str:
         return "true" if v else "false"
     if isinstance(v, str):
         return '"' + v + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):  # an inline table, as in --set 'task.parts=[{slot = "0_0", site = "a"}]'
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
     return repr(v)
 
 
@@ -184,11 +188,11 @@ def check(claims: list[Claim], out_dir: Path, log=print, sweeps_in: Path | None 
                 sweeps[c.sweep] = dest / "results.sqlite"
             got = sweep_stat(sweeps[c.sweep], c.scenario, c.metric, c.stat, c.where)
         else:
-            key = (c.scenario, c.set)
+            key = (c.scenario, repr(c.set))  # a set may hold arrays of tables (task.parts): not hashable
             if key not in runs:
                 runs[key] = run_scenario(c.scenario, c.set, out_dir / f"run_{len(runs)}_{c.scenario}")
             got = _lookup(runs[key], c.metric)
-        status = runs[(c.scenario, c.set)].get("status") if not c.sweep else None
+        status = runs[(c.scenario, repr(c.set))].get("status") if not c.sweep else None
         ok = c.judge(got) if c.sweep else c.judge_run(status, got)
         results.append((c, got, ok))
         ended = "" if c.sweep or status == c.status else f" (the run ended {status!r}, claimed {c.status!r})"

@@ -48,9 +48,17 @@ def test_a_claim_that_the_run_does_not_reproduce_fails():
 FAST = [c for c in CLAIMS if c.fast]
 
 
-# A claim on an open-loop figure reuses that scenario's run in tests/test_openloop_scenarios.py (its xdist_group).
-@pytest.mark.parametrize("claim", [pytest.param(c, marks=[pytest.mark.xdist_group(c.scenario)] if c.scenario.startswith("openloop_")
-                                                else []) for c in FAST], ids=[c.text for c in FAST])
+def _group(c):
+    """A claim on an open-loop figure reuses that scenario's run in tests/test_openloop_scenarios.py, one on the
+    snap-in tests/test_adhesion.py's (the same runs, on the same worker: xdist_group)."""
+    if c.scenario.startswith("openloop_"):
+        return [pytest.mark.xdist_group(c.scenario)]
+    if c.scenario.startswith("adhesion_snapin"):
+        return [pytest.mark.xdist_group("test_adhesion.py")]
+    return []
+
+
+@pytest.mark.parametrize("claim", [pytest.param(c, marks=_group(c)) for c in FAST], ids=[c.text for c in FAST])
 def test_fast_claim_is_reproduced(run_scenario, claim):
     r = run_scenario(claim.scenario, **dict(claim.set))
     record = {"metrics": r.metrics, "summary": r.summary}
