@@ -46,8 +46,11 @@ def _steps(sim, rows, n):
 HOLD_NOSLIP = {"layout.parts.hold_noslip_iterations": 10}  # noslip only while the part is carried (world/cell.py)
 
 
-@pytest.mark.parametrize("sets, limit_nm_per_s", [({}, None), (NOSLIP, 1.0), (HOLD_NOSLIP, 1.0)],
-                         ids=["default", "noslip", "hold_noslip"])
+HOLD_PRIMAL = {"layout.parts.hold_noslip_iterations": 3, "layout.parts.noslip_primal": True}  # its primal form
+
+
+@pytest.mark.parametrize("sets, limit_nm_per_s", [({}, None), (NOSLIP, 1.0), (HOLD_NOSLIP, 1.0), (HOLD_PRIMAL, 1.0)],
+                         ids=["default", "noslip", "hold_noslip", "hold_primal"])
 def test_creep_of_a_held_part_and_its_slip_threshold(sets, limit_nm_per_s):
     sim, task, rows = _held_part(sets)
     s = sim.scenario

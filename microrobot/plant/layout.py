@@ -191,6 +191,9 @@ class PartsParams:
                                         "that starts with both fingers on the part in play to the next phase "
                                         "start without (world/cell.py), up to this many sweeps; 0: never",
                                         "nonnegative")
+    noslip_primal: bool = param(False, "-", "the noslip solver in MuJoCo's primal form (enable flag "
+                                "mjENBL_PRIMALNOSLIP): on the demo's held part it converges in 3 sweeps to "
+                                "0.008 nm/s of creep, at less cost per sweep (scripts/grip_creep.py)")
     noslip_tolerance: float = param(1e-16, "-", "the noslip solver's tolerance (m.opt.noslip_tolerance). MuJoCo's "
                                     "default, 1e-6, stops it early at these micronewton forces: the held part then "
                                     "climbs and turns in the grip (+0.19 um/s with the backstop touching)",

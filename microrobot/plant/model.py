@@ -346,6 +346,8 @@ def build_spec(layout: LayoutParams, dt: float, parts_as_geoms: bool = False,
     # switched on while a part is held (world/cell.py PartWorld.arm); its tolerance either way.
     spec.option.noslip_iterations = layout.parts.noslip_iterations
     spec.option.noslip_tolerance = layout.parts.noslip_tolerance
+    if layout.parts.noslip_primal:
+        spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_PRIMALNOSLIP)
     n_parts = layout.parts.rows * layout.parts.cols
     approach = np.array(APPROACH_VECTORS[layout.tool.approach])
     tool_chain = [n for n in layout.stack.tool if not KINDS[layout.axes[n].kind].fingers]
