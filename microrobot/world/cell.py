@@ -94,14 +94,13 @@ class PartWorld(World):
         """As World.arm, with MuJoCo's noslip solver on while the part is carried (module doc); a part in both
         fingers still on a support gets a stop at its lift-off (STOP_CONTACT_BELOW, LIFT_OFF), where the
         task arms again."""
-        carried = self.part.carried(self.sim, self._supports)
-        if self._noslip[1] != self._noslip[0]:
+        if self._noslip[1] != self._noslip[0]:  # nothing to switch (the shipped scenarios): nothing read
+            carried = self.part.carried(self.sim, self._supports)
             self.sim.set_noslip_iterations(self._noslip[1] if carried else self._noslip[0])
             if not carried and self.part.in_fingers(self.sim):
                 names = self.sim.monitor_names
                 stops = stops + [Stop(STOP_CONTACT_BELOW, index=names.index(n), value=0.0, reason=LIFT_OFF)
-                                 for n in ("part_wafer", "part_tray", *self._supports)
-                                 if float(self.sim.contacts[names.index(n)]["force_n"]) > 0.0]
+                                 for n in (*self.part.SUPPORTS, *self._supports) if self.part.touching(self.sim, n)]
         super().arm(stops)
 
     def guards(self, monitors, limit_n: float, phase: str, left: str, recovering: bool) -> list:

@@ -70,19 +70,20 @@ class HandledPart:
         mid = 0.5 * (d.xpos[left] + d.xpos[right])
         return d.xmat[left].reshape(3, 3).T @ (d.xpos[self.body] - mid)
 
+    SUPPORTS = ("part_wafer", "part_tray")  # its monitors on what it rests on, besides a task's own
+
+    def touching(self, sim, monitor: str) -> bool:
+        """Whether its contact monitor `monitor` carries a true contact force now."""
+        return float(sim.contacts[sim.monitor_names.index(monitor)]["force_n"]) > 0.0
+
     def in_fingers(self, sim) -> bool:
-        """Whether it is in play and both fingers touch it now (their monitors' true contact forces)."""
-        return self.active and all(float(sim.contacts[sim.monitor_names.index(n)]["force_n"]) > 0.0
-                                   for n in ("part_finger_left", "part_finger_right"))
+        """Whether it is in play and both fingers touch it now."""
+        return self.active and self.touching(sim, "part_finger_left") and self.touching(sim, "part_finger_right")
 
     def carried(self, sim, supports: tuple[str, ...] = ()) -> bool:
-        """Whether it is in play, both fingers touch it and nothing else does but the tip (the true contact
-        forces of its monitors now; `supports`: a task's further monitors on it): held in the air."""
-        if not self.active:
-            return False
-        force = [float(sim.contacts[sim.monitor_names.index(n)]["force_n"]) for n in
-                 ("part_finger_left", "part_finger_right", "part_wafer", "part_tray", *supports)]
-        return force[0] > 0.0 and force[1] > 0.0 and not any(force[2:])
+        """Whether it is in both fingers and nothing else touches it but the tip (`supports`: a task's
+        further monitors on it): held in the air."""
+        return self.in_fingers(sim) and not any(self.touching(sim, n) for n in (*self.SUPPORTS, *supports))
 
     def world_text(self, d) -> str:
         p = d.xpos[self.body]
