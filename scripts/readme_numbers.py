@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import sqlite3
 import statistics
@@ -33,7 +34,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 CLAIMS = REPO / "scripts" / "readme_numbers.toml"
-STATS = ("mean", "std", "min", "max", "p2.5", "p97.5", "passed", "cases")
+STATS = ("mean", "std", "min", "max", "p2.5", "p97.5", "passed", "cases", "stop_p")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,6 +47,8 @@ class Claim:
     sweep: str = ""  # a shipped sweep name (scenarios/sweeps/NAME.toml)
     stat: str = ""  # with a sweep: a statistic over the variant's cases (STATS)
     where: tuple[tuple[str, object], ...] = ()  # with a sweep: only the cases with these parameter values
+    stopped: bool = False  # with a sweep: as its [stop] rule ends it (otherwise every case: --all-cases);
+    # stat "stop_p": the largest p of the rule's comparisons of this variant
     value: float | None = None  # quoted value, SI, within +- tolerance
     tolerance: float = 0.0
     max: float | None = None  # or a bound
@@ -146,6 +149,11 @@ def run_scenario(name: str, overrides, out: Path) -> dict:
 
 def sweep_stat(db_path: Path, variant: str, metric: str, stat: str, where=()):
     db = sqlite3.connect(db_path)
+    if stat == "stop_p":
+        stop = json.loads(dict(db.execute("SELECT key, value FROM sweep")).get("stop") or "null")
+        ps = [r["p"] for r in (stop or {}).get("results", []) if variant in (r["variant"], r["reference"])
+              and (metric in ("", r["metric"]))]
+        return max(ps) if ps and None not in ps else None
     cases = db.execute("SELECT case_id, variant, passed FROM cases").fetchall()
     mine = [(cid, passed) for cid, v, passed in cases if Path(str(v)).stem == variant or v == variant]
     for name, value in where:
@@ -169,24 +177,31 @@ def sweep_stat(db_path: Path, variant: str, metric: str, stat: str, where=()):
             "min": min(values), "max": max(values)}[stat]
 
 
+def _sweep_dir(c: Claim) -> str:
+    """Where a sweep claim's sweep is (or is run): sweep_NAME, every case; sweep_NAME_stopped, as its
+    stop rule ends it."""
+    return f"sweep_{c.sweep}" + ("_stopped" if c.stopped else "")
+
+
 def check(claims: list[Claim], out_dir: Path, log=print, sweeps_in: Path | None = None) -> list[tuple[Claim, object, bool]]:
     """Run what the claims need (each run or sweep once; a sweep found in sweeps_in is read, not rerun)
     and judge every claim."""
     runs: dict[tuple, dict] = {}
     sweeps: dict[str, Path] = {}
     if sweeps_in is not None:
-        sweeps = {c.sweep: sweeps_in / f"sweep_{c.sweep}" / "results.sqlite" for c in claims
-                  if c.sweep and (sweeps_in / f"sweep_{c.sweep}" / "results.sqlite").exists()}
+        sweeps = {_sweep_dir(c): sweeps_in / _sweep_dir(c) / "results.sqlite" for c in claims
+                  if c.sweep and (sweeps_in / _sweep_dir(c) / "results.sqlite").exists()}
     results = []
     for c in claims:
         if c.sweep:
-            if c.sweep not in sweeps:
-                dest = out_dir / f"sweep_{c.sweep}"
+            if _sweep_dir(c) not in sweeps:
+                dest = out_dir / _sweep_dir(c)
                 subprocess.run([sys.executable, "-m", "microrobot", "sweep",
-                                str(REPO / "scenarios" / "sweeps" / f"{c.sweep}.toml"), "--out", str(dest)],
+                                str(REPO / "scenarios" / "sweeps" / f"{c.sweep}.toml"), "--out", str(dest)]
+                               + ([] if c.stopped else ["--all-cases"]),
                                cwd=REPO, check=False, capture_output=True, text=True)
-                sweeps[c.sweep] = dest / "results.sqlite"
-            got = sweep_stat(sweeps[c.sweep], c.scenario, c.metric, c.stat, c.where)
+                sweeps[_sweep_dir(c)] = dest / "results.sqlite"
+            got = sweep_stat(sweeps[_sweep_dir(c)], c.scenario, c.metric, c.stat, c.where)
         else:
             key = (c.scenario, repr(c.set))  # a set may hold arrays of tables (task.parts): not hashable
             if key not in runs:

@@ -2,7 +2,7 @@
 file either runs (briefly) to a results store, or is rejected with exit 2, one line naming the file,
 and nothing created. Never a traceback.
 
-Files are built from the sweep schema (spec.py: scenarios, set, grid, sample, pass, keep_runs, name)
+Files are built from the sweep schema (spec.py: scenarios, set, grid, sample, pass, stop, keep_runs, name)
 with good and bad values of every kind (unknown keys, wrong types, empty arrays, ranges with huge or
 zero counts, non-finite numbers, patterns that match nothing, unknown metrics). The bases are fast
 open-loop and motion scenarios whose runs [set] cuts to a few hundred steps, and a file that would
@@ -119,6 +119,16 @@ def sweep_files(draw) -> str:
     criteria = [mostly(draw, st.sampled_from(METRICS[:2]), st.sampled_from(METRICS)) for _ in range(draw(st.integers(0, 1)))]
     if criteria:
         lines.append("[pass]\n" + "\n".join(f"{q(m)} = {mostly(draw, good_bound, bounds)}" for m in criteria))
+    if draw(st.integers(0, 3)) == 0:  # a stop rule (stopping.py)
+        metric = q(mostly(draw, st.sampled_from(METRICS[:2]), st.sampled_from(METRICS)))
+        stop = [mostly(draw, st.sampled_from([f"compare = [{metric}]", f"half_width = {{{metric} = 1e-6}}"]),
+                       st.sampled_from([f"compare = {metric}", "compare = []", f"half_width = {{{metric} = -1}}",
+                                        f"compare = [{metric}]\nhalf_width = {{{metric} = 1.0}}", ""]))]
+        for key, good, bad in (("test", '"t"', '"ks"'), ("alpha", "0.05", "1.5"), ("min_samples", "2", "0"),
+                               ("round", "1", "2.5"), ("bogus", None, "1")):
+            if draw(st.integers(0, 2)) == 0:
+                stop.append(f"{key} = {mostly(draw, st.just(good), st.just(bad)) if good else bad}")
+        lines.append("[stop]\n" + "\n".join(stop))
     return "\n".join(lines) + "\n"
 
 
@@ -127,7 +137,10 @@ def _files(root):
 
 
 # Found by this fuzz, kept: a range of 1e12 values (a 7 TiB array), a grid or samples that repeat a
-# case (stored once: "1/2 cases"), the same scenario twice, more cases than MAX_CASES from samples.
+# case (stored once: "1/2 cases"), the same scenario twice, more cases than MAX_CASES from samples,
+# a scenario file that does not exist (the error named it, not the sweep file), a [set] value that
+# breaks a cross-check of the base (F_c above the base's F_s: the error named the base), a drive
+# of 1e308 Hz (a traceback in the metrics), an integer beyond SQLite's 64 bits (a traceback in the store).
 FOUND = ['scenarios = ["openloop_presliding"]\n[set]\n' + SHORT +
          '[grid]\n"drive.amplitude_n" = {from = 0, to = 1, count = 1000000000000}\n',
          'scenarios = ["openloop_presliding"]\n[set]\n' + SHORT +
@@ -136,7 +149,11 @@ FOUND = ['scenarios = ["openloop_presliding"]\n[set]\n' + SHORT +
          'scenarios = ["openloop_presliding"]\n[set]\n' + SHORT + '[sample]\ncount = 2\n',
          'scenarios = ["openloop_presliding", "openloop_presliding"]\n[set]\n' + SHORT,
          'scenarios = ["openloop_presliding"]\n[set]\n' + SHORT + '[sample]\ncount = 100000000000000\n'
-         '[sample.uniform]\n"drive.amplitude_n" = {relative = 0.1}\n']
+         '[sample.uniform]\n"drive.amplitude_n" = {relative = 0.1}\n',
+         'scenarios = ["missing.toml"]\n[set]\n' + SHORT,
+         'scenarios = ["openloop_presliding"]\n[set]\n' + SHORT + '"layout.axes.x.friction.F_c" = 2.0\n',
+         'scenarios = ["openloop_presliding"]\n[set]\n' + SHORT + '"drive.frequency_hz" = 1e308\n',
+         'scenarios = ["openloop_presliding"]\n[set]\n' + SHORT + '"drive.amplitude_n" = 1' + '0' * 30 + '\n']
 
 
 @settings(max_examples=EXAMPLES or 40, derandomize=not EXAMPLES, deadline=None, database=None,
@@ -148,6 +165,10 @@ FOUND = ['scenarios = ["openloop_presliding"]\n[set]\n' + SHORT +
 @example(text=FOUND[3]).via("found")
 @example(text=FOUND[4]).via("found")
 @example(text=FOUND[5]).via("found")
+@example(text=FOUND[6]).via("found")
+@example(text=FOUND[7]).via("found")
+@example(text=FOUND[8]).via("found")
+@example(text=FOUND[9]).via("found")
 def test_every_generated_sweep_file_runs_or_is_one_line_exit_2(tmp_path_factory, capsys, text):
     root = tmp_path_factory.mktemp("sweepfuzz")
     path = root / "sweep.toml"

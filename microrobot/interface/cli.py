@@ -262,7 +262,7 @@ def _cmd_sweep_file(args) -> int:
         out_dir = Path(args.out) if args.out else Path("runs") / f"sweep_{spec.name}"
         jobs = args.jobs or min(2, os.cpu_count() or 1)
         result = driver.run_sweep(spec, out_dir, jobs=jobs, executor=args.executor, scheduler=args.scheduler,
-                                  tls=tls)
+                                  tls=tls, all_cases=args.all_cases)
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -282,6 +282,10 @@ def _cmd_sweep_file(args) -> int:
         passed = sum(r["passed"] == 1 for r in rows)
         line += f"; passed {passed}/{len(rows)}"
     print(line)
+    if result.stop is not None:
+        print(f"stop rule: {result.stop.summary()}")
+    elif spec.stop is not None and args.all_cases:
+        print("stop rule: not applied (--all-cases)")
     print(f"-> {out_dir / 'sweep.csv'}; report: microrobot compare {out_dir}")
     if result.recovered:
         print(f"note: {out_dir}: resumed a sweep that had crashed ({result.recovered})", file=sys.stderr)
@@ -349,6 +353,10 @@ def _cmd_sweep(args) -> int:
     if not args.vary:
         print(f"error: {args.scenario}: expected a sweep file (a .toml with scenarios = [...]) or a scenario with "
               "--vary KEY=V1,V2,...", file=sys.stderr)
+        return 2
+    if args.all_cases:
+        print("error: --all-cases: goes with a sweep file that has a [stop] rule (a --vary grid runs every case)",
+              file=sys.stderr)
         return 2
     if args.executor != "local" or args.scheduler or any(getattr(args, attr) for attr, _ in TLS_OPTIONS):
         print("error: --executor/--scheduler/--tls-*: go with a sweep file (the --vary grid runs on this machine, "
@@ -641,6 +649,8 @@ def main(argv: list[str] | None = None) -> int:
                                                         "certificate (with --tls-cert and --tls-key; docs/sweeps.md)")
     p.add_argument("--tls-cert", metavar="PEM", help="with --executor dask: this side's TLS certificate")
     p.add_argument("--tls-key", metavar="PEM", help="with --executor dask: the private key of --tls-cert")
+    p.add_argument("--all-cases", action="store_true",
+                   help="sweep file: run every case, not stopping when its [stop] rule is answered")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario value (repeatable)")
     p.add_argument("--out", help="output directory (default: runs/sweep_<scenario name>/)")
     p.set_defaults(func=_cmd_sweep)

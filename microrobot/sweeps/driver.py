@@ -13,6 +13,7 @@ sweep table's `status`) with no process holding the lock: `sweep_status` reports
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import sqlite3
 import time
@@ -21,9 +22,9 @@ from pathlib import Path
 from tqdm import tqdm
 
 from microrobot.results.rundir import claim, lock_is_held
-from microrobot.sweeps import execute
+from microrobot.sweeps import execute, stopping
 from microrobot.sweeps.spec import SweepSpec
-from microrobot.sweeps.store import Store
+from microrobot.sweeps.store import Store, variant_labels
 from microrobot.tasks.drive import RunInterrupted
 
 MARKER = ".microrobot-sweep"
@@ -41,6 +42,7 @@ class SweepResult:
     wall_s: float
     interrupted: bool = False
     recovered: str = ""  # the earlier sweep into this directory had crashed: how far it got
+    stop: stopping.Decision | None = None  # the stop rule's last verdict ([stop]; None without one or with all_cases)
 
     @property
     def cases_per_minute(self) -> float:
@@ -77,9 +79,10 @@ def sweep_status(out_dir: Path) -> dict | None:
 
 def run_sweep(spec: SweepSpec, out_dir: Path, jobs: int = 1, executor: str = "local",
               scheduler: str | None = None, progress: bool = True, reuse_models: bool = True,
-              tls: execute.Tls | None = None) -> SweepResult:
-    """Run the sweep's missing cases; returns counts and timing. KeyboardInterrupt (and the CLI's
-    SIGTERM) stop it with every finished case kept: SweepResult.interrupted."""
+              tls: execute.Tls | None = None, all_cases: bool = False) -> SweepResult:
+    """Run the sweep's missing cases (in rounds until its stop rule decides, unless all_cases);
+    returns counts and timing. KeyboardInterrupt (and the CLI's SIGTERM) stop it with every finished
+    case kept: SweepResult.interrupted."""
     cases = spec.cases()  # validated before anything is created
     fd = claim(out_dir, MARKER, "sweep")  # RunDirError (one line) if it cannot hold this sweep
     store = Store(out_dir)
@@ -109,14 +112,36 @@ def run_sweep(spec: SweepSpec, out_dir: Path, jobs: int = 1, executor: str = "lo
             counts["failed"] += result["status"] != "ok"
             bar.update(1)
 
+        def run(batch) -> None:
+            if executor == "dask":
+                execute.run_dask(batch, jobs, on_result, scheduler, reuse_models, tls)
+            else:
+                execute.run_local(batch, jobs, on_result, reuse_models, str(out_dir / "runs") if spec.keep_runs
+                                  else None)
+
+        rule = None if all_cases else spec.stop
+        labels = variant_labels(spec.scenarios)  # the verdict names variants as sweep.csv and report.md do
+        per_variant = len(cases) // len(spec.scenarios)
+        decision = None
         start = time.perf_counter()
         interrupted = False
         try:
-            if executor == "dask":
-                execute.run_dask(todo, jobs, on_result, scheduler, reuse_models, tls)
+            if rule is None:
+                store.drop_info("stop")  # an earlier stopped run's verdict is not this run's
+                run(todo)
             else:
-                execute.run_local(todo, jobs, on_result, reuse_models, str(out_dir / "runs") if spec.keep_runs
-                                  else None)
+                remaining = list(todo)
+                for look, samples in enumerate(rule.looks(), 1):
+                    batch = [c for c in remaining if c.sample < samples]
+                    if batch:  # (a resumed sweep may have this round's cases already)
+                        run(batch)
+                    remaining = [c for c in remaining if c.sample >= samples]
+                    rows = [r | {"variant": labels[r["variant"]]} for r in store.results(per_variant)
+                            if r["sample"] < samples]
+                    decision = stopping.decide(rule, [labels[v] for v in spec.scenarios], rows, samples, look)
+                    store.set_info(stop=json.dumps(decision.as_dict()))
+                    if decision.decided:
+                        break
         except (KeyboardInterrupt, RunInterrupted):
             interrupted = True
         finally:
@@ -127,7 +152,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, jobs: int = 1, executor: str = "lo
                        last_wall_s=f"{wall:.3f}")
         ended = "interrupted" if interrupted else "done"
         return SweepResult(out_dir, len(cases), counts["ran"], len(cases) - len(todo), counts["failed"],
-                           counts["passed"] if spec.criteria else None, wall, interrupted, recovered)
+                           counts["passed"] if spec.criteria else None, wall, interrupted, recovered, decision)
     finally:
         try:
             store.set_info(status=ended)

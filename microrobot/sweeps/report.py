@@ -38,29 +38,17 @@ from pathlib import Path
 
 import numpy as np
 
+from microrobot.sweeps.statistics import PERMUTATIONS, holm, paired_wilcoxon, spearman_permutation, wilson
 from microrobot.sweeps.store import FILE, variant_labels
 
 MIN_SENSITIVITY_CASES = 8  # fewer successful cases than this: no sensitivity ranking (too few to say)
 MIN_DELTA_CASES = 30  # SALib's delta bins the samples (>= 10 per bin, 3 bins): fewer and it cannot estimate
-Z95 = 1.959963984540054
 ALPHA = 0.05  # family-wise error rate of the "told from chance" verdicts (Holm over a table's parameters)
-PERMUTATIONS = 9999  # permutation test of Spearman's rho: p resolves 1e-4
-PERMUTATION_SEED = 20261218  # the report is reproducible: the same permutations every time
 CHANCE = "cannot be told from chance"
 
 
 class ReportError(Exception):
     """A directory cannot be reported on (one line, exit 2)."""
-
-
-def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """95 % Wilson score interval of a pass rate k/n."""
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def _read(d: Path) -> dict:
@@ -179,6 +167,8 @@ def write_report(dirs: list[Path], out: Path | None = None) -> Path:
             for m, lo, hi in criteria) + " (and the run ends ok)."]
     lines += ["", "Values are shown in um, uN, ms and mrad where a metric's name ends in _m, _n, _s or _rad "
               "(the stores and sweep.csv keep SI)."]
+
+    lines += stop_lines(sweeps)
 
     # --- per variant ---------------------------------------------------------------------------
     lines += ["", "## Per variant", "", "| variant | cases | failed runs | passed | pass rate (95 % CI) |"
@@ -413,11 +403,30 @@ def _grid_key_plot(series, g: str, key_unit: str, metrics_shown, bounds, path: P
     plt.close(fig)
 
 
+def stop_lines(sweeps) -> list[str]:
+    """Each sweep's stop rule ([stop], stopping.py): its question, its verdict and the cases it used."""
+    from microrobot.sweeps.stopping import Decision
+
+    lines = []
+    for s in sweeps:
+        if not s["info"].get("stop"):
+            continue
+        d = Decision(**json.loads(s["info"]["stop"]))
+        rule = s["spec"].get("stop", {})
+        test = {"t": "Student's paired t-test"}.get(rule.get("test"), "paired Wilcoxon signed-rank test")
+        question = (f"do the variants differ on {', '.join(f'`{m}`' for m in rule['compare'])} ({test}, alpha "
+                    f"{rule.get('alpha', 0.05):g} over every look and comparison)"
+                    if "compare" in rule else
+                    "is each variant's mean known to " + ", ".join(f"± {v:g} (`{m}`)" for m, v in
+                                                                 rule.get("half_width", {}).items()))
+        lines += ["", f"## Stop rule: {s['info'].get('name', s['dir'].name)}", "",
+                  f"Question: {question}. {d.summary()[0].upper()}{d.summary()[1:]}."]
+    return lines
+
+
 def paired_lines(rows, variants, metrics_shown) -> list[str]:
     """Each variant against the first, case by case (the same grid values and draws): the ratio of
     the means and a Wilcoxon signed-rank test of the paired differences."""
-    from scipy.stats import wilcoxon
-
     ref = variants[0]
     lines = [f"Each variant against `{ref}`, over the pairs of cases with the same grid values and draws "
              "(both ended ok): the mean of each, their ratio, and the two-sided Wilcoxon signed-rank test of "
@@ -442,10 +451,10 @@ def paired_lines(rows, variants, metrics_shown) -> list[str]:
             a, b = (np.array(x) for x in zip(*pairs))
             ratio = f"{a.mean() / b.mean():.3g}" if b.mean() != 0 else "–"
             d = a - b
-            if len(pairs) < 6 or np.all(d == 0):
-                p, verdict = None, "equal in every pair" if np.all(d == 0) else "too few pairs"
+            p = paired_wilcoxon(a, b)
+            if p is None:
+                verdict = "equal in every pair" if np.all(d == 0) else "too few pairs"
             else:
-                p = float(wilcoxon(a, b).pvalue)
                 verdict = (f"{ref} higher" if np.median(d) > 0 else f"{v} higher") if p < ALPHA else CHANCE
             lines.append(f"| {v} | `{m}` | {len(pairs)} | {_fmt(a.mean() * scale)} {unit} | {_fmt(b.mean() * scale)} "
                          f"{unit} | {ratio} | {'–' if p is None else f'{p:.2g}'} | {verdict} |")
@@ -499,37 +508,6 @@ def _distribution_plot(rows, variants, m: str, bound, out: Path, plt) -> tuple[s
     fig.savefig(out / name, dpi=100)
     plt.close(fig)
     return name, notes
-
-
-def holm(p) -> np.ndarray:
-    """Holm's step-down adjusted p-values (family-wise error rate across the tests)."""
-    p = np.asarray(p, float)
-    order = np.argsort(p)
-    adj = np.empty_like(p)
-    running = 0.0
-    for rank, i in enumerate(order):
-        running = max(running, (len(p) - rank) * p[i])
-        adj[i] = min(1.0, running)
-    return adj
-
-
-def spearman_permutation(X: np.ndarray, y: np.ndarray, n: int = PERMUTATIONS,
-                         seed: int = PERMUTATION_SEED) -> tuple[np.ndarray, np.ndarray]:
-    """Spearman's rho of each column of X with y, and its two-sided permutation p-value (y's ranks
-    shuffled n times, the same shuffles for every column): p = (1 + #|rho*| >= |rho|) / (1 + n)."""
-    from scipy.stats import rankdata
-
-    rx = np.column_stack([rankdata(X[:, i]) for i in range(X.shape[1])])
-    ry = rankdata(y)
-    rx = (rx - rx.mean(0)) / np.where(rx.std(0) > 0, rx.std(0), 1.0)
-    ry = (ry - ry.mean()) / (ry.std() or 1.0)
-    rho = rx.T @ ry / len(y)
-    rng = np.random.default_rng(seed)
-    exceed = np.zeros(X.shape[1])
-    for start in range(0, n, 1000):  # in chunks: memory flat in the number of cases
-        perms = rng.permuted(np.tile(ry, (min(1000, n - start), 1)), axis=1)
-        exceed += (np.abs(perms @ rx / len(y)) >= np.abs(rho) - 1e-12).sum(0)
-    return rho, (1 + exceed) / (1 + n)
 
 
 def sensitivity_lines(rows, variants, metrics_shown) -> list[str]:

@@ -20,6 +20,10 @@ A sweep file is TOML (shipped ones in scenarios/sweeps/):
     [pass]                                             # what a case must meet (metric -> bound)
     "worst_placement_error_x_m" = {max = 1e-6}
     "successes" = {min = 4}
+    [stop]                                             # run the samples in rounds until answered (stopping.py)
+    compare = ["worst_placement_error_x_m"]            # ... does each variant differ from the first on it
+    min_samples = 8                                    # first look after 8 samples,
+    round = 8                                          # then after every 8 more, up to sample.count
 
 Cases: every variant x every grid combination x every sample (one sample of nothing when
 `sample.count` is 0). Sample k draws each key from its own generator, seeded by (seed, k, the key),
@@ -50,8 +54,9 @@ import numpy as np
 
 from microrobot.schema import scenario as scenario_mod
 from microrobot.schema.params import ScenarioError
+from microrobot.sweeps import stopping
 
-TOP_KEYS = ("name", "description", "scenarios", "set", "grid", "sample", "pass", "keep_runs")
+TOP_KEYS = ("name", "description", "scenarios", "set", "grid", "sample", "pass", "stop", "keep_runs")
 MAX_CASES = 100_000
 SEED_RANGE = 1 << 31  # {seed = true} draws an integer in [0, SEED_RANGE)
 
@@ -99,6 +104,7 @@ class SweepSpec:
     criteria: list[Criterion]
     keep_runs: bool
     description: str = ""
+    stop: stopping.StopRule | None = None  # [stop]: run the samples in rounds until the question is answered
 
     def varied_keys(self) -> list[str]:
         """The grid keys, then the sampled keys (expanded), in a stable order."""
@@ -246,9 +252,10 @@ def load(path: Path) -> SweepSpec:
     name = raw.get("name", path.stem)
     if not isinstance(name, str) or not scenario_mod.NAME_RE.fullmatch(name) or name in (".", ".."):
         raise ScenarioError(src, "name", "a plain file name (letters, digits, '.', '_', '-')", name)
+    stop = stopping.parse(raw.get("stop"), src, count, len(scenarios))
     spec = SweepSpec(name=name, path=path, text=text, scenarios=scenarios, fixed=fixed, grid=grid,
                      sample_count=count, seed=seed, uniform=uniform, criteria=criteria, keep_runs=keep,
-                     description=str(raw.get("description", "")))
+                     description=str(raw.get("description", "")), stop=stop)
     for variant in scenarios:
         try:
             base = scenario_mod.load(variant, fixed, spec._labels())
@@ -266,6 +273,10 @@ def load(path: Path) -> SweepSpec:
             if c.metric not in known:
                 raise ScenarioError(src, f"pass.{c.metric}", f"a metric of {variant} ({', '.join(sorted(known))})",
                                     c.metric)
+        for m in stop.metrics() if stop else ():
+            if m not in known:
+                where = "stop.compare" if stop.compare else f"stop.half_width.{m}"
+                raise ScenarioError(src, where, f"a metric of {variant} ({', '.join(sorted(known))})", m)
     return spec
 
 

@@ -7,7 +7,8 @@ process writes, so there is never a second writer.
 
 Tables (SI units, as metrics.json):
 
-  sweep    key, value          the sweep file's text and name
+  sweep    key, value          the sweep file's text and name, its status, and `stop` (a stop rule's
+                               last decision, JSON: stopping.Decision) where it has one
   cases    case_id, idx, variant, sample, status ('ok' or 'failed'), message, passed (1/0, NULL
            without criteria), wall_s, finished (unix time)
   params   case_id, name, value   every value the case set (JSON text for non-numbers)
@@ -57,6 +58,10 @@ class Store:
         with self.db:
             self.db.executemany("INSERT OR REPLACE INTO sweep VALUES (?, ?)", list(info.items()))
 
+    def drop_info(self, key: str) -> None:
+        with self.db:
+            self.db.execute("DELETE FROM sweep WHERE key = ?", (key,))
+
     def done(self) -> set[str]:
         """Ids of the cases finished (ok or failed): a resumed sweep skips them."""
         return {r[0] for r in self.db.execute("SELECT case_id FROM cases")}
@@ -74,6 +79,20 @@ class Store:
             self.db.executemany("INSERT OR REPLACE INTO metrics VALUES (?, ?, ?)",
                                 [(case.case_id, k, float(v) if isinstance(v, (int, float)) else None)
                                  for k, v in result["metrics"].items()])
+
+    def results(self, per_variant: int) -> list[dict]:
+        """One dict per stored case, for a stop rule: `variant` (as the sweep file gives it), `sample`,
+        `status`, `pair` (its index within its variant: the same on every variant for the same grid
+        values and draws; per_variant = cases per variant) and its metrics by name."""
+        metrics = {}
+        for cid, name, value in self.db.execute("SELECT case_id, name, value FROM metrics"):
+            metrics.setdefault(cid, {})[name] = value
+        out = []
+        for cid, idx, variant, sample, status in self.db.execute(
+                "SELECT case_id, idx, variant, sample, status FROM cases ORDER BY idx"):
+            out.append({**metrics.get(cid, {}), "variant": variant, "sample": sample, "status": status,
+                        "pair": idx % per_variant})
+        return out
 
     def table(self) -> tuple[list[str], list[dict]]:
         """(columns, rows): one row per case, in case order, params then metrics."""
