@@ -88,3 +88,14 @@ def test_outputs_have_the_documented_columns(run_scenario):
     assert np.allclose(np.diff(rows[:, 0]), 1e-4)
     # f_motor = K_f * current
     assert np.allclose(rows[:, 7], 10.4 * rows[:, 6], rtol=1e-9, atol=1e-12)
+
+
+def test_a_sine_drive_must_have_20_steps_a_period():
+    """A sine the step cannot sample is refused, naming the key and the limit (a 1e308 Hz drive once
+    reached the metrics as a traceback)."""
+    from microrobot.schema.params import ScenarioError
+
+    assert scenario.load("openloop_presliding", {"drive.frequency_hz": 5000.0}).drive.frequency_hz == 5000.0
+    with pytest.raises(ScenarioError) as err:  # dt_s = 1e-5 s: at most 5 kHz
+        scenario.load("openloop_presliding", {"drive.frequency_hz": 5001.0})
+    assert err.value.key == "drive.frequency_hz" and "5000 Hz" in str(err.value)

@@ -530,6 +530,12 @@ def _check_consistency(s: Scenario, origin, axis_gains: dict[str, set[str]] | No
     if s.control.mode == "open_loop" and s.drive.axis not in names:
         raise ScenarioError(origin("drive.axis"), "drive.axis", f"a stage of the layout ({', '.join(names)})",
                             s.drive.axis)
+    if s.control.mode == "open_loop" and s.drive.kind == "sine" and s.drive.frequency_hz * s.dt_s > 0.05:
+        # 20 steps a period at least: a sine sampled coarser is not the drive it names (and at 1/(2 dt)
+        # it is not a sine at all)
+        key = "drive.frequency_hz"
+        raise ScenarioError(origin(key), key, f"at most 0.05/dt_s = {0.05 / s.dt_s:g} Hz (20 steps a period)",
+                            s.drive.frequency_hz)
     if s.control.mode == "force":
         axis = s.force_axis
         pressing = [n for n in names if layout.pressing_direction(n) != 0.0]

@@ -152,7 +152,10 @@ class SweepSpec:
                     case_id = hashlib.sha1(json.dumps([variant, values], sort_keys=True, default=repr)
                                            .encode()).hexdigest()[:16]
                     labels = {key: str(self.path) for key in values}
-                    scenario_mod.load(variant, values, labels)  # fail before running anything
+                    try:
+                        scenario_mod.load(variant, values, labels)  # fail before running anything
+                    except ScenarioError as exc:
+                        raise _named_here(exc, str(self.path), variant, values) from None
                     if case_id in seen:  # the same run twice: it would be stored once, and the count lie
                         twice = seen[case_id]
                         if self.scenarios.count(variant) > 1:
@@ -260,9 +263,10 @@ def load(path: Path) -> SweepSpec:
         try:
             base = scenario_mod.load(variant, fixed, spec._labels())
         except ScenarioError as exc:
-            if exc.key == "<scenario>":
-                raise ScenarioError(src, "scenarios", "shipped scenario names or scenario files", variant) from None
-            raise
+            if exc.key == "<scenario>" or exc.key == "<file>" and exc.source == variant:  # not found
+                raise ScenarioError(src, "scenarios", "shipped scenario names or existing scenario files",
+                                    variant) from None
+            raise _named_here(exc, src, variant, fixed) from None
         flat = _flat_numbers(dataclasses.asdict(base))
         for pattern in uniform:
             if not any(fnmatch.fnmatchcase(k, pattern) for k in flat):
@@ -278,6 +282,15 @@ def load(path: Path) -> SweepSpec:
                 where = "stop.compare" if stop.compare else f"stop.half_width.{m}"
                 raise ScenarioError(src, where, f"a metric of {variant} ({', '.join(sorted(known))})", m)
     return spec
+
+
+def _named_here(exc: ScenarioError, src: str, variant: str, values: dict) -> ScenarioError:
+    """A scenario's error caused by the sweep's values, naming the sweep file first: a cross-check
+    (F_s >= F_c) may name the base's key although the sweep's value broke it."""
+    if exc.source == src:
+        return exc
+    shown = ", ".join(f"{k} = {v!r}" for k, v in values.items())
+    return ScenarioError(src, "scenarios", f"values {variant} accepts ({shown or 'none set'}: {exc})")
 
 
 def _table(raw: dict, key: str, src: str) -> dict:

@@ -45,6 +45,14 @@ def variant_labels(variants) -> dict[str, str]:
     return {v: stem[v] if taken.count(stem[v]) == 1 else v for v in variants}
 
 
+def _sql_value(v):
+    """A parameter as SQLite keeps it: a number as a number (an integer beyond SQLite's 64 bits as a
+    float), anything else as JSON text."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return json.dumps(v)
+    return v if isinstance(v, float) or -2 ** 63 <= v < 2 ** 63 else float(v)
+
+
 class Store:
     def __init__(self, out_dir: Path):
         self.path = out_dir / FILE
@@ -74,8 +82,7 @@ class Store:
                              result["message"], None if passed is None else int(passed), result["wall_s"],
                              time.time()))
             self.db.executemany("INSERT OR REPLACE INTO params VALUES (?, ?, ?)",
-                                [(case.case_id, k, v if isinstance(v, (int, float)) and not isinstance(v, bool)
-                                  else json.dumps(v)) for k, v in case.values.items()])
+                                [(case.case_id, k, _sql_value(v)) for k, v in case.values.items()])
             self.db.executemany("INSERT OR REPLACE INTO metrics VALUES (?, ?, ?)",
                                 [(case.case_id, k, float(v) if isinstance(v, (int, float)) else None)
                                  for k, v in result["metrics"].items()])
