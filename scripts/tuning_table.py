@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from microrobot.control import tuning
-from microrobot.control.analysis import analyze, largest_stable_sample_period
+from microrobot.design import tuning
+from microrobot.design.analysis import analyze, largest_stable_sample_period
 from microrobot.plant.model import build
 from microrobot.results.runner import run
 from microrobot.schema import scenario as sm
@@ -89,9 +89,8 @@ def gains_tables() -> list[str]:
 
 
 def tuning_flexure(s) -> bool:
-    from microrobot.control.analysis import force_path_is_flexure
 
-    return force_path_is_flexure(s)
+    return s.layout.force_path_is_flexure()
 
 
 def touchdown_table() -> list[str]:

@@ -327,7 +327,7 @@ def test_the_robot_s_snap_in_is_measured_against_its_flexure(run_scenario):
 def test_analyze_reports_the_snap_in_as_a_negative_stiffness():
     """`microrobot analyze`: the laws' gradient against the force path (the 50 N/m flexure): the approach
     turns unstable at the formula's gap; stiffer than every gradient, it stays stable."""
-    from microrobot.control.analysis import adhesion_lines
+    from microrobot.design.analysis import adhesion_lines
 
     s = scenario.load("adhesion_snapin_vdw_compliant")
     (head, line), = [adhesion_lines(s)]

@@ -5,7 +5,7 @@ import pytest
 
 from conftest import cli, cli_in_process
 from microrobot.schema import scenario as scenario_mod
-from microrobot.control.analysis import analyze
+from microrobot.design.analysis import analyze
 from microrobot.control.sliding_mode import boundary_layer_bound
 from microrobot.results.output import read_timeseries
 

@@ -1,5 +1,5 @@
 """Force tracking of a time-varying reference ([force.profile], control/force_profile.py): the simulated
-contact force (MuJoCo's) against the linearized sampled loop of control/analysis.py, which knows
+contact force (MuJoCo's) against the linearized sampled loop of design/analysis.py, which knows
 nothing of MuJoCo: its frequency response for sines, its response to the same reference for ramps
 and steps; the profile's validation; a constant profile leaves a run as it was."""
 import json
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from conftest import cli_in_process
-from microrobot.control import analysis
+from microrobot.design import analysis
 from microrobot.control import force_profile as fp
 from microrobot.results.output import read_timeseries
 from microrobot.schema import scenario
@@ -22,7 +22,7 @@ STIFF, COMPLIANT = "force_tracking_sine_gantry", "force_tracking_sine_compliant_
 def _profile_at(s, t: np.ndarray) -> np.ndarray:
     """(f_d - force.desired_n, rate, second derivative) at times t, from the kernel's own profile function."""
     rec = fp.ForceProfileRecord()
-    fp.fill(rec, s.force.profile, s.force.desired_n, s.force.start_s, analysis.force_path(s)[0])
+    fp.fill(rec, s.force.profile, s.force.desired_n, s.force.start_s, s.layout.force_path()[0])
     r = array_of(fp.ForceProfileRecord, [rec])[0]
     u = np.array([fp.profile_value(r, float(x)) for x in t])
     u[:, 0] -= s.force.desired_n

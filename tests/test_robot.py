@@ -358,7 +358,7 @@ def test_force_control_from_t0_tares_the_gripper_weight(run_scenario):
 
 
 def test_analysis_counts_the_force_sensors_own_inertia(run_scenario):
-    from microrobot.control.analysis import analyze
+    from microrobot.design.analysis import analyze
 
     over = {"control.gains.K_p": 30.0, "duration_s": 0.7, "layout.parts.rows": 0}
     s = scenario.load("robot_touchdown_gantry", over)

@@ -1,4 +1,4 @@
-"""control.tuning = "auto" (control/tuning.py): gains from the model, for every shipped layout (the
+"""control.tuning = "auto" (design/tuning.py): gains from the model, for every shipped layout (the
 gantry_fine_z layout: a 0.15 kg fine Z stage with its own friction under the coarse one), at 10 kHz and 1 kHz.
 
 Each check is a run of the plant: a motion tour that must stop within 1 um of every corner it was sent
@@ -12,8 +12,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from microrobot.control.analysis import analyze
-from microrobot.control.tuning import TuningError, resolve
+from microrobot.design.analysis import analyze
+from microrobot.design.tuning import TuningError, resolve
 from microrobot.results.runner import SetupError, run
 from microrobot.schema import scenario as sm
 

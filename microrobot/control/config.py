@@ -36,7 +36,7 @@ class ControlParams:
     tuning: str = param("manual", "-", "manual: the gains are [control.gains] and [control.axes.A.gains] (their "
                         "defaults: the paper's); auto: the servo, observer and force gains a scenario does not "
                         "give are computed from the compiled model, the sample period and the force path for "
-                        "control.bandwidth_hz (control/tuning.py; README 'Automatic tuning')",
+                        "control.bandwidth_hz (design/tuning.py; README 'Automatic tuning')",
                         choices=("manual", "auto"))
     bandwidth_hz: float = param(50.0, "Hz", "tuning = auto: the servo bandwidth (lambda = phi = 2*pi*bandwidth_hz); "
                                 "the force loop is the fastest the analysis finds stable with margin below it",

@@ -106,9 +106,7 @@ def fill(c, setup: AxisSetup) -> None:
     f.K_p, f.K_i, f.feedforward = g.K_p, g.K_i, int(s.control.estimator.feedforward)
     f.Ad, f.Bd = discretize(s.control.estimator, s.control.sample_period_s)
     if s.control.mode == "force" and setup.axis.name == s.force_axis:  # the force run's reference
-        from microrobot.control.analysis import force_path
-
-        force_profile.fill(f.profile, s.force.profile, s.force.desired_n, s.force.start_s, force_path(s)[0])
+        force_profile.fill(f.profile, s.force.profile, s.force.desired_n, s.force.start_s, s.layout.force_path()[0])
 
 
 def on_enter(c, entering: bool) -> None:
@@ -123,6 +121,6 @@ def on_idle(c) -> None:
 
 
 KIND = ControllerKind("force", records=(("force", ForceLawRecord),), fill=fill, gains=ForceGains,
-                      on_enter=on_enter, on_idle=on_idle, tunable=("force",),
+                      on_enter=on_enter, on_idle=on_idle, tunable=("force",), auto_gains=("K_p", "K_i"),
                       run_doc="the force axis runs PI force control of [force], the others track their moves",
                       run_starts="motion")

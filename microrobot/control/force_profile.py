@@ -23,7 +23,7 @@ nonnegative (amplitude_n <= force.desired_n).
 The force law (control/force_pi.py force_reference) evaluates the profile at each control sample
 (`profile_value`, njit: no allocation) and regulates to it; the `f_desired` column shows that
 reference. With `feedforward`, the reference is also fed forward through the force path's
-stiffness K (control/analysis.py force_path): x_d += dir (f_d - f0)/K, xdot_d += dir fdot_d/K,
+stiffness K (design/analysis.py force_path): x_d += dir (f_d - f0)/K, xdot_d += dir fdot_d/K,
 xddot_d += dir fddot_d/K, so the PI law only corrects what the static compliance model misses.
 The metrics (kernel/metrics.py ForceMetrics) evaluate the same profile (`profile_values`, numpy)
 at every metrics row: the tracking error over [t0 + settle_s, end] and, for a sine, the gain and

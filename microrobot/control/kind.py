@@ -17,6 +17,8 @@ registration names it:
   on_idle   on_idle(control): sim.set_mode names another mode (whether or not
             this one was running): what must read as off outside it
   tunable   record fields whose entries sim.set_gains may change by name
+  auto_gains  its gains fields that `control.tuning = "auto"` chooses where a scenario
+            leaves them NaN (design/tuning.py)
   run_doc   what `control.mode = name` means for a run (None: only tasks set it
             per axis); run_starts: the mode every axis starts such a run in
 """
@@ -49,5 +51,6 @@ class ControllerKind:
     on_enter: Callable[[Any, bool], None] | None = None
     on_idle: Callable[[Any], None] | None = None
     tunable: tuple[str, ...] = ()
+    auto_gains: tuple[str, ...] = ()
     run_doc: str | None = None
     run_starts: str = ""  # "" = the kind itself

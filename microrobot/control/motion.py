@@ -39,4 +39,5 @@ def fill(c, setup: AxisSetup) -> None:
 
 
 KIND = ControllerKind("motion", records=(("servo", SlidingModeRecord), ("reference", ReferenceRecord)), fill=fill,
-                      gains=MotionGains, tunable=("servo",), run_doc="every axis tracks its [[moves]]")
+                      gains=MotionGains, tunable=("servo",),
+                      auto_gains=("phi", "lambda_", "eps", "eta", "k"), run_doc="every axis tracks its [[moves]]")

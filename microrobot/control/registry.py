@@ -55,6 +55,7 @@ MOTION = MODES.index("motion")
 FORCE = MODES.index("force")
 ADMITTANCE = MODES.index("admittance")
 RUN_MODES = tuple(k.name for k in KINDS if k.run_doc is not None)  # the choices of control.mode
+AUTO_GAINS = tuple(f for k in KINDS for f in k.auto_gains)  # the ControlGains fields `auto` may choose
 
 
 @dataclasses.dataclass

@@ -15,7 +15,7 @@ eta > 1, |s| <= eps/sqrt(eta^2 - 1) and |e1| <= eps/(lambda*sqrt(eta^2 - 1)).
 `load` is the static load fed forward (gravity on a vertical axis), `coupling` the inertial
 force sum_j M_ij xddot_d,j of the other stages' reference accelerations through the joint-space
 inertia (a fine stage riding a coarse one along its direction; set only under control.tuning =
-"auto": control/tuning.py, kernel/loop.py). Units are
+"auto": design/tuning.py, kernel/loop.py). Units are
 the axis's: m, m/s, N on a linear stage; rad, rad/s, N*m on the rotary one.
 """
 from __future__ import annotations

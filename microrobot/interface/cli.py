@@ -205,8 +205,8 @@ def _cmd_analyze(args) -> int:
             print(f"error: --frequency: expected a frequency in (0, {limit:g}) Hz (below the Nyquist frequency of "
                   f"the {scenario.control.sample_period_s:g} s control sample), got {f!r}", file=sys.stderr)
             return 2
-    from microrobot.control.analysis import report, summary
-    from microrobot.control.tuning import bandwidth_line, resolve, source_of
+    from microrobot.design.analysis import report, summary
+    from microrobot.design.tuning import bandwidth_line, resolve, source_of
 
     given = scenario.control
     try:

@@ -126,7 +126,7 @@ def summary(s: scenario.Scenario, gains: bool = False) -> str:
                     [(a.name, a.kind.name, f"{a.moving_mass:.6g}", mass_unit(a.kind), f"{a.load:.6g}",
                       a.kind.force_unit) for a in built.axes])
     if gains:
-        from microrobot.control.tuning import bandwidth_line, resolve, source_of
+        from microrobot.design.tuning import bandwidth_line, resolve, source_of
 
         given = s.control
         s, tuning = resolve(s, built)  # control.tuning = "auto": the gains it computes

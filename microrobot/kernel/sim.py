@@ -19,7 +19,7 @@ from microrobot.schema import records
 from microrobot.control import registry as controllers
 from microrobot.control.kind import AxisSetup
 from microrobot.control.sliding_mode import MAX_COUPLED
-from microrobot.control.tuning import needs_tuning, tuned
+from microrobot.design.tuning import needs_tuning, tuned
 from microrobot.kernel.loop import (END, EVENT, JOINT_LIMIT, MAX_STOPS, MUJOCO_WARNING, NON_FINITE, ROWS_FULL, WHAT,
                                AxisRecord, RunRecord, StopRecord, run_until)
 from microrobot.kernel.metrics import RunMetrics
@@ -250,7 +250,7 @@ class Simulation:
 
     def _couple(self, sv, a) -> None:
         """The stages whose reference acceleration axis `a`'s servo feeds forward through the joint-space
-        inertia M_ij (a fine stage on a coarse one along the same direction; control/tuning.py)."""
+        inertia M_ij (a fine stage on a coarse one along the same direction; design/tuning.py)."""
         names = [b.name for b in self.built.axes]
         i, M = names.index(a.name), self.built.axis_inertia
         for j, b in enumerate(self.built.axes):

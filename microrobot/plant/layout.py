@@ -299,6 +299,22 @@ class LayoutParams:
         sign = 1.0 if axis in self.stack.tool else -1.0  # a work-chain stage moves the wafer instead
         return sign * along
 
+    def force_path_is_flexure(self) -> bool:
+        """The compliant gripper's flexure is the force sensor (and sits in the force path)."""
+        t = self.tool
+        return t.force_sensor == "flexure" and t.kind == "gripper" and t.stiffness_n_per_m > 0
+
+    def force_path(self) -> tuple[float, float]:
+        """(Stiffness [N/m], damping [N*s/m]) from the force axis's motion to the force its sensor reads:
+        the calibrated contact; with a compliant gripper whose flexure is the sensor, the flexure in
+        series with the contact, taken quasi-static (the flexure's own resonance, kHz, lies far above
+        the force loop) and with the flexure's damping."""
+        K, B = self.contact.stiffness_n_per_m, self.contact.damping
+        if self.force_path_is_flexure():
+            k_f = self.tool.stiffness_n_per_m
+            return k_f * K / (k_f + K), self.tool.damping_ns_per_m
+        return K, B
+
     def force_axis(self, requested: str = "") -> str | None:
         """The stage that force control drives: `requested`, or else the one tool-chain linear
         stage that moves along the approach (None if there is not exactly one)."""

@@ -43,8 +43,8 @@ from microrobot.plant.tool_kinds import (FINGER_SLOTS, GRIPPER_BODY_HALF, MICRO_
                                          tip_reach)
 from microrobot.plant.tool_kinds import micro_contact as _micro_contact
 from microrobot.plant.stage_kinds import DIRECTION_VECTORS, GEOM, KINDS, StageKind, box_inertia, set_inertial
+from microrobot.plant.structure import CHUCK_TOP_Z
 
-CHUCK_TOP_Z = 0.01  # m, chuck surface above the base
 PARK_POS_M = (0.0, 0.0, -0.1)  # where the handled part waits, under the base, while no part is in play
 PART_RGBA = (0.85, 0.8, 0.3, 1.0)  # the tray's parts drawn as geoms (parts_as_geoms)
 ERROR_ARMATURE = {"slide": 1e-3, "hinge": 1e-6}  # kg, kg*m^2 on a geometric error's joint (see _add_errors)
@@ -87,7 +87,7 @@ class BuiltModel:
     error_qpos_adr: list[int] = dataclasses.field(default_factory=list)
     # The joint-space inertia among the stages at home, in axes order ([kg], [kg*m], [kg*m^2]): its
     # diagonal is each axis's moving_mass, its off-diagonal terms couple stages that move along one
-    # another (a fine Z under a coarse one: control/tuning.py feeds them forward).
+    # another (a fine Z under a coarse one: design/tuning.py feeds them forward).
     axis_inertia: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))
     # Contact monitors (physics/monitors.py): (name, sensordata address, slots), the tip-wafer pair first.
     monitors: list[tuple[str, int, int]] = dataclasses.field(default_factory=list)

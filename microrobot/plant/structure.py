@@ -25,6 +25,7 @@ from microrobot.plant.stage_kinds import CARRIAGE_HALF_M as HORIZONTAL_CARRIAGE_
 from microrobot.plant.stage_kinds import DIRECTION_VECTORS, GEOM, KINDS
 from microrobot.plant.stage_kinds import VERTICAL_CARRIAGE_HALF_M as VERTICAL_CARRIAGE_HALF
 
+CHUCK_TOP_Z = 0.01  # m, chuck surface above the base (model.py builds the chuck to it)
 STRUCTURE_GROUP = 2  # shown by MuJoCo's viewer and the recorder (groups 0-2), apart from the stages (1)
 RAIL_HALF_THICKNESS = 0.002
 RAIL_HALF_WIDTH = 0.012
@@ -260,7 +261,6 @@ def thermal_members(layout) -> list[tuple[str, float, tuple[float, float, float]
     the column stands at COLUMN_Y on the base (the base's expansion moves its foot away from the base
     centre, where the work stack stands), its arm reaches back from it to the first tool stage. Work
     side: the work stages' (or the pedestal's) heights, the chuck's, the wafer's thickness."""
-    from microrobot.plant.model import CHUCK_TOP_Z  # (model imports this module: at call time)
     from microrobot.plant.tool_kinds import tip_reach
     tool = [n for n in layout.stack.tool if not KINDS[layout.axes[n].kind].fingers]
     if layout.tool.approach != "-z" or not tool:

@@ -26,7 +26,7 @@ from typing import Any
 
 from microrobot.control.config import AxisControlParams, ControlGains, ControlParams, ForceParams, UncertaintyParams
 from microrobot.control.force_profile import check as check_profile
-from microrobot.control.tuning import TUNED
+from microrobot.control.registry import AUTO_GAINS
 from microrobot.control.open_loop import DriveParams
 from microrobot.identification.experiment import IdentifyParams
 from microrobot.identification.experiment import check as check_identify
@@ -411,8 +411,8 @@ def from_raw(raw: dict[str, Any], source: str = "<scenario>", set_keys: set[str]
 
 def _leave_to_tuner(s: Scenario, given: set[str], axis_gains: dict[str, set[str]]) -> Scenario:
     """Every gain of an axis under tuning = "auto" that the scenario does not give (in [control.gains] or
-    its [control.axes.A.gains]) set to NaN: control/tuning.py chooses it when the model is built."""
-    fields = {f.name: toml_key(f) for f in dataclasses.fields(ControlGains) if f.name in TUNED}
+    its [control.axes.A.gains]) set to NaN: design/tuning.py chooses it when the model is built."""
+    fields = {f.name: toml_key(f) for f in dataclasses.fields(ControlGains) if f.name in AUTO_GAINS}
     axes = dict(s.control.axes)
     for name in s.layout.axes:
         if s.control.tuning_of(name) != "auto":

@@ -85,7 +85,7 @@ def run_case(case, reuse_models: bool = True, keep_dir: str | None = None) -> di
             r = run(s, out, record=False, progress=False, built=built)
         metrics = {**r.metrics, **r.summary}
         if s.control.mode == "force":
-            from microrobot.control.analysis import analyze
+            from microrobot.design.analysis import analyze
 
             metrics["analysis_stable"] = 1.0 if analyze(s).stable else 0.0
         status, message = r.status, r.message

@@ -80,7 +80,7 @@ def _run_case(name_or_path: str, overrides: dict, labels: dict, varied: dict, ou
     s = scenario_mod.load(name_or_path, overrides, labels)
     row = dict(varied)
     if s.control.mode == "force":
-        from microrobot.control.analysis import analyze
+        from microrobot.design.analysis import analyze
 
         a = analyze(s)
         row["analysis"] = "stable" if a.stable else "unstable"

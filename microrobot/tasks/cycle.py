@@ -25,7 +25,8 @@ from __future__ import annotations
 import dataclasses
 
 from microrobot.kernel.loop import STOP_TOOL_MOVED
-from microrobot.plant.model import CHUCK_TOP_Z, finger_reach, part_slot, tip_reach
+from microrobot.plant.model import finger_reach, part_slot, tip_reach
+from microrobot.plant.structure import CHUCK_TOP_Z
 from microrobot.robot.interface import Robot
 from microrobot.schema.params import ScenarioError
 from microrobot.tasks import skills

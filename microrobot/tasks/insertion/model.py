@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import mujoco
 
-from microrobot.plant.model import CHUCK_TOP_Z, MICRO_SOLIMP, _contact_dataspec
+from microrobot.plant.model import MICRO_SOLIMP, _contact_dataspec
+from microrobot.plant.structure import CHUCK_TOP_Z
 from microrobot.plant.hole_plate import ContactSettings, HoleGeometry, add_hole_plate
 from microrobot.tasks.insertion.params import hole_width
 

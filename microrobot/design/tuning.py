@@ -3,7 +3,7 @@
 A gain the scenario leaves to the tuner (schema/scenario.py marks it NaN) is computed here from the
 compiled model (each axis's nominal moved mass or inertia and static load: plant/model.py), the
 stage's friction, ripple and motor, the servo period T, the force path's stiffness (the stiff contact,
-or the compliant flexure in series with it: control/analysis.py force_path) and one target,
+or the compliant flexure in series with it: design/analysis.py force_path) and one target,
 `control.bandwidth_hz`. A gain the scenario gives keeps its value.
 
 Motion (every axis, in its own units). The sliding-mode law cancels the nominal mass, so inside the
@@ -28,7 +28,7 @@ int ft)/(phi lambda) then closes a loop of bandwidth w_f = K_eff K_i/(phi lambda
 K_eff K_p/(phi lambda) (the first of FORCE_P_SHARES that meets the margins: the proportional term damps
 the loop on a soft path and excites the contact resonance on a light stage). w_f is searched from FORCE_START_RATIO * w_m (on a compliant
 tool at most K_eff/sqrt(K_c m_tip): the approach's impact, below) downwards (a
-factor FORCE_STEP each try) for the largest at which the linearized sampled loop (control/analysis.py)
+factor FORCE_STEP each try) for the largest at which the linearized sampled loop (design/analysis.py)
 is stable with a gain margin of GAIN_MARGIN (stable with both force gains doubled: the contact twice
 as stiff as modelled, or the sensor's gain off by 2, still settles) and every pole damped by at least
 MIN_DAMPING (the in-contact force rings at most ~40 %). The fastest such w_f also gives the fastest
@@ -46,12 +46,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from microrobot.control.registry import AUTO_GAINS  # the gains auto chooses: each controller kind declares its own
 from microrobot.schema.params import ScenarioError
 
 if TYPE_CHECKING:
     from microrobot.schema.scenario import Scenario
 
-TUNED = ("phi", "lambda_", "eps", "eta", "k", "K_p", "K_i")  # the ControlGains fields auto chooses
 MAX_SERVO_WT = 0.35  # w_m*T at most
 SWITCH_SHARE = 0.1  # (rho/eps)/phi
 ETA = 1.4
@@ -80,7 +80,7 @@ class TunedGains:
 
 def needs_tuning(s: Scenario) -> bool:
     """Some gain is left to the tuner (NaN)."""
-    return any(math.isnan(getattr(s.control.gains_of(a), f)) for a in s.layout.axes for f in TUNED)
+    return any(math.isnan(getattr(s.control.gains_of(a), f)) for a in s.layout.axes for f in AUTO_GAINS)
 
 
 def servo_gains(mass: float, friction, ripple, bound: float, omega: float) -> dict[str, float]:
@@ -105,7 +105,7 @@ def _with_gains(s: Scenario, gains: dict[str, dict[str, float]]) -> Scenario:
 
 
 def _margins_ok(s: Scenario, plant) -> bool:
-    from microrobot.control.analysis import analyze
+    from microrobot.design.analysis import analyze
 
     a = analyze(s, plant_axis=plant)
     if not a.stable:
@@ -144,16 +144,14 @@ def _force_candidate(s: Scenario, axis: str, auto: set[str], scale: float, w_f: 
 
 def tuned(s: Scenario, built) -> tuple[Scenario, TunedGains]:
     """The scenario with every NaN gain chosen (module doc), and where each gain came from."""
-    from microrobot.control.analysis import force_path
-
     sources, omegas, fill = {}, {}, {}
     T = s.control.sample_period_s
     omega = 2 * math.pi * s.control.bandwidth_hz
     for info in built.axes:
         name = info.name
         g = s.control.gains_of(name)
-        auto = {f for f in TUNED if math.isnan(getattr(g, f))}
-        sources[name] = {f: ("auto" if f in auto else "scenario") for f in TUNED}
+        auto = {f for f in AUTO_GAINS if math.isnan(getattr(g, f))}
+        sources[name] = {f: ("auto" if f in auto else "scenario") for f in AUTO_GAINS}
         if not auto:
             continue
         key = _tuning_key(s, name)
@@ -177,18 +175,16 @@ def tuned(s: Scenario, built) -> tuple[Scenario, TunedGains]:
     axis = s.force_axis
     w_f = None
     if axis is not None and "auto" in (sources[axis]["K_p"], sources[axis]["K_i"]):
-        from microrobot.control.analysis import force_path_is_flexure
-
         info = built.axis(axis)
         g = s.control.gains_of(axis)
-        K, _ = force_path(s)
+        K, _ = s.layout.force_path()
         k_servo = info.moving_mass * g.phi * g.lambda_
         K_eff = K * k_servo / (K + k_servo)
         scale = g.phi * g.lambda_ / K_eff
-        plant = (info.moving_mass, 0.0 if force_path_is_flexure(s) else built.force_sensor_mass_kg)
+        plant = (info.moving_mass, 0.0 if s.layout.force_path_is_flexure() else built.force_sensor_mass_kg)
         w_m = g.lambda_
         w_f = FORCE_START_RATIO * w_m
-        if force_path_is_flexure(s):
+        if s.layout.force_path_is_flexure():
             # Before contact x_d advances at w_f*f_d/K_eff; the tip's mass beyond the flexure m_t then meets
             # the stiff contact K_c at that speed and peaks at v*sqrt(K_c*m_t) before any loop can act.
             # Keeping that peak below f_d bounds w_f by K_eff/sqrt(K_c*m_t), whatever f_d.
@@ -224,12 +220,12 @@ def resolve(s: Scenario, built=None) -> tuple[Scenario, TunedGains | None]:
 def source_of(report: TunedGains | None, axis: str, key: str) -> str:
     """Where axis's gains came from: "auto", the scenario's table `key`, or "auto except NAMES (key)"."""
     src = report.sources.get(axis, {}) if report is not None else {}
-    autos = [f for f in TUNED if src.get(f) == "auto"]
+    autos = [f for f in AUTO_GAINS if src.get(f) == "auto"]
     if not autos:
         return key
-    if len(autos) == len(TUNED):
+    if len(autos) == len(AUTO_GAINS):
         return "auto"
-    return "auto except " + ", ".join(f.rstrip("_") for f in TUNED if f not in autos) + f" ({key})"
+    return "auto except " + ", ".join(f.rstrip("_") for f in AUTO_GAINS if f not in autos) + f" ({key})"
 
 
 def bandwidth_line(report: TunedGains | None) -> str | None:
@@ -238,4 +234,4 @@ def bandwidth_line(report: TunedGains | None) -> str | None:
         return None
     w = report.force_bandwidth_rad_s
     return (f"auto force loop: w_f = {w:.4g} rad/s ({w / (2 * math.pi):.4g} Hz), stable with the force gains "
-            f"x{GAIN_MARGIN:g}, every pole damped >= {MIN_DAMPING:g} (control/tuning.py)")
+            f"x{GAIN_MARGIN:g}, every pole damped >= {MIN_DAMPING:g} (design/tuning.py)")

@@ -52,7 +52,7 @@ import numpy as np
 from microrobot.control.estimator import discretize
 from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # the analysis reads a scenario; the control layer imports no schema above it
+if TYPE_CHECKING:  # the analysis reads a whole scenario (its layer sits above schema/scenario.py)
     from microrobot.schema.scenario import Scenario
 
 # State of the sampled closed loop.
@@ -111,8 +111,8 @@ def _sampled_loop(s: Scenario, sample_period_s: float | None = None, plant_axis=
     x0 = s.layout.pressing_direction(axis) * s.layout.tool.clearance_m
     slope = on * rp.omega * (rp.A_r1 * math.cos(rp.omega * x0) - rp.A_r2 * math.sin(rp.omega * x0))
     k_r_plant, k_r_nominal = scale * slope, slope
-    K, B = force_path(s)
-    if force_path_is_flexure(s):
+    K, B = s.layout.force_path()
+    if s.layout.force_path_is_flexure():
         sensor_mass = 0.0  # the flexure's deflection reads the force below it, not the mass above
     g = s.control.gains_of(axis)
     lam, phi, eps, eta = g.lambda_, g.phi, g.eps, g.eta
@@ -159,7 +159,7 @@ def _sampled_loop(s: Scenario, sample_period_s: float | None = None, plant_axis=
     # the inertia of the mass below it (f_c + m_sub*a along the pressing direction); a flexure
     # sensor reads its deflection times its stiffness, not its damping force (which the contact
     # force, the output, includes).
-    B_sensor = 0.0 if force_path_is_flexure(s) else B
+    B_sensor = 0.0 if s.layout.force_path_is_flexure() else B
     P[FS] = (K * _unit(X) + B_sensor * _unit(V))[:N] + sensor_mass * acc
     full = np.linalg.matrix_power(P, steps) @ C
     out = (K * _unit(X) + B * _unit(V))[:N]
@@ -219,23 +219,6 @@ def bandwidth_hz(s: Scenario, plant_axis=None, f_max_hz: float | None = None) ->
     return hi
 
 
-def force_path_is_flexure(s: Scenario) -> bool:
-    t = s.layout.tool
-    return t.force_sensor == "flexure" and t.kind == "gripper" and t.stiffness_n_per_m > 0
-
-
-def force_path(s: Scenario) -> tuple[float, float]:
-    """(Stiffness [N/m], damping [N*s/m]) from the force axis's motion to the force its sensor reads:
-    the calibrated contact; with a compliant gripper whose flexure is the sensor, the flexure in
-    series with the contact, taken quasi-static (the flexure's own resonance, kHz, lies far above
-    the force loop) and with the flexure's damping."""
-    K, B = s.layout.contact.stiffness_n_per_m, s.layout.contact.damping
-    if force_path_is_flexure(s):
-        k_f = s.layout.tool.stiffness_n_per_m
-        return k_f * K / (k_f + K), s.layout.tool.damping_ns_per_m
-    return K, B
-
-
 def _force_axis_plant(s: Scenario):
     """(The force-controlled axis's moving mass as the controller sees it, the mass its force sensor
     carries: none for the bench's spring sensor)."""
@@ -290,7 +273,7 @@ def summary(s: Scenario, max_period_s: float = 2e-3, frequencies_hz=(), plant_ax
     plant = plant_axis if plant_axis is not None else _force_axis_plant(s)
     a = analyze(s, plant_axis=plant)
     g = s.control.gains_of(s.force_axis)
-    K, _ = force_path(s)
+    K, _ = s.layout.force_path()
     poles = []
     for z in (p for p in a.poles_z if a.memory_pole is None or p != a.memory_pole):
         sp = np.log(complex(z)) / a.sample_period_s if z != 0 else complex(-np.inf)
@@ -302,7 +285,7 @@ def summary(s: Scenario, max_period_s: float = 2e-3, frequencies_hz=(), plant_ax
         "scenario": s.name, "stable": bool(a.stable), "spectral_radius": float(a.spectral_radius),
         "max_stable_period_s": largest_stable_sample_period(s, max_period_s, plant),
         "max_period_searched_s": max_period_s, "sample_period_s": a.sample_period_s, "dt_s": s.dt_s,
-        "force_path": "flexure" if force_path_is_flexure(s) else "contact", "force_path_stiffness_n_per_m": K,
+        "force_path": "flexure" if s.layout.force_path_is_flexure() else "contact", "force_path_stiffness_n_per_m": K,
         "force_loop_gain": g.K_p * K / (g.phi * g.lambda_), "estimator_tau_s": s.control.estimator.tau,
         "estimator_feedforward": bool(s.control.estimator.feedforward),
         "gains": {toml_key(f): getattr(g, f.name) for f in dataclasses.fields(g)},
@@ -343,10 +326,10 @@ def report(s: Scenario, max_period_s: float = 2e-3, frequencies_hz=()) -> str:
     plant = _force_axis_plant(s)
     a = analyze(s, plant_axis=plant)
     g = s.control.gains_of(s.force_axis)
-    K, _ = force_path(s)
-    what = "flexure in series with the contact" if force_path_is_flexure(s) else "contact stiffness"
+    K, _ = s.layout.force_path()
+    what = "flexure in series with the contact" if s.layout.force_path_is_flexure() else "contact stiffness"
     lines = [
-        f"scenario {s.name}: in-contact force loop, linearized (see microrobot/control/analysis.py)",
+        f"scenario {s.name}: in-contact force loop, linearized (see microrobot/design/analysis.py)",
         f"  dt = {s.dt_s:g} s, sample period = {a.sample_period_s:g} s, {what} = {K:.4g} N/m",
         f"  force loop gain K_p*K/(phi*lambda) = {g.K_p * K / (g.phi * g.lambda_):.4g}",
         f"  estimator tau = {s.control.estimator.tau:g} s, feedforward = {str(s.control.estimator.feedforward).lower()}",
