@@ -128,17 +128,16 @@ def test_compare_needs_two_variants_and_the_rule_needs_samples():
 STOPPING = """
 name = "stopping"
 scenarios = ["openloop_presliding", "{other}"]
-[set]
-duration_s = 0.25
-[sample]
-count = 12
-seed = 5
-[sample.uniform]
-"layout.axes.x.friction.F_c" = {{relative = 0.05}}
-[stop]
+[stop]  # the question first: does the harder drive move further?
 compare = ["x.peak_abs_pos_m"]
 min_samples = 8
 round = 4
+[sample]
+count = 12
+seed = 5
+uniform."layout.axes.x.friction.F_c" = {{relative = 0.05}}
+[set]
+duration_s = 0.25
 """
 
 
