@@ -34,7 +34,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 CLAIMS = REPO / "scripts" / "readme_numbers.toml"
-STATS = ("mean", "std", "min", "max", "p2.5", "p97.5", "passed", "cases", "stop_p")
+STATS = ("mean", "std", "min", "max", "p2.5", "p97.5", "passed", "cases", "stop_p", "wilcoxon_p")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,7 +48,8 @@ class Claim:
     stat: str = ""  # with a sweep: a statistic over the variant's cases (STATS)
     where: tuple[tuple[str, object], ...] = ()  # with a sweep: only the cases with these parameter values
     stopped: bool = False  # with a sweep: as its [stop] rule ends it (otherwise every case: --all-cases);
-    # stat "stop_p": the largest p of the rule's comparisons of this variant
+    # stat "stop_p": the largest p of the rule's comparisons of this variant; "wilcoxon_p": the report's
+    # paired test of this variant against the sweep's other one (exactly two variants) on the metric
     value: float | None = None  # quoted value, SI, within +- tolerance
     tolerance: float = 0.0
     max: float | None = None  # or a bound
@@ -149,6 +150,16 @@ def run_scenario(name: str, overrides, out: Path) -> dict:
 
 def sweep_stat(db_path: Path, variant: str, metric: str, stat: str, where=()):
     db = sqlite3.connect(db_path)
+    if stat == "wilcoxon_p":  # as `compare`'s report pairs them: the same index within each variant
+        from microrobot.sweeps.statistics import paired_wilcoxon
+
+        rows = db.execute("SELECT c.idx, c.variant, m.value FROM cases c JOIN metrics m ON m.case_id = c.case_id "
+                          "WHERE m.name = ? AND c.status = 'ok'", (metric,)).fetchall()
+        variants = sorted({v for _, v, _ in rows}, key=lambda v: v != variant)
+        per = int(db.execute("SELECT COUNT(*) FROM cases").fetchone()[0]) // len(variants)
+        by = {(v, idx % per): x for idx, v, x in rows if x is not None}
+        keys = sorted(k for v, k in by if v == variants[0] and (variants[1], k) in by)
+        return paired_wilcoxon([by[(variants[0], k)] for k in keys], [by[(variants[1], k)] for k in keys])
     if stat == "stop_p":
         stop = json.loads(dict(db.execute("SELECT key, value FROM sweep")).get("stop") or "null")
         ps = [r["p"] for r in (stop or {}).get("results", []) if variant in (r["variant"], r["reference"])
